@@ -1,0 +1,7 @@
+# FoV environment (paper Sec. IV-A): 5 circle-crossing humans, robot FoV 360 deg, holonomic robot.
+scenario: fov
+robot:
+  kinematics: holonomic
+  fov_deg: 360.0
+humans:
+  num_humans: 5

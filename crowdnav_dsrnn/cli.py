@@ -1,0 +1,106 @@
+"""The ``crowdnav`` command line: one subcommand per task.
+
+=============  ==================================================================
+``sim``        run and render simulator episodes with a baseline or a trained model
+``demo``       the main job of the README (see :mod:`crowdnav_dsrnn.demo`)
+``version``    print the package version
+=============  ==================================================================
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+
+import crowdnav_dsrnn
+
+
+def _version(args: argparse.Namespace) -> int:
+    print(crowdnav_dsrnn.__version__)
+    return 0
+
+
+def make_policy(spec: str, sim_config):
+    """A policy object from ``orca``, ``sf`` or the path of a trained checkpoint."""
+    from crowdnav_dsrnn.policies import BASELINES, make_baseline
+
+    if spec in BASELINES:
+        return make_baseline(spec, sim_config)
+    path = Path(spec)
+    if not path.exists():
+        raise SystemExit(f"error: policy {spec!r} is neither a baseline ({', '.join(sorted(BASELINES))}) "
+                         f"nor an existing checkpoint file")
+    from crowdnav_dsrnn.rl.checkpoint import load_policy
+    from crowdnav_dsrnn.rl.rollout import TorchPolicyAdapter
+
+    network, _meta = load_policy(path)
+    return TorchPolicyAdapter(network)
+
+
+def _sim(args: argparse.Namespace) -> int:
+    from crowdnav_dsrnn.eval.record import record_episode
+    from crowdnav_dsrnn.sim import render
+    from crowdnav_dsrnn.sim.env import CrowdSimEnv
+
+    env = CrowdSimEnv(args.experiment)
+    policy = make_policy(args.policy, env.config)
+    out = Path(args.out)
+    print(f"{'case':>6s} {'seed':>6s} {'outcome':>10s} {'time (s)':>9s} {'return':>8s}")
+    for k in range(args.episodes):
+        case = args.first_case + k
+        seed = 1000 + case
+        ep = record_episode(env, policy, seed)
+        print(f"{case:6d} {seed:6d} {ep.outcome:>10s} {ep.time:9.2f} {ep.ret:8.2f}")
+        title = f"{args.experiment} / {args.policy if args.policy in ('orca', 'sf') else Path(args.policy).stem}" \
+                f" / case {case}: {ep.outcome}"
+        stem = out / f"{args.experiment}_{Path(args.policy).stem}_case{case}"
+        if not args.no_png:
+            print(f"       wrote {render.save_png(ep.frames, stem.with_suffix('.png'), title)}")
+        if args.gif:
+            print(f"       wrote {render.save_gif(ep.frames, stem.with_suffix('.gif'), title, stride=args.gif_stride)}")
+    return 0
+
+
+def _demo(args: argparse.Namespace) -> int:
+    from crowdnav_dsrnn.demo import main as demo_main
+
+    return demo_main(args)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The argument parser with every subcommand registered."""
+    parser = argparse.ArgumentParser(prog="crowdnav", description="Robot crowd navigation with DS-RNN.")
+    subparsers = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+
+    version = subparsers.add_parser("version", help="print the package version")
+    version.set_defaults(func=_version)
+
+    sim = subparsers.add_parser("sim", help="run and render simulator episodes (test cases)")
+    sim.add_argument("--experiment", default="fov360",
+                     help="experiment name (fov90, fov180, fov360, group10, group15, group20) or YAML path")
+    sim.add_argument("--policy", default="orca", help="orca, sf, or the path of a trained model")
+    sim.add_argument("--episodes", type=int, default=1, help="number of test cases to run")
+    sim.add_argument("--first-case", type=int, default=0, help="first test case k (seed 1000 + k)")
+    sim.add_argument("--out", default="outputs/sim", help="directory for PNG/GIF files")
+    sim.add_argument("--gif", action="store_true", help="also write an animated GIF per episode")
+    sim.add_argument("--gif-stride", type=int, default=1, help="use every n-th step in GIFs")
+    sim.add_argument("--no-png", action="store_true", help="do not write the PNG of the final frame")
+    sim.set_defaults(func=_sim)
+
+    demo = subparsers.add_parser("demo", help="the README's main job")
+    demo.add_argument("--episodes", type=int, default=100, help="episodes per experiment")
+    demo.add_argument("--out", default="outputs/demo", help="output directory")
+    demo.set_defaults(func=_demo)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run the subcommand named in ``argv`` (default: ``sys.argv[1:]``); return its exit code."""
+    args = build_parser().parse_args(argv)
+    return args.func(args)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

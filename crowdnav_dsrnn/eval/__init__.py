@@ -1,0 +1,1 @@
+"""Evaluation: the paper's protocol (test cases, metrics, summaries), episode recording, the report."""

@@ -1,0 +1,219 @@
+"""Checkpoint files of the DS-RNN / RNN+Attn policies: training checkpoints and exported models.
+
+Every file is a ``torch.save`` dict with plain-python and tensor values only, so it loads with
+``torch.load(weights_only=True)`` (no arbitrary unpickling):
+
+=================  ===========================================================================
+key                value
+=================  ===========================================================================
+"format"           ``FORMAT`` ("crowdnav_dsrnn.policy"), tells our files from other .pt files
+"version"          ``VERSION`` of the layout
+"kind"             "training" (``save_checkpoint``) or "model" (``export_model``)
+"model"            the network's ``state_dict``
+"network_config"   :class:`~crowdnav_dsrnn.rl.networks.NetworkConfig` as a dict
+"sim_config"       :class:`~crowdnav_dsrnn.sim.config.SimConfig` of the training run as a dict
+                   (experiment settings, kinematics, time step: what the policy was trained for)
+"config"           the full training config dict (``TrainConfig``), or None
+"global_step"      env steps trained; "update": PPO updates done
+"state"            training only: optimizer, RNG states, counters, env state (see ``ppo.py``)
+=================  ===========================================================================
+
+A DS-RNN export (weights + configs) is about 4 MB; a training checkpoint adds the Adam moments
+(about twice the weights) and the state needed to resume.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+from typing import Any
+
+import torch
+
+from crowdnav_dsrnn.rl.networks import NetworkConfig, Policy, build_network
+from crowdnav_dsrnn.sim.config import SimConfig, from_dict, to_dict
+
+FORMAT = "crowdnav_dsrnn.policy"
+VERSION = 1
+
+
+class CheckpointError(ValueError):
+    """A file is not one of our checkpoints, or its weights do not fit its network config."""
+
+
+def atomic_torch_save(obj: Any, path: str | os.PathLike) -> Path:
+    """``torch.save`` to ``path`` via a temporary file and ``os.replace``.
+
+    A reader (or a run killed mid-write) sees either the old file or the new one, never half.
+    """
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(path.name + ".tmp")
+    torch.save(obj, tmp)
+    os.replace(tmp, path)
+    return path
+
+
+def checkpoint_payload(
+    policy: Policy,
+    sim_config: SimConfig,
+    *,
+    config: dict[str, Any] | None = None,
+    global_step: int = 0,
+    update: int = 0,
+    state: dict[str, Any] | None = None,
+    kind: str = "training",
+) -> dict[str, Any]:
+    """The dict a checkpoint file holds (weights copied to the CPU, so later training steps do
+    not change it). Arguments as :func:`save_checkpoint`."""
+    payload = {
+        "format": FORMAT,
+        "version": VERSION,
+        "kind": kind,
+        "model": {k: v.detach().cpu().clone() for k, v in policy.state_dict().items()},
+        "network_config": to_dict(policy.cfg),
+        "sim_config": to_dict(sim_config),
+        "config": config,
+        "global_step": int(global_step),
+        "update": int(update),
+    }
+    if state is not None:
+        payload["state"] = state
+    return payload
+
+
+def save_checkpoint(
+    path: str | os.PathLike,
+    policy: Policy,
+    sim_config: SimConfig,
+    *,
+    config: dict[str, Any] | None = None,
+    global_step: int = 0,
+    update: int = 0,
+    state: dict[str, Any] | None = None,
+    kind: str = "training",
+) -> Path:
+    """Write a checkpoint atomically.
+
+    Parameters
+    ----------
+    path : output file (parent directories are created).
+    policy : the network; its ``state_dict`` and ``cfg`` are stored.
+    sim_config : the simulator config the policy is trained on.
+    config : the full training config as a plain dict (stored for reproduction and resume).
+    global_step, update : progress counters.
+    state : anything else needed to resume (optimizer state, RNG states, env state); tensors and
+        plain python values only, so the file stays loadable with ``weights_only=True``.
+    kind : "training" or "model".
+    """
+    payload = checkpoint_payload(policy, sim_config, config=config, global_step=global_step, update=update,
+                                 state=state, kind=kind)
+    return atomic_torch_save(payload, path)
+
+
+def load_checkpoint(path: str | os.PathLike, device: torch.device | str = "cpu") -> dict[str, Any]:
+    """Read one of our checkpoint files as a dict (tensors mapped to ``device``).
+
+    Raises
+    ------
+    FileNotFoundError
+        When ``path`` does not exist.
+    CheckpointError
+        When the file is not a checkpoint written by this module.
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"checkpoint not found: {path}")
+    try:
+        payload = torch.load(path, map_location=device, weights_only=True)
+    except Exception as exc:  # torch raises several unrelated types for foreign files
+        raise CheckpointError(f"{path} is not a crowdnav_dsrnn checkpoint (torch.load failed: {exc})") from exc
+    if not isinstance(payload, dict) or payload.get("format") != FORMAT:
+        what = f"keys {sorted(payload)[:8]}" if isinstance(payload, dict) else type(payload).__name__
+        raise CheckpointError(
+            f"{path} is not a crowdnav_dsrnn checkpoint (expected a dict with format={FORMAT!r}, got {what})"
+        )
+    if payload.get("version") != VERSION:
+        raise CheckpointError(f"{path}: checkpoint version {payload.get('version')} is not supported (expected {VERSION})")
+    return payload
+
+
+def _check_fits(path: Path, policy: Policy, weights: dict[str, torch.Tensor]) -> None:
+    """Raise a CheckpointError listing every way ``weights`` differ from ``policy``'s parameters."""
+    expected = policy.state_dict()
+    missing = sorted(set(expected) - set(weights))
+    unexpected = sorted(set(weights) - set(expected))
+    shapes = [
+        f"{k}: checkpoint {tuple(weights[k].shape)} vs network {tuple(v.shape)}"
+        for k, v in expected.items()
+        if k in weights and tuple(weights[k].shape) != tuple(v.shape)
+    ]
+    if not (missing or unexpected or shapes):
+        return
+    problems = []
+    if missing:
+        problems.append(f"missing keys {missing}")
+    if unexpected:
+        problems.append(f"unexpected keys {unexpected}")
+    if shapes:
+        problems.append("shape mismatches: " + "; ".join(shapes))
+    raise CheckpointError(
+        f"{path}: the stored weights do not fit its network config "
+        f"(kind={policy.cfg.kind!r}): " + "; ".join(problems)
+    )
+
+
+def load_policy(path: str | os.PathLike, device: torch.device | str = "cpu") -> tuple[Policy, dict[str, Any]]:
+    """Rebuild the network from the config stored in ``path`` and load its weights.
+
+    Works for training checkpoints (``last.pt``, ``best.pt``) and exported models alike.
+
+    Returns
+    -------
+    policy : the network on ``device`` in eval mode.
+    meta : dict with "path", "kind", "network_config" (NetworkConfig), "sim_config" (SimConfig),
+        "config" (training config dict or None), "global_step", "update".
+
+    Raises
+    ------
+    FileNotFoundError, CheckpointError
+        Missing file, a file that is not a checkpoint, or weights that do not fit the stored
+        network config (missing / unexpected keys, shape mismatches); the message names the file.
+    """
+    path = Path(path)
+    payload = load_checkpoint(path, device)
+    try:
+        net_cfg = from_dict(NetworkConfig, payload["network_config"])
+        sim_cfg = from_dict(SimConfig, payload["sim_config"])
+    except (KeyError, TypeError, ValueError) as exc:
+        raise CheckpointError(f"{path}: invalid stored config: {exc}") from exc
+    policy = build_network(net_cfg).to(device)
+    _check_fits(path, policy, payload["model"])
+    policy.load_state_dict(payload["model"])
+    policy.eval()
+    meta = {
+        "path": path,
+        "kind": payload["kind"],
+        "network_config": net_cfg,
+        "sim_config": sim_cfg,
+        "config": payload.get("config"),
+        "global_step": payload.get("global_step", 0),
+        "update": payload.get("update", 0),
+    }
+    return policy, meta
+
+
+def export_model(checkpoint_path: str | os.PathLike, out_path: str | os.PathLike) -> Path:
+    """Write a small inference file (weights + network, sim and training configs; no optimizer
+    or resume state) from a training checkpoint. The result loads with :func:`load_policy`."""
+    policy, meta = load_policy(checkpoint_path)
+    return save_checkpoint(
+        out_path, policy, meta["sim_config"], config=meta["config"],
+        global_step=meta["global_step"], update=meta["update"], kind="model",
+    )
+
+
+__all__ = [
+    "FORMAT", "VERSION", "CheckpointError", "atomic_torch_save", "checkpoint_payload", "save_checkpoint", "load_checkpoint",
+    "load_policy", "export_model",
+]

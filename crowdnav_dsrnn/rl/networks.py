@@ -1,0 +1,464 @@
+"""Recurrent actor-critic networks for crowd navigation: DS-RNN and the RNN+Attn ablation.
+
+DS-RNN (Liu et al., ICRA 2021, section "Network Architecture") turns the spatio-temporal graph of
+the robot and the humans into three RNNs: a spatial edgeRNN shared by all robot-human edges, a
+temporal edgeRNN on the robot's own velocity, and a nodeRNN that combines the attention-weighted
+spatial hidden states with the temporal hidden state and the robot state. Sizes default to the
+reference code's (see ``NetworkConfig``).
+
+Recurrent state is data (cleanrl style). ``hidden`` is a ``dict[str, Tensor]``:
+
+===========  =================  =====================================================
+key          shape              meaning
+===========  =================  =====================================================
+"spatial"    (B, N, 256)        spatial edgeRNN state per human slot (DS-RNN only)
+"temporal"   (B, 256)           temporal edgeRNN state (DS-RNN only)
+"node"       (B, 128)           nodeRNN state (both kinds)
+===========  =================  =====================================================
+
+``done[b] = 1`` means "obs[b] starts a new episode": every hidden tensor of row ``b`` is multiplied
+by ``1 - done`` *before* the step. The network never knows a rollout length; ``forward_sequence``
+just loops over time calling the single step, so rollout and update share the same math.
+
+Observation keys read (world frame, B = batch, N = human slots):
+
+==================  =========  ==========================================================
+key                 shape      meaning
+==================  =========  ==========================================================
+"robot_node"        (B, 7)     [px, py, radius, gx, gy, v_pref, theta]
+"temporal_edges"    (B, 2)     robot velocity [vx, vy]
+"spatial_edges"     (B, N, 2)  human position - robot position (padding: far dummy value)
+"spatial_mask"      (B, N)     1.0 = real human seen at least once; read only if human_mask
+==================  =========  ==========================================================
+
+Actions are the raw Gaussian samples; clipping the holonomic action to ``|a| <= v_pref`` is the
+environment's job.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Literal
+
+import torch
+import torch.nn as nn
+from torch.distributions import Normal
+
+Hidden = dict[str, torch.Tensor]
+"""Recurrent state: a dict of tensors whose first dimension is the batch (see module docstring)."""
+
+
+@dataclass
+class NetworkConfig:
+    """Network settings. Defaults are the reference code's DS-RNN sizes (about 957k parameters)."""
+
+    kind: Literal["dsrnn", "rnn_attn"] = "dsrnn"
+    """"dsrnn" = the paper's network; "rnn_attn" = the ablation: SARL-style attention + one RNN."""
+    human_mask: bool = True
+    """Ignore human slots with spatial_mask == 0 (exactly zero attention, spatial hidden held at
+    zero, attention scale n = number of valid humans). False = the paper's behaviour: a fixed N
+    slots, no mask, never-seen humans sit at a far dummy position and are attended like any other,
+    n = N. Deliberate difference from the paper when True (the default)."""
+    robot_node_dim: int = 7
+    """Robot node feature size: [px, py, radius, gx, gy, v_pref, theta]."""
+    temporal_edge_dim: int = 2
+    """Temporal edge feature size: robot [vx, vy]."""
+    spatial_edge_dim: int = 2
+    """Spatial edge feature size: human position - robot position."""
+    action_dim: int = 2
+    """Action size: holonomic [vx, vy]."""
+    robot_bottleneck_size: int = 3
+    """First (linear, no activation) robot node layer, Linear(7 -> 3), as in the reference code."""
+    robot_embedding_size: int = 64
+    """Robot node embedding n^t, Linear(3 -> 64) + ReLU."""
+    edge_input_embedding_size: int = 64
+    """f_spatial / f_temporal output size, Linear(2 -> 64) + ReLU, the edgeRNN input."""
+    edge_rnn_size: int = 256
+    """Hidden size of the spatial and the temporal edgeRNN (GRU)."""
+    attention_size: int = 64
+    """d_k, the size of the attention query and key."""
+    edge_embedding_size: int = 64
+    """f_edge output size: Linear(2 * edge_rnn_size -> 64) + ReLU on [v_att, h_temporal]."""
+    node_rnn_size: int = 128
+    """Hidden size of the nodeRNN (GRU); its input is [e^t, n^t] (64 + 64)."""
+    output_size: int = 256
+    """Linear(node_rnn_size -> 256) after the nodeRNN; the input of the actor and critic heads."""
+    head_hidden_size: int = 256
+    """Width of the actor and critic MLPs (each 2 x [Linear + Tanh])."""
+    log_std_init: float = 0.0
+    """Initial value of the state-independent log standard deviation of the Gaussian policy."""
+    sarl_mlp1_sizes: tuple[int, ...] = (150, 100)
+    """rnn_attn: per-human MLP (ReLU after every layer) on [spatial_edge, robot_node,
+    temporal_edge] (11) giving e_i; SARL's mlp1."""
+    sarl_mlp2_sizes: tuple[int, ...] = (100, 64)
+    """rnn_attn: per-human feature MLP on e_i that is attention-weighted (no ReLU on the last
+    layer). SARL uses (100, 50); 64 makes the RNN input 64 + 64 = 128 like DS-RNN's nodeRNN."""
+    sarl_attention_sizes: tuple[int, ...] = (100, 100)
+    """rnn_attn: hidden layers (ReLU) of the score MLP on [e_i, mean_j e_j], followed by -> 1."""
+
+    def __post_init__(self) -> None:
+        if self.kind not in ("dsrnn", "rnn_attn"):
+            raise ValueError(f"unknown network kind {self.kind!r}; expected 'dsrnn' or 'rnn_attn'")
+
+
+def layer_init(layer: nn.Linear, std: float = math.sqrt(2), bias_const: float = 0.0) -> nn.Linear:
+    """Orthogonal weights with gain ``std`` and constant bias (cleanrl's initialisation).
+
+    Gains: sqrt(2) before ReLU / Tanh, 1 for linear projections (attention Q / K, the
+    bottleneck, the layer after the nodeRNN), 1 for the critic output, 0.01 for the actor mean.
+    """
+    nn.init.orthogonal_(layer.weight, std)
+    nn.init.constant_(layer.bias, bias_const)
+    return layer
+
+
+def gru_init(cell: nn.GRUCell) -> nn.GRUCell:
+    """Orthogonal GRU weights, zero biases, as in the reference code."""
+    nn.init.orthogonal_(cell.weight_ih)
+    nn.init.orthogonal_(cell.weight_hh)
+    nn.init.zeros_(cell.bias_ih)
+    nn.init.zeros_(cell.bias_hh)
+    return cell
+
+
+def mlp(in_size: int, sizes: tuple[int, ...], last_relu: bool) -> nn.Sequential:
+    """Linear layers of the given sizes with ReLU between them (and after the last if asked)."""
+    layers: list[nn.Module] = []
+    for i, size in enumerate(sizes):
+        layers.append(layer_init(nn.Linear(in_size, size)))
+        if i < len(sizes) - 1 or last_relu:
+            layers.append(nn.ReLU())
+        in_size = size
+    return nn.Sequential(*layers)
+
+
+def masked_softmax(scores: torch.Tensor, mask: torch.Tensor | None) -> torch.Tensor:
+    """Softmax over the last dimension giving exactly zero weight where ``mask`` is False.
+
+    Rows without any valid entry get all-zero weights (not NaN).
+
+    Parameters
+    ----------
+    scores : (B, N) attention logits.
+    mask : (B, N) bool, or None for no masking.
+    """
+    if mask is None:
+        return torch.softmax(scores, dim=-1)
+    any_valid = mask.any(dim=-1, keepdim=True)
+    scores = scores.masked_fill(~mask, float("-inf"))
+    # An all -inf row would give NaN; softmax of zeros is finite and is zeroed below.
+    scores = torch.where(any_valid, scores, torch.zeros_like(scores))
+    alpha = torch.softmax(scores, dim=-1)
+    return torch.where(mask, alpha, torch.zeros_like(alpha))
+
+
+def _human_mask(obs: dict[str, torch.Tensor], use_mask: bool) -> torch.Tensor | None:
+    return obs["spatial_mask"] > 0.5 if use_mask else None
+
+
+def _robot_embedding(cfg: NetworkConfig) -> nn.Sequential:
+    """f_node: Linear(7 -> 3) then Linear(3 -> 64) + ReLU."""
+    return nn.Sequential(
+        layer_init(nn.Linear(cfg.robot_node_dim, cfg.robot_bottleneck_size), std=1.0),
+        layer_init(nn.Linear(cfg.robot_bottleneck_size, cfg.robot_embedding_size)),
+        nn.ReLU(),
+    )
+
+
+class DSRNNEncoder(nn.Module):
+    """DS-RNN body: spatial edgeRNN, temporal edgeRNN, attention, nodeRNN; output (B, 256).
+
+    Sizes (defaults): f_spatial, f_temporal Linear(2 -> 64) + ReLU -> GRUCell(64 -> 256) each;
+    Q = Linear(256 -> 64)(h_spatial), K = Linear(256 -> 64)(h_temporal),
+    alpha = softmax((n / sqrt(64)) Q K^T) over humans, v_att = sum_i alpha_i h_spatial_i;
+    e = Linear(512 -> 64) + ReLU on [v_att, h_temporal]; n = robot embedding (64);
+    GRUCell(128 -> 128) on [e, n]; Linear(128 -> 256).
+    """
+
+    def __init__(self, cfg: NetworkConfig) -> None:
+        super().__init__()
+        self.cfg = cfg
+        self.obs_keys: tuple[str, ...] = ("robot_node", "temporal_edges", "spatial_edges") + (
+            ("spatial_mask",) if cfg.human_mask else ()
+        )
+        self.robot_embed = _robot_embedding(cfg)
+        self.spatial_embed = nn.Sequential(
+            layer_init(nn.Linear(cfg.spatial_edge_dim, cfg.edge_input_embedding_size)), nn.ReLU()
+        )
+        self.spatial_rnn = gru_init(nn.GRUCell(cfg.edge_input_embedding_size, cfg.edge_rnn_size))
+        self.temporal_embed = nn.Sequential(
+            layer_init(nn.Linear(cfg.temporal_edge_dim, cfg.edge_input_embedding_size)), nn.ReLU()
+        )
+        self.temporal_rnn = gru_init(nn.GRUCell(cfg.edge_input_embedding_size, cfg.edge_rnn_size))
+        self.query = layer_init(nn.Linear(cfg.edge_rnn_size, cfg.attention_size), std=1.0)
+        self.key = layer_init(nn.Linear(cfg.edge_rnn_size, cfg.attention_size), std=1.0)
+        self.edge_embed = nn.Sequential(
+            layer_init(nn.Linear(2 * cfg.edge_rnn_size, cfg.edge_embedding_size)), nn.ReLU()
+        )
+        self.node_rnn = gru_init(
+            nn.GRUCell(cfg.edge_embedding_size + cfg.robot_embedding_size, cfg.node_rnn_size)
+        )
+        self.output = layer_init(nn.Linear(cfg.node_rnn_size, cfg.output_size), std=1.0)
+
+    def initial_hidden(
+        self, batch_size: int, num_humans: int, device: torch.device | str | None = None
+    ) -> Hidden:
+        """Zero state: spatial (B, N, 256), temporal (B, 256), node (B, 128)."""
+        cfg = self.cfg
+        return {
+            "spatial": torch.zeros(batch_size, num_humans, cfg.edge_rnn_size, device=device),
+            "temporal": torch.zeros(batch_size, cfg.edge_rnn_size, device=device),
+            "node": torch.zeros(batch_size, cfg.node_rnn_size, device=device),
+        }
+
+    def forward(
+        self, obs: dict[str, torch.Tensor], hidden: Hidden
+    ) -> tuple[torch.Tensor, Hidden, torch.Tensor]:
+        """One step (hidden already reset). Returns features (B, 256), new hidden, alpha (B, N)."""
+        robot_node = obs["robot_node"]
+        spatial_edges = obs["spatial_edges"]
+        batch, num_humans = spatial_edges.shape[:2]
+        mask = _human_mask(obs, self.cfg.human_mask)
+
+        # All B * N spatial edges share one GRU: a single GRUCell call over the flattened rows.
+        h_spatial = self.spatial_rnn(
+            self.spatial_embed(spatial_edges.reshape(batch * num_humans, -1)),
+            hidden["spatial"].reshape(batch * num_humans, -1),
+        ).view(batch, num_humans, -1)
+        if mask is None:
+            n = torch.full((batch, 1), float(num_humans), device=robot_node.device)
+        else:
+            # Held at zero so a padded slot carries nothing into later steps or outputs.
+            h_spatial = torch.where(mask.unsqueeze(-1), h_spatial, torch.zeros_like(h_spatial))
+            n = mask.sum(dim=-1, keepdim=True).clamp(min=1).to(robot_node.dtype)
+        h_temporal = self.temporal_rnn(
+            self.temporal_embed(obs["temporal_edges"]), hidden["temporal"]
+        )
+
+        q = self.query(h_spatial)  # (B, N, d_k)
+        k = self.key(h_temporal)  # (B, d_k)
+        scores = torch.einsum("bnd,bd->bn", q, k) * (n / math.sqrt(self.cfg.attention_size))
+        alpha = masked_softmax(scores, mask)
+        v_att = torch.einsum("bn,bnh->bh", alpha, h_spatial)
+
+        e = self.edge_embed(torch.cat([v_att, h_temporal], dim=-1))
+        h_node = self.node_rnn(torch.cat([e, self.robot_embed(robot_node)], dim=-1), hidden["node"])
+        new_hidden = {"spatial": h_spatial, "temporal": h_temporal, "node": h_node}
+        return self.output(h_node), new_hidden, alpha
+
+
+class RNNAttnEncoder(nn.Module):
+    """RNN+Attn ablation body: OM-SARL-style attention over humans followed by one RNN.
+
+    The paper: "adding an RNN to the end of OM-SARL network ... The weighted human features are
+    then concatenated with robot state features to form the joint state features which are passed
+    to an RNN network with the same size and sequence length as the robot nodeRNN".
+
+    Sizes (defaults): per-human joint state x_i = [spatial_edge_i, robot_node, temporal_edge] (11)
+    -> e_i = MLP 150-100 (ReLU); scores = MLP 100-100-1 on [e_i, mean_j e_j] (200);
+    alpha = softmax over (valid) humans; feature = sum_i alpha_i MLP 100-64 (e_i);
+    robot embedding as DS-RNN (Linear(7 -> 3), Linear(3 -> 64) + ReLU);
+    GRUCell(128 -> 128) on [feature, robot embedding]; Linear(128 -> 256).
+    Differences from OM-SARL: no local occupancy map, world frame instead of the robot-centric
+    rotated frame, actor-critic heads instead of a value network. No per-human RNN: the hidden
+    state is only "node" (B, 128).
+    """
+
+    def __init__(self, cfg: NetworkConfig) -> None:
+        super().__init__()
+        self.cfg = cfg
+        self.obs_keys: tuple[str, ...] = ("robot_node", "temporal_edges", "spatial_edges") + (
+            ("spatial_mask",) if cfg.human_mask else ()
+        )
+        joint_size = cfg.spatial_edge_dim + cfg.robot_node_dim + cfg.temporal_edge_dim
+        self.mlp1 = mlp(joint_size, cfg.sarl_mlp1_sizes, last_relu=True)
+        self.mlp2 = mlp(cfg.sarl_mlp1_sizes[-1], cfg.sarl_mlp2_sizes, last_relu=False)
+        self.attention = nn.Sequential(
+            mlp(2 * cfg.sarl_mlp1_sizes[-1], cfg.sarl_attention_sizes, last_relu=True),
+            layer_init(nn.Linear(cfg.sarl_attention_sizes[-1], 1), std=1.0),
+        )
+        self.robot_embed = _robot_embedding(cfg)
+        self.node_rnn = gru_init(
+            nn.GRUCell(cfg.sarl_mlp2_sizes[-1] + cfg.robot_embedding_size, cfg.node_rnn_size)
+        )
+        self.output = layer_init(nn.Linear(cfg.node_rnn_size, cfg.output_size), std=1.0)
+
+    def initial_hidden(
+        self, batch_size: int, num_humans: int, device: torch.device | str | None = None
+    ) -> Hidden:
+        """Zero state: node (B, 128). ``num_humans`` is unused (no per-human state)."""
+        return {"node": torch.zeros(batch_size, self.cfg.node_rnn_size, device=device)}
+
+    def forward(
+        self, obs: dict[str, torch.Tensor], hidden: Hidden
+    ) -> tuple[torch.Tensor, Hidden, torch.Tensor]:
+        """One step (hidden already reset). Returns features (B, 256), new hidden, alpha (B, N)."""
+        robot_node = obs["robot_node"]
+        temporal_edges = obs["temporal_edges"]
+        spatial_edges = obs["spatial_edges"]
+        batch, num_humans = spatial_edges.shape[:2]
+        mask = _human_mask(obs, self.cfg.human_mask)
+
+        joint = torch.cat(
+            [
+                spatial_edges,
+                robot_node.unsqueeze(1).expand(-1, num_humans, -1),
+                temporal_edges.unsqueeze(1).expand(-1, num_humans, -1),
+            ],
+            dim=-1,
+        )
+        e = self.mlp1(joint)  # (B, N, 100)
+        if mask is None:
+            global_state = e.mean(dim=1, keepdim=True)
+        else:
+            e = torch.where(mask.unsqueeze(-1), e, torch.zeros_like(e))
+            n = mask.sum(dim=1, keepdim=True).clamp(min=1).to(e.dtype)
+            global_state = (e.sum(dim=1) / n).unsqueeze(1)
+        scores = self.attention(torch.cat([e, global_state.expand_as(e)], dim=-1)).squeeze(-1)
+        alpha = masked_softmax(scores, mask)
+        human_feature = torch.einsum("bn,bnh->bh", alpha, self.mlp2(e))
+
+        h_node = self.node_rnn(
+            torch.cat([human_feature, self.robot_embed(robot_node)], dim=-1), hidden["node"]
+        )
+        return self.output(h_node), {"node": h_node}, alpha
+
+
+def reset_hidden(hidden: Hidden, done: torch.Tensor) -> Hidden:
+    """Multiply every hidden tensor by ``1 - done`` (done: (B,), 1 = new episode)."""
+    out = {}
+    for key, value in hidden.items():
+        keep = (1.0 - done.to(value.dtype)).view(-1, *([1] * (value.dim() - 1)))
+        out[key] = value * keep
+    return out
+
+
+class Policy(nn.Module):
+    """Recurrent Gaussian actor-critic: an encoder (DS-RNN or RNN+Attn) and cleanrl-style heads.
+
+    Heads: critic 2 x [Linear(256 -> 256) + Tanh] -> Linear(256 -> 1); actor the same ->
+    Linear(256 -> 2) mean; ``log_std`` (2,) is a state-independent parameter.
+    """
+
+    def __init__(self, cfg: NetworkConfig) -> None:
+        super().__init__()
+        self.cfg = cfg
+        self.encoder: DSRNNEncoder | RNNAttnEncoder = (
+            DSRNNEncoder(cfg) if cfg.kind == "dsrnn" else RNNAttnEncoder(cfg)
+        )
+        h = cfg.head_hidden_size
+        self.critic = nn.Sequential(
+            layer_init(nn.Linear(cfg.output_size, h)),
+            nn.Tanh(),
+            layer_init(nn.Linear(h, h)),
+            nn.Tanh(),
+            layer_init(nn.Linear(h, 1), std=1.0),
+        )
+        self.actor_mean = nn.Sequential(
+            layer_init(nn.Linear(cfg.output_size, h)),
+            nn.Tanh(),
+            layer_init(nn.Linear(h, h)),
+            nn.Tanh(),
+            layer_init(nn.Linear(h, cfg.action_dim), std=0.01),
+        )
+        self.log_std = nn.Parameter(torch.full((cfg.action_dim,), float(cfg.log_std_init)))
+
+    @property
+    def obs_keys(self) -> tuple[str, ...]:
+        """The observation keys the network reads (all others are ignored)."""
+        return self.encoder.obs_keys
+
+    def initial_hidden(
+        self, batch_size: int, num_humans: int, device: torch.device | str | None = None
+    ) -> Hidden:
+        """Zero recurrent state for ``batch_size`` envs with ``num_humans`` human slots."""
+        return self.encoder.initial_hidden(batch_size, num_humans, device)
+
+    def forward(
+        self, obs: dict[str, torch.Tensor], hidden: Hidden, done: torch.Tensor
+    ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, Hidden]:
+        """One step.
+
+        Parameters
+        ----------
+        obs : dict of (B, ...) tensors, see the module docstring.
+        hidden : recurrent state from ``initial_hidden`` or the previous step.
+        done : (B,) float, 1 = ``obs`` starts a new episode (hidden is zeroed before the step).
+
+        Returns
+        -------
+        value (B,), action_mean (B, action_dim), log_std (action_dim,), new_hidden.
+        """
+        features, new_hidden, _ = self.encoder(obs, reset_hidden(hidden, done))
+        value = self.critic(features).squeeze(-1)
+        return value, self.actor_mean(features), self.log_std, new_hidden
+
+    def forward_sequence(
+        self, obs_seq: dict[str, torch.Tensor], hidden0: Hidden, dones: torch.Tensor
+    ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, Hidden]:
+        """Run ``forward`` over a (T, B, ...) sequence from ``hidden0``.
+
+        Returns values (T, B), means (T, B, action_dim), log_std (action_dim,), last hidden.
+        """
+        hidden = hidden0
+        values, means = [], []
+        for t in range(dones.shape[0]):
+            obs_t = {key: obs_seq[key][t] for key in self.obs_keys}
+            value, mean, _, hidden = self(obs_t, hidden, dones[t])
+            values.append(value)
+            means.append(mean)
+        return torch.stack(values), torch.stack(means), self.log_std, hidden
+
+    def act(
+        self,
+        obs: dict[str, torch.Tensor],
+        hidden: Hidden,
+        done: torch.Tensor,
+        deterministic: bool = False,
+    ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, Hidden]:
+        """Sample (or, if ``deterministic``, take the mean) action for one step.
+
+        Call under ``torch.no_grad()`` during rollouts.
+
+        Returns action (B, action_dim), log_prob (B,) summed over action dims, value (B,),
+        new_hidden.
+        """
+        value, mean, log_std, new_hidden = self(obs, hidden, done)
+        dist = Normal(mean, log_std.exp().expand_as(mean))
+        action = mean if deterministic else dist.sample()
+        return action, dist.log_prob(action).sum(-1), value, new_hidden
+
+    def evaluate_actions(
+        self,
+        obs_seq: dict[str, torch.Tensor],
+        hidden0: Hidden,
+        dones: torch.Tensor,
+        actions: torch.Tensor,
+    ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """Log-probabilities, entropies and values of stored actions for PPO's update.
+
+        Parameters
+        ----------
+        obs_seq : dict of (T, B, ...) tensors.
+        hidden0 : recurrent state before ``obs_seq[0]`` (the rollout's saved initial hidden).
+        dones : (T, B) float, ``dones[t]`` = ``obs_seq[t]`` starts a new episode.
+        actions : (T, B, action_dim).
+
+        Returns
+        -------
+        log_probs (T, B), entropy (T, B), values (T, B).
+        """
+        values, means, log_std, _ = self.forward_sequence(obs_seq, hidden0, dones)
+        dist = Normal(means, log_std.exp().expand_as(means))
+        return dist.log_prob(actions).sum(-1), dist.entropy().sum(-1), values
+
+
+def build_network(cfg: NetworkConfig) -> Policy:
+    """The actor-critic policy for ``cfg.kind``."""
+    return Policy(cfg)
+
+
+def count_parameters(module: nn.Module) -> int:
+    """Number of trainable parameters."""
+    return sum(p.numel() for p in module.parameters() if p.requires_grad)

@@ -1,0 +1,802 @@
+"""Recurrent PPO for DS-RNN and RNN+Attn crowd navigation (one file, cleanrl style).
+
+Order: config dataclass -> env factory -> network -> rollout -> GAE -> update -> logging ->
+checkpoint / resume -> ``train`` -> CLI (``main_train``).
+
+Algorithm (cleanrl's ``ppo_atari_lstm.py`` with the reference code's settings, see
+``TrainConfig``): ``num_envs`` envs x ``num_steps`` steps per rollout; the rollout's initial
+hidden state is stored, and the update re-runs the network over the whole T-step sequence of
+each minibatch of *whole envs* from that hidden state, so the recurrent state seen in the update
+is the one seen in the rollout. Clipped surrogate, clipped value loss, advantages normalised
+per minibatch, gradient norm clipping; approx KL ((ratio - 1) - log ratio), clip fraction and
+explained variance are logged every update.
+
+Time-limit bootstrap: a timeout is a truncation, not a terminal state. When an env is
+truncated (and not terminated) its reward for that step gets ``gamma * V(final_obs)``, with the
+value computed from the hidden state *before* the autoreset, then the step is treated as an
+episode end as usual. Terminated episodes (success, collision) are not bootstrapped.
+
+Seeds: training env i starts from seed 2000 + i and autoreset continues each env's own stream;
+validation plays seeds 0..val_episodes-1; 1000..1999 (the test cases) are never used here.
+
+Resume is exact: the checkpoint holds the whole env state (simulator arrays, human memory, the
+current observation, running returns), the recurrent state and ``done`` flags at the update
+boundary, the weights, the Adam state and every RNG state. A resumed run therefore produces the
+same weights as an uninterrupted one. On resume, rows of ``progress.csv`` after the
+checkpoint's update are dropped and TensorBoard events after it are purged, so the curve
+continues without a gap or a repeated step. A run stopped with Ctrl-C (or SIGTERM) saves the
+state of its last completed update first.
+"""
+
+from __future__ import annotations
+
+import argparse
+import copy
+import csv
+import dataclasses
+import math
+import os
+import random
+import re
+import signal
+import threading
+import time
+import warnings
+from collections import deque
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+import yaml
+
+from crowdnav_dsrnn.rl.checkpoint import atomic_torch_save, checkpoint_payload, load_checkpoint
+from crowdnav_dsrnn.rl.networks import Hidden, NetworkConfig, Policy, build_network
+from crowdnav_dsrnn.rl.rollout import run_episodes, summarize_episodes
+from crowdnav_dsrnn.sim import kernels as K
+from crowdnav_dsrnn.sim.config import SimConfig, from_dict, load_sim_config, replace_path, to_dict
+from crowdnav_dsrnn.sim.env import CrowdSimVectorEnv
+
+TRAIN_SEED_BASE = 2000
+"""Training env i starts from seed TRAIN_SEED_BASE + i (validation uses 0..999, test 1000..1999)."""
+
+
+# ---------------------------------------------------------------------------------------------
+# Config
+
+
+@dataclass
+class TrainConfig:
+    """PPO training settings. Defaults are the paper's / reference code's (REFERENCE.md "PPO");
+    ``config/train/*.yaml`` hold our tuned choices for a 2-core CPU."""
+
+    experiment: str = "fov360"
+    """Simulator config: an experiment name (``config/experiments/<name>.yaml``) or a YAML path."""
+    sim: dict[str, Any] = field(default_factory=dict)
+    """Overrides of the simulator config, nested (``{robot: {fov_deg: 90}}``) or dotted
+    (``{"robot.fov_deg": 90}``)."""
+    network: NetworkConfig = field(default_factory=NetworkConfig)
+    """The actor-critic network (kind "dsrnn" or "rnn_attn" and its sizes)."""
+    total_steps: int = 10_000_000
+    """Env steps to train for (rounded down to whole updates); may be raised on resume."""
+    num_envs: int = 12
+    """Parallel environments (the paper: 12)."""
+    num_steps: int = 30
+    """Steps per env per rollout (the paper: 30); also the BPTT length of the update."""
+    num_minibatches: int = 2
+    """Minibatches per epoch; each holds num_envs / num_minibatches whole envs."""
+    update_epochs: int = 5
+    """Passes over the rollout per update."""
+    lr: float = 4e-5
+    """Adam learning rate."""
+    adam_eps: float = 1e-5
+    """Adam epsilon."""
+    anneal_lr: bool = False
+    """Decay the learning rate linearly to 0 over total_steps (the reference keeps it constant)."""
+    gamma: float = 0.99
+    """Discount per step."""
+    gae_lambda: float = 0.95
+    """GAE lambda."""
+    clip_coef: float = 0.2
+    """PPO ratio clip (also the value clip range)."""
+    clip_vloss: bool = True
+    """Clip the value loss around the rollout's values (as the reference code)."""
+    ent_coef: float = 0.0
+    """Entropy bonus coefficient."""
+    vf_coef: float = 0.5
+    """Value loss coefficient."""
+    max_grad_norm: float = 0.5
+    """Gradient norm clip."""
+    norm_adv: bool = True
+    """Normalise advantages per minibatch (cleanrl; the reference normalises per update)."""
+    seed: int = 1
+    """Seeds torch (network init, action sampling), minibatch shuffling and python's random.
+    The training envs always start from seeds 2000 + i."""
+    torch_threads: int = 2
+    """torch.set_num_threads for the run."""
+    device: str = "cpu"
+    """Torch device of the network ("cpu" or "cuda"); the simulator runs on the CPU."""
+    checkpoint_every: int = 100
+    """Write checkpoints/last.pt every this many updates (and after the last one)."""
+    validate_every: int = 500
+    """Validate every this many updates (0 = never); best.pt keeps the best validation success."""
+    val_episodes: int = 100
+    """Validation episodes, seeds 0..val_episodes-1, deterministic (mean) actions."""
+    val_num_envs: int = 50
+    """Environments stepped together during validation (speed only; results do not depend on it)."""
+    log_every: int = 1
+    """Write TensorBoard scalars and the progress-bar postfix every this many updates
+    (progress.csv gets every update)."""
+    run_dir: str | None = None
+    """Output directory; default ``runs/<config-stem>-<YYYYmmdd-HHMMSS>``."""
+
+    def __post_init__(self) -> None:
+        if self.num_envs < 1 or self.num_steps < 1 or self.num_minibatches < 1 or self.update_epochs < 1:
+            raise ValueError("num_envs, num_steps, num_minibatches and update_epochs must be >= 1")
+        if self.num_envs % self.num_minibatches:
+            raise ValueError(
+                f"num_envs ({self.num_envs}) must be divisible by num_minibatches ({self.num_minibatches}): "
+                "minibatches hold whole envs"
+            )
+        if self.checkpoint_every < 1 or self.log_every < 1 or self.validate_every < 0:
+            raise ValueError("checkpoint_every and log_every must be >= 1, validate_every >= 0")
+
+    @property
+    def batch_size(self) -> int:
+        """Env steps per update."""
+        return self.num_envs * self.num_steps
+
+    @property
+    def num_updates(self) -> int:
+        """Updates of the whole run."""
+        return self.total_steps // self.batch_size
+
+
+RESUME_MUTABLE = ("total_steps", "checkpoint_every", "validate_every", "val_num_envs", "log_every",
+                  "run_dir", "torch_threads", "device")
+"""Fields that may differ between a run and its resume; all others must match the checkpoint."""
+
+_SCI_FLOAT = re.compile(r"^[-+]?(\d+\.?\d*|\.\d+)[eE][-+]?\d+$")
+
+
+def _parse_scalar(value: Any) -> Any:
+    # YAML 1.1 reads "1e-4" (no dot) as a string; users mean a float.
+    if isinstance(value, str) and _SCI_FLOAT.match(value.strip()):
+        return float(value)
+    if isinstance(value, dict):
+        return {k: _parse_scalar(v) for k, v in value.items()}
+    if isinstance(value, list):
+        return [_parse_scalar(v) for v in value]
+    return value
+
+
+def _set_dotted(data: dict[str, Any], dotted: str, value: Any) -> None:
+    keys = dotted.split(".")
+    node = data
+    for key in keys[:-1]:
+        if not isinstance(node.get(key), dict):
+            node[key] = {}
+        node = node[key]
+    node[keys[-1]] = value
+
+
+def _flatten(data: dict[str, Any], prefix: str = "") -> dict[str, Any]:
+    out: dict[str, Any] = {}
+    for key, value in data.items():
+        dotted = f"{prefix}{key}"
+        if isinstance(value, dict):
+            out.update(_flatten(value, dotted + "."))
+        else:
+            out[dotted] = value
+    return out
+
+
+def load_train_config(path: str | os.PathLike | None = None, overrides: Sequence[str] = ()) -> TrainConfig:
+    """Read a training YAML (or the defaults if ``path`` is None) and apply ``key.sub=value``
+    overrides (values parsed with ``yaml.safe_load``; ``sim.*`` reaches the simulator config).
+
+    Raises ValueError naming the file / override for unknown keys or ill-typed values.
+    """
+    data: dict[str, Any] = {}
+    if path is not None:
+        with open(path, encoding="utf-8") as fh:
+            data = yaml.safe_load(fh) or {}
+        if not isinstance(data, dict):
+            raise ValueError(f"{path}: expected a mapping of TrainConfig fields")
+    for item in overrides:
+        key, sep, raw = item.partition("=")
+        if not sep or not key.strip():
+            raise ValueError(f"override {item!r} must look like key.sub=value")
+        _set_dotted(data, key.strip(), yaml.safe_load(raw) if raw.strip() else None)
+    where = str(path) if path is not None else "train config"
+    try:
+        cfg = from_dict(TrainConfig, _parse_scalar(data))
+        sim_config_of(cfg)  # fail now, not after minutes of set-up, on a bad experiment or override
+    except (KeyError, TypeError, ValueError, FileNotFoundError) as exc:
+        raise ValueError(f"invalid training config {where}: {exc}") from exc
+    return cfg
+
+
+def sim_config_of(cfg: TrainConfig) -> SimConfig:
+    """The simulator config of a training config: the experiment with ``cfg.sim`` applied."""
+    sim_config = load_sim_config(cfg.experiment)
+    for dotted, value in _flatten(cfg.sim).items():
+        sim_config = replace_path(sim_config, dotted, value)
+    return sim_config
+
+
+def default_run_dir(stem: str) -> Path:
+    """``runs/<stem>-<YYYYmmdd-HHMMSS>`` (relative to the working directory)."""
+    return Path("runs") / f"{Path(stem).stem}-{time.strftime('%Y%m%d-%H%M%S')}"
+
+
+# ---------------------------------------------------------------------------------------------
+# Env factory
+
+
+def make_env(cfg: TrainConfig, sim_config: SimConfig) -> CrowdSimVectorEnv:
+    """The training vector env (same-step autoreset), reset with seeds 2000 + i."""
+    vec = CrowdSimVectorEnv(sim_config, cfg.num_envs)
+    vec.reset(seed=TRAIN_SEED_BASE)
+    return vec
+
+
+def env_state(vec: CrowdSimVectorEnv) -> dict[str, Any]:
+    """Everything that determines the env's future, as tensors (copies)."""
+    sim = vec.sim
+
+    def t(a: np.ndarray) -> torch.Tensor:
+        return torch.from_numpy(np.array(a, copy=True))
+
+    return {
+        "state": {f.name: t(getattr(sim.state, f.name)) for f in dataclasses.fields(sim.state)},
+        "memory": {f.name: t(getattr(sim.memory, f.name)) for f in dataclasses.fields(sim.memory)},
+        "outcome": t(sim.outcome), "min_dist": t(sim.min_dist), "reward_terms": t(sim.reward_terms),
+        "reward": t(sim._reward), "obs": {k: t(v) for k, v in sim.observation.items()},
+        "returns": t(vec._returns),
+    }
+
+
+def restore_env_state(vec: CrowdSimVectorEnv, saved: dict[str, Any]) -> None:
+    """Inverse of :func:`env_state`."""
+    sim = vec.sim
+
+    def a(x: torch.Tensor) -> np.ndarray:
+        return x.cpu().numpy().copy()
+
+    for name, value in saved["state"].items():
+        setattr(sim.state, name, a(value))
+    for name, value in saved["memory"].items():
+        setattr(sim.memory, name, a(value))
+    sim.outcome, sim.min_dist, sim.reward_terms = a(saved["outcome"]), a(saved["min_dist"]), a(saved["reward_terms"])
+    sim._reward = a(saved["reward"])
+    sim._obs = {k: a(v) for k, v in saved["obs"].items()}
+    vec._returns = a(saved["returns"])
+
+
+# ---------------------------------------------------------------------------------------------
+# Network: build_network(cfg.network) from crowdnav_dsrnn.rl.networks; helpers for its inputs.
+
+
+def obs_to_torch(obs: dict[str, np.ndarray], keys: Sequence[str], device: torch.device) -> dict[str, torch.Tensor]:
+    """The network's keys of a numpy observation batch as float32 tensors."""
+    return {k: torch.as_tensor(obs[k], dtype=torch.float32, device=device) for k in keys}
+
+
+def clone_hidden(hidden: Hidden) -> Hidden:
+    return {k: v.clone() for k, v in hidden.items()}
+
+
+# ---------------------------------------------------------------------------------------------
+# Rollout
+
+
+@dataclass
+class RolloutBuffer:
+    """Preallocated (num_steps, num_envs, ...) storage of one rollout.
+
+    ``dones[t] = 1`` means ``obs[t]`` starts a new episode; ``hidden0`` is the recurrent state
+    before ``obs[0]``; ``rewards`` include the time-limit bootstrap.
+    """
+
+    obs: dict[str, torch.Tensor]
+    actions: torch.Tensor
+    logprobs: torch.Tensor
+    rewards: torch.Tensor
+    dones: torch.Tensor
+    values: torch.Tensor
+    hidden0: Hidden
+
+    @classmethod
+    def allocate(cls, policy: Policy, sample_obs: dict[str, np.ndarray], num_steps: int,
+                 device: torch.device) -> "RolloutBuffer":
+        num_envs, num_humans = sample_obs["spatial_edges"].shape[:2]
+        ts = (num_steps, num_envs)
+        obs = {k: torch.zeros(ts + sample_obs[k].shape[1:], device=device) for k in policy.obs_keys}
+        return cls(obs, torch.zeros(ts + (policy.cfg.action_dim,), device=device), torch.zeros(ts, device=device),
+                   torch.zeros(ts, device=device), torch.zeros(ts, device=device), torch.zeros(ts, device=device),
+                   policy.initial_hidden(num_envs, num_humans, device))
+
+
+@dataclass
+class Timer:
+    """Seconds spent per phase of one update (perf_counter sums)."""
+
+    inference: float = 0.0
+    env: float = 0.0
+    update: float = 0.0
+
+
+@torch.no_grad()
+def collect_rollout(
+    policy: Policy,
+    vec: CrowdSimVectorEnv,
+    buf: RolloutBuffer,
+    next_obs: dict[str, np.ndarray],
+    next_done: torch.Tensor,
+    hidden: Hidden,
+    gamma: float,
+    timer: Timer,
+) -> tuple[dict[str, np.ndarray], torch.Tensor, Hidden, list[tuple[int, float, float]]]:
+    """Fill ``buf`` with one rollout; the recurrent state goes in and comes out as data.
+
+    Returns the next observation, next done flags, hidden state and the finished episodes as
+    (outcome code, return, duration s).
+    """
+    device = buf.rewards.device
+    keys = policy.obs_keys
+    finished: list[tuple[int, float, float]] = []
+    buf.hidden0 = clone_hidden(hidden)
+    for step in range(buf.rewards.shape[0]):
+        t0 = time.perf_counter()
+        obs_t = obs_to_torch(next_obs, keys, device)
+        for k in keys:
+            buf.obs[k][step] = obs_t[k]
+        buf.dones[step] = next_done
+        action, logprob, value, hidden = policy.act(obs_t, hidden, next_done)
+        buf.actions[step], buf.logprobs[step], buf.values[step] = action, logprob, value
+        actions_np = action.cpu().numpy()
+        t1 = time.perf_counter()
+        next_obs, reward, terminated, truncated, info = vec.step(actions_np)
+        t2 = time.perf_counter()
+        bootstrap = truncated & ~terminated
+        if bootstrap.any():
+            # The finished episode's value with its own hidden state (before the reset zeroes it).
+            idx = np.flatnonzero(bootstrap)
+            final_obs = obs_to_torch({k: info["final_obs"][k][idx] for k in keys}, keys, device)
+            idx_t = torch.as_tensor(idx, device=device)
+            final_hidden = {k: v[idx_t] for k, v in hidden.items()}
+            final_value = policy(final_obs, final_hidden, torch.zeros(len(idx), device=device))[0]
+            reward[idx] += gamma * final_value.cpu().numpy()
+        done = terminated | truncated
+        buf.rewards[step] = torch.as_tensor(reward, dtype=torch.float32, device=device)
+        next_done = torch.as_tensor(done, dtype=torch.float32, device=device)
+        for i in np.flatnonzero(done):
+            finished.append((int(info["outcome"][i]), float(info["episode_return"][i]), float(info["episode_time"][i])))
+        timer.inference += t1 - t0 + time.perf_counter() - t2
+        timer.env += t2 - t1
+    return next_obs, next_done, hidden, finished
+
+
+# ---------------------------------------------------------------------------------------------
+# GAE
+
+
+def compute_gae(
+    rewards: torch.Tensor,
+    values: torch.Tensor,
+    dones: torch.Tensor,
+    next_value: torch.Tensor,
+    next_done: torch.Tensor,
+    gamma: float,
+    gae_lambda: float,
+) -> tuple[torch.Tensor, torch.Tensor]:
+    """Generalised advantage estimation over a (T, B) rollout.
+
+    ``dones[t] = 1``: obs[t] starts a new episode, so step t-1 was the last of its episode;
+    ``next_value`` / ``next_done`` (B,) belong to the observation after the rollout.
+    Returns advantages (T, B) and returns = advantages + values.
+    """
+    num_steps = rewards.shape[0]
+    advantages = torch.zeros_like(rewards)
+    lastgaelam = torch.zeros_like(next_value)
+    for t in reversed(range(num_steps)):
+        if t == num_steps - 1:
+            nextnonterminal, nextvalues = 1.0 - next_done, next_value
+        else:
+            nextnonterminal, nextvalues = 1.0 - dones[t + 1], values[t + 1]
+        delta = rewards[t] + gamma * nextvalues * nextnonterminal - values[t]
+        advantages[t] = lastgaelam = delta + gamma * gae_lambda * nextnonterminal * lastgaelam
+    return advantages, advantages + values
+
+
+# ---------------------------------------------------------------------------------------------
+# Update
+
+
+def ppo_update(
+    policy: Policy,
+    optimizer: torch.optim.Optimizer,
+    buf: RolloutBuffer,
+    advantages: torch.Tensor,
+    returns: torch.Tensor,
+    cfg: TrainConfig,
+    rng: np.random.Generator,
+) -> dict[str, float]:
+    """``update_epochs`` passes of clipped PPO over minibatches of whole envs.
+
+    Each minibatch re-runs the network over its envs' full T-step sequences from the stored
+    initial hidden state. Returns losses, entropy, approx KL and clip fraction averaged over all
+    minibatches, and the explained variance of the rollout's values.
+    """
+    num_envs = buf.rewards.shape[1]
+    envs_per_mb = num_envs // cfg.num_minibatches
+    env_inds = np.arange(num_envs)
+    sums = {"policy_loss": 0.0, "value_loss": 0.0, "entropy": 0.0, "approx_kl": 0.0, "clip_frac": 0.0}
+    count = 0
+    for _ in range(cfg.update_epochs):
+        rng.shuffle(env_inds)
+        for start in range(0, num_envs, envs_per_mb):
+            mb = torch.as_tensor(env_inds[start:start + envs_per_mb], device=buf.rewards.device)
+            newlogprob, entropy, newvalue = policy.evaluate_actions(
+                {k: v[:, mb] for k, v in buf.obs.items()},
+                {k: v[mb] for k, v in buf.hidden0.items()},
+                buf.dones[:, mb],
+                buf.actions[:, mb],
+            )
+            logratio = newlogprob - buf.logprobs[:, mb]
+            ratio = logratio.exp()
+            with torch.no_grad():
+                approx_kl = ((ratio - 1) - logratio).mean()
+                clip_frac = ((ratio - 1.0).abs() > cfg.clip_coef).float().mean()
+
+            mb_adv = advantages[:, mb]
+            if cfg.norm_adv:
+                mb_adv = (mb_adv - mb_adv.mean()) / (mb_adv.std() + 1e-8)
+            pg_loss = torch.max(
+                -mb_adv * ratio, -mb_adv * ratio.clamp(1 - cfg.clip_coef, 1 + cfg.clip_coef)
+            ).mean()
+
+            mb_ret = returns[:, mb]
+            if cfg.clip_vloss:
+                old_values = buf.values[:, mb]
+                v_clipped = old_values + (newvalue - old_values).clamp(-cfg.clip_coef, cfg.clip_coef)
+                v_loss = 0.5 * torch.max((newvalue - mb_ret) ** 2, (v_clipped - mb_ret) ** 2).mean()
+            else:
+                v_loss = 0.5 * ((newvalue - mb_ret) ** 2).mean()
+            entropy_loss = entropy.mean()
+            loss = pg_loss - cfg.ent_coef * entropy_loss + cfg.vf_coef * v_loss
+
+            optimizer.zero_grad()
+            loss.backward()
+            torch.nn.utils.clip_grad_norm_(policy.parameters(), cfg.max_grad_norm)
+            optimizer.step()
+
+            for key, value in (("policy_loss", pg_loss), ("value_loss", v_loss), ("entropy", entropy_loss),
+                               ("approx_kl", approx_kl), ("clip_frac", clip_frac)):
+                sums[key] += float(value)
+            count += 1
+    stats = {k: v / count for k, v in sums.items()}
+    y_pred, y_true = buf.values.flatten(), returns.flatten()
+    var_y = float(y_true.var())
+    stats["explained_variance"] = math.nan if var_y == 0 else 1.0 - float((y_true - y_pred).var()) / var_y
+    return stats
+
+
+# ---------------------------------------------------------------------------------------------
+# Logging
+
+
+CSV_COLUMNS = (
+    "global_step", "update", "episodes", "success_rate", "collision_rate", "timeout_rate", "mean_return",
+    "mean_episode_time", "policy_loss", "value_loss", "entropy", "approx_kl", "clip_frac",
+    "explained_variance", "lr", "env_steps_per_s", "wall_time_s", "time_inference_s", "time_env_s",
+    "time_update_s", "val_success_rate", "val_collision_rate", "val_timeout_rate", "val_nav_time",
+)
+"""progress.csv columns; rates and means over the last 100 finished training episodes; time_*
+are the seconds of the update spent in network inference (rollout), env steps and the PPO
+update (GAE + optimisation); val_* only on validation rows (empty otherwise)."""
+
+
+def episode_stats(recent: deque) -> dict[str, float]:
+    """Rates and means of the recent (outcome, return, time) episodes; NaN when there are none."""
+    if not recent:
+        return {k: math.nan for k in ("success_rate", "collision_rate", "timeout_rate", "mean_return",
+                                      "mean_episode_time")}
+    outcomes = np.array([e[0] for e in recent])
+    return {
+        "success_rate": float(np.mean(outcomes == K.SUCCESS)),
+        "collision_rate": float(np.mean(outcomes == K.COLLISION)),
+        "timeout_rate": float(np.mean(outcomes == K.TIMEOUT)),
+        "mean_return": float(np.mean([e[1] for e in recent])),
+        "mean_episode_time": float(np.mean([e[2] for e in recent])),
+    }
+
+
+def validate(policy: Policy, sim_config: SimConfig, cfg: TrainConfig) -> dict[str, float]:
+    """Deterministic episodes on seeds 0..val_episodes-1: success / collision / timeout rates and
+    the mean navigation time of the successes."""
+    episodes = run_episodes(policy, sim_config, range(cfg.val_episodes), num_envs=cfg.val_num_envs,
+                            deterministic=True)
+    return summarize_episodes(episodes)
+
+
+def _csv_value(value: Any) -> Any:
+    if value is None or (isinstance(value, float) and math.isnan(value)):
+        return ""
+    return value
+
+
+def _truncate_csv(path: Path, last_update: int) -> None:
+    """Keep the header and the rows up to ``last_update`` (atomically)."""
+    if not path.is_file():
+        return
+    with open(path, newline="", encoding="utf-8") as fh:
+        rows = list(csv.reader(fh))
+    if not rows:
+        return
+    col = rows[0].index("update")
+    kept = [rows[0]] + [r for r in rows[1:] if r and int(r[col]) <= last_update]
+    tmp = path.with_name(path.name + ".tmp")
+    with open(tmp, "w", newline="", encoding="utf-8") as fh:
+        csv.writer(fh).writerows(kept)
+    os.replace(tmp, path)
+
+
+def _summary_writer(run_dir: Path, purge_step: int | None):
+    try:
+        from torch.utils.tensorboard import SummaryWriter
+    except ImportError as exc:  # tensorboard is optional for training
+        warnings.warn(f"TensorBoard logging disabled ({exc})", stacklevel=2)
+        return None
+    return SummaryWriter(str(run_dir / "tb"), purge_step=purge_step)
+
+
+def _write_yaml(path: Path, data: dict[str, Any], header: str) -> None:
+    tmp = path.with_name(path.name + ".tmp")
+    with open(tmp, "w", encoding="utf-8") as fh:
+        fh.write(header)
+        yaml.safe_dump(data, fh, sort_keys=False)
+    os.replace(tmp, path)
+
+
+# ---------------------------------------------------------------------------------------------
+# Checkpoint and resume
+
+
+def _check_resume_config(cfg: TrainConfig, stored: dict[str, Any], path: Path) -> None:
+    given, saved = _flatten(to_dict(cfg)), _flatten(stored)
+    diffs = [f"{k}: checkpoint {saved.get(k)!r} vs given {given.get(k)!r}"
+             for k in sorted(set(given) | set(saved))
+             if k.split(".")[0] not in RESUME_MUTABLE and given.get(k) != saved.get(k)]
+    if diffs:
+        raise ValueError(f"cannot resume {path}: the config differs from the checkpoint's in "
+                         + "; ".join(diffs) + f" (only {', '.join(RESUME_MUTABLE)} may change)")
+
+
+# ---------------------------------------------------------------------------------------------
+# Training loop
+
+
+def train(cfg: TrainConfig, resume: str | os.PathLike | None = None, progress: bool = True) -> Path:
+    """Train with PPO; returns the run directory.
+
+    The run directory holds ``config.yaml`` (this config, resolved), ``sim_config.yaml`` (the
+    simulator config trained on), ``progress.csv`` (one row per update, ``CSV_COLUMNS``),
+    ``tb/`` (TensorBoard) and ``checkpoints/last.pt`` (+ ``best.pt``, best validation success).
+
+    Parameters
+    ----------
+    cfg : the training config. With ``resume``, every field but ``RESUME_MUTABLE`` must equal
+        the checkpoint's (raise ``total_steps`` to train longer).
+    resume : a run directory; training continues exactly from its ``checkpoints/last.pt``.
+    progress : show a tqdm bar over env steps.
+    """
+    device = torch.device(cfg.device)
+    saved = None
+    if resume is not None:
+        run_dir = Path(resume)
+        last = run_dir / "checkpoints" / "last.pt"
+        saved = load_checkpoint(last, device)
+        if saved.get("kind") != "training" or "state" not in saved:
+            raise ValueError(f"{last} holds no training state (an exported model cannot be resumed)")
+        _check_resume_config(cfg, saved["config"], last)
+        sim_config = from_dict(SimConfig, saved["sim_config"])  # as trained, even if the YAML changed since
+    else:
+        run_dir = Path(cfg.run_dir) if cfg.run_dir else default_run_dir(cfg.experiment)
+        if (run_dir / "checkpoints" / "last.pt").exists():
+            raise FileExistsError(f"{run_dir} already holds a run; resume it or choose another run_dir")
+        sim_config = sim_config_of(cfg)
+    cfg = dataclasses.replace(cfg, run_dir=str(run_dir))
+    batch_size, num_updates = cfg.batch_size, cfg.num_updates
+    (run_dir / "checkpoints").mkdir(parents=True, exist_ok=True)
+
+    torch.set_num_threads(cfg.torch_threads)
+    random.seed(cfg.seed)
+    torch.manual_seed(cfg.seed)
+    rng = np.random.default_rng(cfg.seed)
+
+    vec = make_env(cfg, sim_config)
+    next_obs = vec.sim.observation
+    policy = build_network(cfg.network).to(device)
+    optimizer = torch.optim.Adam(policy.parameters(), lr=cfg.lr, eps=cfg.adam_eps)
+    num_humans = next_obs["spatial_edges"].shape[1]
+    hidden = policy.initial_hidden(cfg.num_envs, num_humans, device)
+    next_done = torch.ones(cfg.num_envs, device=device)
+    global_step, start_update, episodes, best_val, wall_before = 0, 0, 0, -math.inf, 0.0
+    recent: deque = deque(maxlen=100)
+
+    if saved is not None:
+        st = saved["state"]
+        policy.load_state_dict(saved["model"])
+        optimizer.load_state_dict(st["optimizer"])
+        torch.set_rng_state(st["rng"]["torch"].cpu())
+        if device.type == "cuda" and st["rng"].get("cuda") is not None:
+            torch.cuda.set_rng_state(st["rng"]["cuda"].cpu(), device)
+        rng.bit_generator.state = st["rng"]["numpy"]
+        random.setstate(st["rng"]["python"])
+        restore_env_state(vec, st["env"])
+        next_obs = vec.sim.observation
+        hidden = {k: v.to(device) for k, v in st["hidden"].items()}
+        next_done = st["next_done"].to(device)
+        global_step, start_update = int(saved["global_step"]), int(saved["update"])
+        episodes, best_val, wall_before = int(st["episodes"]), float(st["best_val_success"]), float(st["wall_time_s"])
+        recent.extend(tuple(e) for e in st["recent"])
+
+    config_dict = to_dict(cfg)
+    _write_yaml(run_dir / "config.yaml", config_dict,
+                "# Resolved training config of this run (crowdnav train --config / --resume read it).\n")
+    _write_yaml(run_dir / "sim_config.yaml", to_dict(sim_config), "# Simulator config this run trains on.\n")
+    csv_path = run_dir / "progress.csv"
+    if saved is not None:
+        _truncate_csv(csv_path, start_update)
+    new_csv = not csv_path.is_file() or csv_path.stat().st_size == 0
+    csv_file = open(csv_path, "a", newline="", encoding="utf-8")
+    csv_writer = csv.DictWriter(csv_file, fieldnames=CSV_COLUMNS)
+    if new_csv:
+        csv_writer.writeheader()
+        csv_file.flush()
+    writer = _summary_writer(run_dir, purge_step=global_step + batch_size if saved is not None else None)
+    buf = RolloutBuffer.allocate(policy, next_obs, cfg.num_steps, device)
+
+    def snapshot() -> dict[str, Any]:
+        """The checkpoint of the current update boundary (tensors copied, so it stays valid)."""
+        rng_state = {"torch": torch.get_rng_state(), "numpy": rng.bit_generator.state, "python": random.getstate(),
+                     "cuda": torch.cuda.get_rng_state(device) if device.type == "cuda" else None}
+        state = {
+            "optimizer": copy.deepcopy(optimizer.state_dict()), "rng": rng_state, "episodes": episodes,
+            "recent": [list(e) for e in recent], "best_val_success": best_val, "wall_time_s": wall_time,
+            "env": env_state(vec), "hidden": {k: v.detach().cpu().clone() for k, v in hidden.items()},
+            "next_done": next_done.cpu().clone(),
+        }
+        return checkpoint_payload(policy, sim_config, config=config_dict, global_step=global_step, update=update,
+                                  state=state)
+
+    from tqdm import tqdm
+
+    bar = tqdm(total=num_updates * batch_size, initial=min(global_step, num_updates * batch_size),
+               disable=not progress, unit="step", dynamic_ncols=True, desc=run_dir.name)
+    session_start = time.perf_counter()
+    update, wall_time = start_update, wall_before
+    boundary, saved_update = None, start_update
+    interrupted = _sigterm_as_keyboard_interrupt()
+    try:
+        for update in range(start_update + 1, num_updates + 1):
+            t_start = time.perf_counter()
+            timer = Timer()
+            if cfg.anneal_lr:
+                optimizer.param_groups[0]["lr"] = cfg.lr * (1.0 - (update - 1.0) / num_updates)
+            next_obs, next_done, hidden, finished = collect_rollout(
+                policy, vec, buf, next_obs, next_done, hidden, cfg.gamma, timer)
+            global_step += batch_size
+            episodes += len(finished)
+            recent.extend(finished)
+
+            t_update = time.perf_counter()
+            with torch.no_grad():
+                next_value = policy(obs_to_torch(next_obs, policy.obs_keys, device), hidden, next_done)[0]
+            advantages, returns = compute_gae(buf.rewards, buf.values, buf.dones, next_value, next_done,
+                                              cfg.gamma, cfg.gae_lambda)
+            stats = ppo_update(policy, optimizer, buf, advantages, returns, cfg, rng)
+            t_end = time.perf_counter()
+            timer.update = t_end - t_update
+
+            row: dict[str, Any] = {
+                "global_step": global_step, "update": update, "episodes": episodes, **episode_stats(recent),
+                **stats, "lr": optimizer.param_groups[0]["lr"], "env_steps_per_s": batch_size / (t_end - t_start),
+                "time_inference_s": timer.inference, "time_env_s": timer.env, "time_update_s": timer.update,
+            }
+            improved = False
+            if cfg.validate_every and update % cfg.validate_every == 0:
+                val = validate(policy, sim_config, cfg)
+                row.update({f"val_{k}": v for k, v in val.items()})
+                if val["success_rate"] > best_val:
+                    best_val, improved = val["success_rate"], True
+            wall_time = wall_before + time.perf_counter() - session_start
+            row["wall_time_s"] = wall_time
+            csv_writer.writerow({k: _csv_value(row.get(k)) for k in CSV_COLUMNS})
+            csv_file.flush()
+
+            if writer is not None and (update % cfg.log_every == 0 or "val_success_rate" in row):
+                for key, value in row.items():
+                    if key not in ("global_step", "update") and not (isinstance(value, float) and math.isnan(value)):
+                        writer.add_scalar(f"{'val' if key.startswith('val_') else 'train'}/{key}", value, global_step)
+            if update % cfg.log_every == 0 and not math.isnan(row["success_rate"]):
+                bar.set_postfix(success=f"{row['success_rate']:.2f}", ret=f"{row['mean_return']:.1f}", refresh=False)
+            bar.update(batch_size)
+
+            boundary = snapshot()
+            if improved:
+                atomic_torch_save(boundary, run_dir / "checkpoints" / "best.pt")
+            if update % cfg.checkpoint_every == 0 or update == num_updates:
+                atomic_torch_save(boundary, run_dir / "checkpoints" / "last.pt")
+                saved_update = update
+    except KeyboardInterrupt:
+        # The last completed update is a consistent state: keep it so no work is lost.
+        if boundary is not None and boundary["update"] > saved_update:
+            atomic_torch_save(boundary, run_dir / "checkpoints" / "last.pt")
+        raise
+    finally:
+        interrupted()
+        bar.close()
+        csv_file.close()
+        if writer is not None:
+            writer.close()
+    return run_dir
+
+
+def _sigterm_as_keyboard_interrupt():
+    """Treat SIGTERM like Ctrl-C during training (so the state is saved); returns the undo."""
+    if threading.current_thread() is not threading.main_thread():
+        return lambda: None
+
+    def handler(signum, frame):
+        raise KeyboardInterrupt(f"signal {signum}")
+
+    previous = signal.signal(signal.SIGTERM, handler)
+    return lambda: signal.signal(signal.SIGTERM, previous)
+
+
+# ---------------------------------------------------------------------------------------------
+# Command line
+
+
+def main_train(argv: Sequence[str] | None = None) -> int:
+    """``crowdnav train --config config/train/fov360.yaml [--total-steps N] [--resume RUN_DIR]
+    [--run-dir DIR] [--set key=value ...]``."""
+    parser = argparse.ArgumentParser(prog="crowdnav train", description="Train DS-RNN / RNN+Attn with PPO.")
+    parser.add_argument("--config", help="training YAML (config/train/*.yaml); default: the paper's "
+                        "settings, or RUN_DIR/config.yaml with --resume")
+    parser.add_argument("--total-steps", type=int, help="env steps to train for (may be raised on resume)")
+    parser.add_argument("--resume", metavar="RUN_DIR", help="continue the run in RUN_DIR from its last checkpoint")
+    parser.add_argument("--run-dir", help="output directory (default runs/<config-stem>-<YYYYmmdd-HHMMSS>)")
+    parser.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
+                        help="override a config field, e.g. --set lr=1e-4 --set network.kind=rnn_attn "
+                        "--set sim.robot.fov_deg=90 (repeatable)")
+    parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+    args = parser.parse_args(argv)
+    if args.resume and args.run_dir:
+        parser.error("--resume RUN_DIR already names the run directory; drop --run-dir")
+
+    overrides = list(args.overrides)
+    if args.total_steps is not None:
+        overrides.append(f"total_steps={args.total_steps}")
+    config_path = args.config
+    if config_path is None and args.resume:
+        config_path = str(Path(args.resume) / "config.yaml")
+    cfg = load_train_config(config_path, overrides)
+    if args.run_dir:
+        cfg = dataclasses.replace(cfg, run_dir=args.run_dir)
+    elif not args.resume and cfg.run_dir is None:
+        cfg = dataclasses.replace(cfg, run_dir=str(default_run_dir(args.config or cfg.experiment)))
+    run_dir = train(cfg, resume=args.resume, progress=not args.no_progress)
+    print(f"run directory: {run_dir}")
+    return 0
+
+
+__all__ = [
+    "TrainConfig", "load_train_config", "sim_config_of", "make_env", "RolloutBuffer", "collect_rollout",
+    "compute_gae", "ppo_update", "validate", "train", "main_train", "CSV_COLUMNS", "TRAIN_SEED_BASE",
+]

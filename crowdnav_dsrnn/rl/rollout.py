@@ -1,0 +1,237 @@
+"""Run whole episodes on fixed seeds: validation during training, and the evaluation protocol.
+
+:func:`run_episodes` steps a :class:`~crowdnav_dsrnn.sim.batch.BatchCrowdSim` (no autoreset) with
+any policy object that has
+
+- ``reset(num_envs)``: forget everything (called once, before the first step);
+- ``act(obs, done_mask) -> actions``: ``obs`` the simulator's observation dict of (B, ...)
+  arrays, ``done_mask`` (B,) bool = "obs[b] starts a new episode", actions a (B, 2) numpy array.
+
+Each environment slot plays one seed after the other; a finished slot takes the next unplayed
+seed, or stops when none is left. Episode k of the protocol is fully defined by its seed, so the
+results do not depend on ``num_envs`` (up to floating point in batched network inference).
+Seeds: validation 0..999, test 1000..1999, training >= 2000.
+
+:class:`TorchPolicyAdapter` gives a recurrent :class:`~crowdnav_dsrnn.rl.networks.Policy` that
+interface, owning its hidden state.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any, Callable, Iterable, Protocol
+
+import numpy as np
+import torch
+
+from crowdnav_dsrnn.rl.networks import Policy
+from crowdnav_dsrnn.sim import kernels as K
+from crowdnav_dsrnn.sim.batch import BatchCrowdSim
+from crowdnav_dsrnn.sim.config import SimConfig
+
+
+class EpisodePolicy(Protocol):
+    """What :func:`run_episodes` needs from a policy (baselines, wrapped networks)."""
+
+    def reset(self, num_envs: int) -> None: ...
+
+    def act(self, obs: dict[str, np.ndarray], done_mask: np.ndarray) -> np.ndarray: ...
+
+
+class TorchPolicyAdapter:
+    """A recurrent :class:`Policy` network as an :class:`EpisodePolicy`.
+
+    Holds the hidden state of ``num_envs`` environments; ``act`` zeroes the rows whose
+    ``done_mask`` is set (the network does it from its ``done`` input) and keeps the rest.
+
+    Parameters
+    ----------
+    policy : the network (put in eval mode by the caller if it matters; ours has no dropout).
+    device : where inference runs.
+    deterministic : take the mean action (the paper's test-time behaviour) instead of sampling.
+    """
+
+    def __init__(self, policy: Policy, device: torch.device | str = "cpu", deterministic: bool = True):
+        self.policy = policy
+        self.device = torch.device(device)
+        self.deterministic = deterministic
+        self.hidden: dict[str, torch.Tensor] | None = None
+        self.num_envs = 0
+
+    def reset(self, num_envs: int) -> None:
+        """Start over with ``num_envs`` environments (the hidden state is built on the first act)."""
+        self.num_envs = int(num_envs)
+        self.hidden = None
+
+    @torch.no_grad()
+    def act(self, obs: dict[str, np.ndarray], done_mask: np.ndarray) -> np.ndarray:
+        """(B, 2) actions for the observation batch ``obs``; float64 numpy."""
+        obs_t = {k: torch.as_tensor(np.asarray(obs[k]), dtype=torch.float32, device=self.device)
+                 for k in self.policy.obs_keys}
+        batch, num_humans = obs_t["spatial_edges"].shape[:2]
+        if self.hidden is None:
+            self.hidden = self.policy.initial_hidden(batch, num_humans, self.device)
+        done = torch.as_tensor(np.asarray(done_mask, dtype=np.float32), device=self.device)
+        action, _, _, self.hidden = self.policy.act(obs_t, self.hidden, done, deterministic=self.deterministic)
+        return action.cpu().numpy().astype(np.float64)
+
+
+def _as_episode_policy(policy: Any, deterministic: bool) -> EpisodePolicy:
+    if isinstance(policy, Policy):
+        return TorchPolicyAdapter(policy, next(policy.parameters()).device, deterministic)
+    if hasattr(policy, "act") and hasattr(policy, "reset"):
+        return policy
+    if callable(policy):  # a factory
+        return _as_episode_policy(policy(), deterministic)
+    raise TypeError(f"expected a Policy network, an object with reset()/act(), or a factory; got {type(policy).__name__}")
+
+
+def _wrap_angle(a: np.ndarray) -> np.ndarray:
+    return (a + np.pi) % (2.0 * np.pi) - np.pi
+
+
+def run_episodes(
+    policy: EpisodePolicy | Policy | Callable[[], EpisodePolicy],
+    sim_config: SimConfig,
+    seeds: Iterable[int],
+    num_envs: int = 32,
+    deterministic: bool = True,
+    progress: bool = False,
+    gamma: float = 0.99,
+) -> list[dict[str, Any]]:
+    """Play one episode per seed and measure it.
+
+    Parameters
+    ----------
+    policy : an :class:`EpisodePolicy`, a :class:`Policy` network (wrapped in a
+        :class:`TorchPolicyAdapter`), or a zero-argument factory of either.
+    sim_config : the experiment.
+    seeds : one episode per seed, e.g. ``range(100)`` (validation) or ``range(1000, 1500)`` (test).
+    num_envs : environments stepped together (capped at the number of seeds).
+    deterministic : for a network: the mean action. Ignored for other policy objects.
+    progress : show a tqdm bar over finished episodes.
+    gamma : discount of ``discounted_return``, applied per second of travel at v_pref
+        (CrowdNav's ``gamma ** (t * dt * v_pref)``), so it does not depend on dt.
+
+    Returns
+    -------
+    One dict per seed, in the order of ``seeds``:
+
+    ======================  ================================================================
+    key                     meaning
+    ======================  ================================================================
+    seed                    the episode's seed
+    outcome                 "success", "collision" or "timeout"
+    time                    episode duration (s)
+    nav_time                ``time`` for a success, NaN otherwise (the paper's navigation time)
+    steps                   number of steps
+    return                  sum of rewards
+    discounted_return       sum of gamma ** (t dt v_pref) r_t
+    path_length             distance the robot travelled (m)
+    min_dist                smallest robot-human surface distance over the episode (m; inf if
+                            no human)
+    time_in_discomfort      fraction of steps with min distance < the reward's discomfort_dist
+    mean_dist_in_discomfort mean min distance over those steps (NaN if none)
+    heading_change          sum of |change of heading| (rad)
+    ======================  ================================================================
+    """
+    seeds = [int(s) for s in seeds]
+    if not seeds:
+        return []
+    agent = _as_episode_policy(policy, deterministic)
+    b = max(1, min(int(num_envs), len(seeds)))
+    sim = BatchCrowdSim(sim_config, b)
+    discomfort = sim_config.reward.discomfort_dist
+    discount = gamma ** (sim_config.time_step * sim_config.robot.v_pref)
+
+    slot_seed_idx = np.arange(b)  # index into seeds of the episode each slot plays
+    next_idx = b
+    obs = sim.reset(seeds=seeds[:b])
+    agent.reset(b)
+    done_mask = np.ones(b, bool)
+    active = np.ones(b, bool)
+    zeros = np.zeros(b)
+    ret, disc_ret, path, heading = zeros.copy(), zeros.copy(), zeros.copy(), zeros.copy()
+    min_dist, disc_steps, disc_dist = np.full(b, np.inf), zeros.copy(), zeros.copy()
+    results: list[dict[str, Any] | None] = [None] * len(seeds)
+
+    bar = None
+    if progress:
+        from tqdm import tqdm
+
+        bar = tqdm(total=len(seeds), desc="episodes", unit="ep")
+    while active.any():
+        actions = agent.act(obs, done_mask)
+        prev_pos = sim.state.robot_pos.copy()
+        prev_theta = sim.state.robot_theta.copy()
+        steps_before = sim.state.steps.copy()
+        obs, reward, terminated, truncated, outcome = sim.step(actions, active)
+        s = sim.state
+        a = active
+        ret[a] += reward[a]
+        disc_ret[a] += discount ** steps_before[a] * reward[a]
+        path[a] += np.linalg.norm(s.robot_pos[a] - prev_pos[a], axis=-1)
+        heading[a] += np.abs(_wrap_angle(s.robot_theta[a] - prev_theta[a]))
+        d = sim.min_dist
+        min_dist[a] = np.minimum(min_dist[a], d[a])
+        close = a & (d < discomfort)
+        disc_steps[close] += 1
+        disc_dist[close] += d[close]
+
+        finished = (terminated | truncated) & active
+        reset_mask = np.zeros(b, bool)
+        new_seeds = []
+        for i in np.flatnonzero(finished):
+            steps = int(s.steps[i])
+            code = int(outcome[i])
+            results[slot_seed_idx[i]] = {
+                "seed": seeds[slot_seed_idx[i]],
+                "outcome": K.OUTCOME_NAMES[code],
+                "time": float(s.time[i]),
+                "nav_time": float(s.time[i]) if code == K.SUCCESS else math.nan,
+                "steps": steps,
+                "return": float(ret[i]),
+                "discounted_return": float(disc_ret[i]),
+                "path_length": float(path[i]),
+                "min_dist": float(min_dist[i]),
+                "time_in_discomfort": float(disc_steps[i] / max(steps, 1)),
+                "mean_dist_in_discomfort": float(disc_dist[i] / disc_steps[i]) if disc_steps[i] else math.nan,
+                "heading_change": float(heading[i]),
+            }
+            for acc in (ret, disc_ret, path, heading, disc_steps, disc_dist):
+                acc[i] = 0.0
+            min_dist[i] = np.inf
+            if next_idx < len(seeds):
+                slot_seed_idx[i] = next_idx
+                new_seeds.append(seeds[next_idx])
+                next_idx += 1
+                reset_mask[i] = True
+            else:
+                active[i] = False
+        if bar is not None and finished.any():
+            bar.update(int(finished.sum()))
+        if reset_mask.any():
+            obs = sim.reset(mask=reset_mask, seeds=new_seeds)
+        done_mask = reset_mask
+    if bar is not None:
+        bar.close()
+    return results  # type: ignore[return-value]
+
+
+def summarize_episodes(episodes: list[dict[str, Any]]) -> dict[str, float]:
+    """Success / collision / timeout rates and the mean navigation time over successes (NaN if
+    there is none) of :func:`run_episodes` results."""
+    n = len(episodes)
+    if n == 0:
+        return {"success_rate": math.nan, "collision_rate": math.nan, "timeout_rate": math.nan, "nav_time": math.nan}
+    outcomes = [e["outcome"] for e in episodes]
+    nav = [e["nav_time"] for e in episodes if e["outcome"] == "success"]
+    return {
+        "success_rate": outcomes.count("success") / n,
+        "collision_rate": outcomes.count("collision") / n,
+        "timeout_rate": outcomes.count("timeout") / n,
+        "nav_time": float(np.mean(nav)) if nav else math.nan,
+    }
+
+
+__all__ = ["EpisodePolicy", "TorchPolicyAdapter", "run_episodes", "summarize_episodes"]

@@ -1,0 +1,10 @@
+"""CrowdSim: the paper's 2D crowd simulator (FoV and Group environments), batched and compiled.
+
+- :mod:`~crowdnav_dsrnn.sim.config`: typed experiment configuration.
+- :mod:`~crowdnav_dsrnn.sim.orca`: ORCA with RVO2 semantics (numba).
+- :mod:`~crowdnav_dsrnn.sim.kernels`: scenario generation and the step, per-env RNG (numba).
+- :mod:`~crowdnav_dsrnn.sim.observation`: the one observation builder (also used on the robot).
+- :mod:`~crowdnav_dsrnn.sim.batch`: B environments as arrays.
+- :mod:`~crowdnav_dsrnn.sim.env`: Gymnasium ``Env`` and ``VectorEnv``.
+- :mod:`~crowdnav_dsrnn.sim.render`: figures and GIFs (matplotlib, imported lazily).
+"""

@@ -1,0 +1,202 @@
+"""A batch of CrowdSim environments stepped together (the engine behind the Gymnasium APIs).
+
+:class:`BatchCrowdSim` owns the state arrays of ``num_envs`` environments and steps them in one
+compiled call (:mod:`crowdnav_dsrnn.sim.kernels`), then builds every observation with the shared
+:func:`~crowdnav_dsrnn.sim.observation.build_observation`. It never resets on its own:
+:class:`~crowdnav_dsrnn.sim.env.CrowdSimVectorEnv` adds autoreset, evaluation resets finished
+environments with the next test case's seed.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Sequence
+
+import numpy as np
+
+from crowdnav_dsrnn.sim import kernels as K
+from crowdnav_dsrnn.sim.config import SimConfig
+from crowdnav_dsrnn.sim.observation import HumanMemory, build_observation
+
+
+@dataclass
+class SimState:
+    """State of B environments with N human slots (world frame, SI units)."""
+
+    rng: np.ndarray            #: (B, 4) uint64 xoshiro256** state per environment
+    robot_pos: np.ndarray      #: (B, 2)
+    robot_vel: np.ndarray      #: (B, 2) world velocity of the last step
+    robot_theta: np.ndarray    #: (B,) heading (rad)
+    robot_speed: np.ndarray    #: (B,) signed speed (unicycle) or |v| (holonomic)
+    robot_goal: np.ndarray     #: (B, 2)
+    human_pos: np.ndarray      #: (B, N, 2)
+    human_vel: np.ndarray      #: (B, N, 2)
+    human_goal: np.ndarray     #: (B, N, 2)
+    human_radius: np.ndarray   #: (B, N)
+    human_v_pref: np.ndarray   #: (B, N)
+    human_present: np.ndarray  #: (B, N) bool, slot holds a human this episode
+    human_static: np.ndarray   #: (B, N) bool, member of a static group
+    num_humans: np.ndarray     #: (B,) int
+    time: np.ndarray           #: (B,) s since the episode started
+    steps: np.ndarray          #: (B,) int
+    prev_goal_dist: np.ndarray  #: (B,) distance to goal after the last step
+
+    @classmethod
+    def zeros(cls, num_envs: int, num_slots: int) -> "SimState":
+        b, n = num_envs, num_slots
+        return cls(np.zeros((b, 4), np.uint64), np.zeros((b, 2)), np.zeros((b, 2)), np.zeros(b), np.zeros(b),
+                   np.zeros((b, 2)), np.zeros((b, n, 2)), np.zeros((b, n, 2)), np.zeros((b, n, 2)),
+                   np.full((b, n), 0.3), np.zeros((b, n)), np.zeros((b, n), bool), np.zeros((b, n), bool),
+                   np.zeros(b, np.int64), np.zeros(b), np.zeros(b, np.int64), np.zeros(b))
+
+    def arrays(self):
+        """The arrays in the order the kernels take them (after ``rng``)."""
+        return (self.robot_pos, self.robot_vel, self.robot_theta, self.robot_speed, self.robot_goal,
+                self.human_pos, self.human_vel, self.human_goal, self.human_radius, self.human_v_pref,
+                self.human_present, self.human_static)
+
+
+class BatchCrowdSim:
+    """``num_envs`` independent CrowdSim environments with the same :class:`SimConfig`.
+
+    Parameters
+    ----------
+    config : the experiment.
+    num_envs : batch size B.
+    """
+
+    def __init__(self, config: SimConfig, num_envs: int):
+        if num_envs < 1:
+            raise ValueError(f"num_envs must be >= 1, got {num_envs}")
+        self.config = config
+        self.num_envs = num_envs
+        self.num_slots = config.humans.max_humans
+        self.params = K.pack_params(config)
+        self.fov = math.radians(config.robot.fov_deg)
+        self.state = SimState.zeros(num_envs, self.num_slots)
+        self.memory = HumanMemory.empty((num_envs, self.num_slots))
+        self.outcome = np.zeros(num_envs, np.int64)
+        self.min_dist = np.full(num_envs, np.inf)
+        self.reward_terms = np.zeros((num_envs, len(K.REWARD_TERMS)))
+        self._all = np.ones(num_envs, bool)
+        self._reward = np.zeros(num_envs)
+        self._obs: dict[str, np.ndarray] | None = None
+
+    # -- resets -------------------------------------------------------------------------
+    def seed_envs(self, indices: Sequence[int], seeds: Sequence[int]) -> None:
+        """Set the RNG stream of environments ``indices`` from episode ``seeds``."""
+        for i, s in zip(indices, seeds):
+            self.state.rng[i] = K.seed_state(s)
+
+    def reset(self, mask: np.ndarray | None = None, seeds: Sequence[int] | None = None) -> dict[str, np.ndarray]:
+        """Start new episodes where ``mask`` (all envs by default); returns the observation of all envs.
+
+        With ``seeds`` (one per selected env), each selected env's episode is the one of that seed;
+        without, each env continues its own RNG stream.
+        """
+        mask = self._all.copy() if mask is None else np.asarray(mask, dtype=bool)
+        idx = slice(None) if mask.all() else np.flatnonzero(mask)
+        if seeds is not None:
+            seeds = list(seeds)
+            if len(seeds) != int(mask.sum()):
+                raise ValueError(f"got {len(seeds)} seeds for {int(mask.sum())} environments")
+            self.seed_envs(np.flatnonzero(mask), seeds)
+        s = self.state
+        K.reset_batch(self.params, mask, s.rng, *s.arrays(), s.num_humans, s.time, s.steps, s.prev_goal_dist)
+        self.outcome[idx] = K.RUNNING
+        self.min_dist[idx] = np.inf
+        self.reward_terms[idx] = 0.0
+        self.memory.clear(idx)
+        obs_sub, mem_sub = self._observe(idx, elapsed=0.0)
+        self._store(idx, obs_sub, mem_sub)
+        return self._obs
+
+    # -- stepping -----------------------------------------------------------------------
+    def step(self, actions: np.ndarray, active: np.ndarray | None = None):
+        """One step of every (active) environment, without autoreset.
+
+        Parameters
+        ----------
+        actions : (B, 2) holonomic [vx, vy] (m/s) or unicycle [dv, dtheta].
+        active : (B,) bool, environments to advance (default all); others keep their state.
+
+        Returns
+        -------
+        obs, reward (B,), terminated (B,), truncated (B,) and the outcome codes (B,)
+        (:data:`~crowdnav_dsrnn.sim.kernels.OUTCOME_NAMES`).
+        """
+        actions = np.asarray(actions, dtype=np.float64)
+        if actions.shape != (self.num_envs, 2):
+            raise ValueError(f"actions must have shape ({self.num_envs}, 2), got {actions.shape}")
+        if not np.all(np.isfinite(actions)):
+            raise ValueError("actions contain NaN or inf")
+        active = self._all if active is None else np.asarray(active, dtype=bool)
+        s = self.state
+        K.step_batch(self.params, active, actions, s.rng, *s.arrays(), s.time, s.steps, s.prev_goal_dist,
+                     self._reward, self.reward_terms, self.outcome, self.min_dist)
+        idx = slice(None) if active is self._all else np.flatnonzero(active)
+        obs_sub, mem_sub = self._observe(idx, elapsed=self.config.time_step)
+        self._store(idx, obs_sub, mem_sub)
+        outcome = self.outcome.copy()
+        terminated = (outcome == K.SUCCESS) | (outcome == K.COLLISION)
+        truncated = outcome == K.TIMEOUT
+        return self._obs, self._reward.copy(), terminated, truncated, outcome
+
+    # -- observation ----------------------------------------------------------------------
+    def _observe(self, idx, elapsed: float):
+        s = self.state
+        mem = HumanMemory(self.memory.position[idx], self.memory.velocity[idx], self.memory.radius[idx],
+                          self.memory.seen[idx])
+        return build_observation(
+            s.robot_pos[idx], s.robot_vel[idx], s.robot_theta[idx], self.config.robot.radius,
+            self.config.robot.v_pref, s.robot_goal[idx], s.human_pos[idx], s.human_vel[idx],
+            s.human_radius[idx], s.human_present[idx], self.fov, mem,
+            np.full(s.time[idx].shape, elapsed), self.config.dummy_position)
+
+    def _store(self, idx, obs_sub, mem_sub) -> None:
+        """Write the observation and memory of environments ``idx`` (a slice means all)."""
+        if isinstance(idx, slice):
+            self._obs, self.memory = obs_sub, mem_sub
+            return
+        if self._obs is None:
+            self._obs = {k: np.zeros((self.num_envs,) + v.shape[1:], v.dtype) for k, v in obs_sub.items()}
+        else:
+            # Returned observations are never mutated later: copy before writing.
+            self._obs = {k: v.copy() for k, v in self._obs.items()}
+        for k, v in obs_sub.items():
+            self._obs[k][idx] = v
+        self.memory.position[idx] = mem_sub.position
+        self.memory.velocity[idx] = mem_sub.velocity
+        self.memory.radius[idx] = mem_sub.radius
+        self.memory.seen[idx] = mem_sub.seen
+
+    @property
+    def observation(self) -> dict[str, np.ndarray]:
+        """The latest observation of all environments."""
+        if self._obs is None:
+            raise RuntimeError("call reset() first")
+        return self._obs
+
+    def outcome_names(self, outcome: np.ndarray) -> list[str]:
+        """Names of outcome codes."""
+        return [K.OUTCOME_NAMES[int(o)] for o in outcome]
+
+    def snapshot(self, i: int) -> dict:
+        """Plain copy of environment ``i``'s state for rendering and logging."""
+        s = self.state
+        present = s.human_present[i].copy()
+        return {
+            "time": float(s.time[i]),
+            "robot_pos": s.robot_pos[i].copy(),
+            "robot_vel": s.robot_vel[i].copy(),
+            "robot_theta": float(s.robot_theta[i]),
+            "robot_radius": self.config.robot.radius,
+            "goal": s.robot_goal[i].copy(),
+            "human_pos": s.human_pos[i][present].copy(),
+            "human_goal": s.human_goal[i][present].copy(),
+            "human_radius": s.human_radius[i][present].copy(),
+            "human_static": s.human_static[i][present].copy(),
+            "human_visible": self.observation["visible"][i][present] > 0.5,
+            "fov": self.fov,
+        }

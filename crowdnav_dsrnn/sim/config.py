@@ -1,0 +1,271 @@
+"""Typed configuration of CrowdSim.
+
+Defaults are the reference implementation's values (CrowdNav_DSRNN, see
+``shared/REFERENCE.md``); where we deliberately differ the field docstring says so.
+Configs are frozen dataclasses loaded from YAML with :func:`load_sim_config`.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Mapping, TypeVar, get_args, get_origin, get_type_hints
+
+import yaml
+
+T = TypeVar("T")
+
+
+@dataclass(frozen=True)
+class OrcaParams:
+    """ORCA parameters with RVO2 semantics (used by the humans and the ORCA robot baseline)."""
+
+    neighbor_dist: float = 10.0
+    """Agents farther than this (m) are ignored."""
+    max_neighbors: int = 32
+    """At most this many nearest neighbours are considered (the reference uses all agents)."""
+    time_horizon: float = 5.0
+    """Horizon (s) of the velocity obstacles between agents."""
+    time_horizon_obst: float = 5.0
+    """Horizon (s) for static obstacles; kept for RVO2 parity (CrowdSim has no walls)."""
+    safety_space: float = 0.15
+    """Extra radius (m) added to each agent inside ORCA (reference: 0.15 for humans)."""
+    radius_margin: float = 0.01
+    """Constant radius margin (m) the reference adds inside ORCA, on top of ``safety_space``."""
+    responsibility: float = 0.5
+    """Share of the avoidance each agent takes (RVO2: 0.5, reciprocal)."""
+
+
+@dataclass(frozen=True)
+class RobotConfig:
+    """The robot: body, kinematics and sensor."""
+
+    kinematics: str = "holonomic"
+    """'holonomic' (action = desired [vx, vy]) or 'unicycle' (action = [dv, dtheta])."""
+    radius: float = 0.3
+    """Body radius (m)."""
+    v_pref: float = 1.0
+    """Maximum speed (m/s); holonomic actions are norm-clipped to it."""
+    fov_deg: float = 360.0
+    """Field of view (degrees), centred on the heading; no range limit."""
+    initial_heading: float = math.pi / 2
+    """Heading (rad) at the start of an episode (reference: pi/2)."""
+    max_delta_v: float = 0.1
+    """Unicycle: |dv| per step is clipped to this (m/s)."""
+    max_delta_theta: float = 0.1
+    """Unicycle: |dtheta| per step is clipped to this (rad)."""
+
+    def __post_init__(self) -> None:
+        if self.kinematics not in ("holonomic", "unicycle"):
+            raise ValueError(f"robot.kinematics must be 'holonomic' or 'unicycle', got {self.kinematics!r}")
+        if not 0.0 < self.fov_deg <= 360.0:
+            raise ValueError(f"robot.fov_deg must be in (0, 360], got {self.fov_deg}")
+        if self.radius <= 0 or self.v_pref <= 0:
+            raise ValueError("robot.radius and robot.v_pref must be positive")
+
+
+@dataclass(frozen=True)
+class HumanConfig:
+    """The humans: how many, their bodies, and how they choose goals."""
+
+    num_humans: int = 5
+    """Humans per episode (the upper end when ``num_humans_range`` is set)."""
+    num_humans_range: tuple[int, int] | None = None
+    """If set, [lo, hi]: each episode draws its number of humans uniformly from lo..hi
+    (our generalisation; the paper uses a fixed number). Slots are padded to ``hi``."""
+    radius: float = 0.3
+    """Radius (m) when attributes are not randomised."""
+    v_pref: float = 1.0
+    """Maximum speed (m/s) when attributes are not randomised."""
+    randomize_attributes: bool = True
+    """Draw radius and v_pref per human per episode from the ranges below."""
+    radius_range: tuple[float, float] = (0.3, 0.5)
+    """Uniform range of the radius (m)."""
+    v_pref_range: tuple[float, float] = (0.5, 1.5)
+    """Uniform range of the maximum speed (m/s)."""
+    start_noise: float = 0.5
+    """Start (and goal) noise: U(-start_noise, start_noise) * v_pref per axis (m)."""
+    goal_change_interval: float = 5.0
+    """Every this many seconds each moving human may change goal."""
+    goal_change_chance: float = 0.25
+    """Probability of a goal change at each interval."""
+    end_goal_change_chance: float = 1.0
+    """Probability of a new goal when a human reaches its goal (continuous flow)."""
+    orca: OrcaParams = field(default_factory=OrcaParams)
+    """ORCA parameters of the humans."""
+
+    @property
+    def max_humans(self) -> int:
+        """Number of human slots in arrays and observations."""
+        if self.num_humans_range is not None:
+            return int(self.num_humans_range[1])
+        return int(self.num_humans)
+
+    def __post_init__(self) -> None:
+        if self.num_humans_range is not None:
+            lo, hi = self.num_humans_range
+            if not 0 <= lo <= hi:
+                raise ValueError(f"humans.num_humans_range must satisfy 0 <= lo <= hi, got {self.num_humans_range}")
+        if self.num_humans < 0:
+            raise ValueError("humans.num_humans must be >= 0")
+
+
+@dataclass(frozen=True)
+class RewardConfig:
+    """The paper's reward (eq. 1) with the reference code's constants."""
+
+    success: float = 10.0
+    """Reward for reaching the goal (episode terminates)."""
+    collision: float = -20.0
+    """Reward for a collision, d_min < 0 (episode terminates)."""
+    timeout: float = 0.0
+    """Reward at the time limit (episode is truncated)."""
+    discomfort_dist: float = 0.25
+    """Discomfort zone (m) around humans."""
+    discomfort_penalty_factor: float = 10.0
+    """Discomfort reward = (d_min - discomfort_dist) * factor * dt (= 2.5 (d_min - 0.25) at dt = 0.25)."""
+    potential_factor: float = 2.0
+    """Potential shaping 2 (d_goal[t-1] - d_goal[t]) otherwise."""
+    spin_penalty_factor: float = 2.0
+    """Unicycle only: -factor * dtheta^2 every step."""
+    back_penalty_factor: float = 2.0
+    """Unicycle only: -factor * |v| when the speed is negative."""
+
+
+@dataclass(frozen=True)
+class SimConfig:
+    """One CrowdSim experiment (FoV or Group environment)."""
+
+    scenario: str = "fov"
+    """'fov' (circle crossers, robot start/goal uniform in the square) or 'group' (static circle groups)."""
+    time_step: float = 0.25
+    """Simulation and control period dt (s)."""
+    time_limit: float = 50.0
+    """Episode is truncated when time >= time_limit (the reference stops at 49 s)."""
+    circle_radius: float = 6.0
+    """Radius (m) of the circle humans start and aim on."""
+    arena_half_width: float = 6.0
+    """FoV env: robot start and goal are uniform in [-w, w]^2."""
+    robot_goal_min_dist: float = 6.0
+    """FoV env: start and goal are resampled until at least this far apart (m)."""
+    group_robot_circle_radius: float = 5.5
+    """Group env: robot start and goal lie on this circle, on opposite sides."""
+    group_rotation_step: float = 0.2
+    """Group env: the robot start angle is rotated by this (rad) until clear of the groups."""
+    group_center_range: float = 3.0
+    """Group env: group centres are uniform in [-r, r]^2."""
+    group_min_size: int = 4
+    """Group env: smallest static group."""
+    group_max_size: int = 10
+    """Group env: group sizes are randint(min, min(max, remaining)) (upper bound exclusive)."""
+    group_member_radius: float = 0.3
+    """Group env: radius of static group members (m)."""
+    max_moving_in_group_env: int = 4
+    """Group env: groups are formed while more than this many humans are unassigned."""
+    dummy_position: tuple[float, float] = (15.0, 15.0)
+    """Where never-seen (and padded) humans appear in the observation (world frame, m)."""
+    robot: RobotConfig = field(default_factory=RobotConfig)
+    """The robot."""
+    humans: HumanConfig = field(default_factory=HumanConfig)
+    """The humans."""
+    reward: RewardConfig = field(default_factory=RewardConfig)
+    """The reward."""
+
+    def __post_init__(self) -> None:
+        if self.scenario not in ("fov", "group"):
+            raise ValueError(f"scenario must be 'fov' or 'group', got {self.scenario!r}")
+        if self.time_step <= 0 or self.time_limit <= 0:
+            raise ValueError("time_step and time_limit must be positive")
+
+    @property
+    def max_steps(self) -> int:
+        """Number of steps after which an episode is truncated."""
+        return int(math.ceil(self.time_limit / self.time_step - 1e-9))
+
+
+# ---------------------------------------------------------------------------------------
+# Dict <-> dataclass
+
+
+def _convert(tp: Any, value: Any, where: str) -> Any:
+    origin = get_origin(tp)
+    if dataclasses.is_dataclass(tp):
+        if isinstance(value, tp):
+            return value
+        if not isinstance(value, Mapping):
+            raise TypeError(f"{where}: expected a mapping for {tp.__name__}, got {type(value).__name__}")
+        return from_dict(tp, value, where)
+    if origin is tuple:
+        args = [a for a in get_args(tp) if a is not Ellipsis]
+        if not isinstance(value, (list, tuple)):
+            raise TypeError(f"{where}: expected a list, got {value!r}")
+        if len(args) == 1:
+            return tuple(_convert(args[0], v, where) for v in value)
+        if len(value) != len(args):
+            raise ValueError(f"{where}: expected {len(args)} values, got {value!r}")
+        return tuple(_convert(a, v, where) for a, v in zip(args, value))
+    if origin is not None and type(None) in get_args(tp):  # Optional[...]
+        if value is None:
+            return None
+        inner = [a for a in get_args(tp) if a is not type(None)][0]
+        return _convert(inner, value, where)
+    if tp is float and isinstance(value, (int, float)) and not isinstance(value, bool):
+        return float(value)
+    if tp is int and isinstance(value, int) and not isinstance(value, bool):
+        return value
+    if tp is bool and isinstance(value, bool):
+        return value
+    if tp is str and isinstance(value, str):
+        return value
+    if tp in (float, int, bool, str):
+        raise TypeError(f"{where}: expected {tp.__name__}, got {value!r}")
+    return value
+
+
+def from_dict(cls: type[T], data: Mapping[str, Any], where: str = "") -> T:
+    """Build a (nested) dataclass from a mapping, rejecting unknown keys with a clear error."""
+    hints = get_type_hints(cls)
+    names = {f.name for f in dataclasses.fields(cls)}
+    unknown = set(data) - names
+    if unknown:
+        raise KeyError(f"{where or cls.__name__}: unknown key(s) {sorted(unknown)}; valid keys: {sorted(names)}")
+    kwargs = {k: _convert(hints[k], v, f"{where}.{k}" if where else k) for k, v in data.items()}
+    return cls(**kwargs)
+
+
+def to_dict(obj: Any) -> Any:
+    """Plain-python (YAML-safe) representation of a dataclass tree."""
+    if dataclasses.is_dataclass(obj):
+        return {f.name: to_dict(getattr(obj, f.name)) for f in dataclasses.fields(obj)}
+    if isinstance(obj, tuple):
+        return [to_dict(v) for v in obj]
+    return obj
+
+
+def replace_path(obj: T, dotted: str, value: Any) -> T:
+    """Return a copy of a dataclass tree with the field at ``a.b.c`` replaced (value converted)."""
+    head, _, rest = dotted.partition(".")
+    names = {f.name for f in dataclasses.fields(obj)}
+    if head not in names:
+        raise KeyError(f"unknown config key {dotted!r} (valid here: {sorted(names)})")
+    if rest:
+        return dataclasses.replace(obj, **{head: replace_path(getattr(obj, head), rest, value)})
+    hints = get_type_hints(type(obj))
+    return dataclasses.replace(obj, **{head: _convert(hints[head], value, dotted)})
+
+
+def load_sim_config(source: str | Path | Mapping[str, Any]) -> SimConfig:
+    """Load a :class:`SimConfig` from an experiment name (``fov360``), a YAML path or a mapping."""
+    if isinstance(source, Mapping):
+        return from_dict(SimConfig, source)
+    from crowdnav_dsrnn.paths import experiment_config_path
+
+    path = experiment_config_path(source)
+    with open(path, encoding="utf-8") as fh:
+        data = yaml.safe_load(fh) or {}
+    try:
+        return from_dict(SimConfig, data)
+    except (KeyError, TypeError, ValueError) as exc:
+        raise ValueError(f"invalid experiment config {path}: {exc}") from exc

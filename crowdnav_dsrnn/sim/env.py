@@ -1,0 +1,215 @@
+"""Gymnasium APIs of CrowdSim: one environment, and a batched vector environment for training."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+from gymnasium.vector import AutoresetMode, VectorEnv
+from gymnasium.vector.utils import batch_space
+
+from crowdnav_dsrnn.sim import kernels as K
+from crowdnav_dsrnn.sim.batch import BatchCrowdSim
+from crowdnav_dsrnn.sim.config import SimConfig, load_sim_config
+
+
+def observation_space(config: SimConfig) -> spaces.Dict:
+    """The observation space of one environment (keys of :mod:`crowdnav_dsrnn.sim.observation`)."""
+    n = config.humans.max_humans
+    f32 = np.float32
+    inf = np.inf
+    return spaces.Dict({
+        "robot_node": spaces.Box(-inf, inf, (7,), f32),
+        "temporal_edges": spaces.Box(-inf, inf, (2,), f32),
+        "spatial_edges": spaces.Box(-inf, inf, (n, 2), f32),
+        "spatial_mask": spaces.Box(0.0, 1.0, (n,), f32),
+        "visible": spaces.Box(0.0, 1.0, (n,), f32),
+        "num_humans": spaces.Box(0, n, (1,), np.int64),
+        "human_velocities": spaces.Box(-inf, inf, (n, 2), f32),
+        "human_radii": spaces.Box(0.0, inf, (n,), f32),
+    })
+
+
+def action_space(config: SimConfig) -> spaces.Box:
+    """Holonomic: desired [vx, vy] (norm clipped to v_pref by the env). Unicycle: [dv, dtheta]."""
+    r = config.robot
+    if r.kinematics == "holonomic":
+        return spaces.Box(-r.v_pref, r.v_pref, (2,), np.float32)
+    return spaces.Box(np.array([-r.max_delta_v, -r.max_delta_theta], np.float32),
+                      np.array([r.max_delta_v, r.max_delta_theta], np.float32), dtype=np.float32)
+
+
+def _resolve_config(config: SimConfig | str | None, experiment: str | None) -> SimConfig:
+    if isinstance(config, SimConfig):
+        return config
+    return load_sim_config(config or experiment or "fov360")
+
+
+class CrowdSimEnv(gym.Env):
+    """CrowdSim (Liu et al., ICRA 2021, Sec. IV-A): a robot crosses a crowd of ORCA humans.
+
+    **Observation** (dict, world frame): ``robot_node`` (7) = [px, py, radius, gx, gy, v_pref,
+    theta]; ``temporal_edges`` (2) = robot [vx, vy]; ``spatial_edges`` (N, 2) = human - robot
+    position; ``spatial_mask`` (N) = slot holds a known human; ``visible`` (N) = in the FoV now;
+    ``num_humans`` (1); ``human_velocities`` (N, 2) and ``human_radii`` (N) as last observed
+    (for the reactive baselines; not a DS-RNN input). Never-seen humans sit at the dummy position
+    (15, 15); humans out of view are extrapolated at their last observed velocity.
+
+    **Action**: holonomic [vx, vy] in m/s, norm clipped to v_pref (1 m/s); unicycle [dv, dtheta],
+    each clipped to +-0.1 per step.
+
+    **Reward** (eq. 1): -20 on collision (d_min < 0); 2.5 (d_min - 0.25) when 0 < d_min < 0.25;
+    +10 when the goal is within the robot radius; otherwise 2 (d_goal[t-1] - d_goal[t]).
+    Unicycle adds -2 dtheta^2 and -2 |v| when v < 0. ``info["reward_terms"]`` holds each term.
+
+    **Start**: FoV env, robot start and goal uniform in [-6, 6]^2 at least 6 m apart, humans on
+    the radius-6 circle (with noise) aiming at the opposite point; Group env, static circle
+    groups, the robot on opposite points of a radius-5.5 circle clear of groups.
+
+    **Episode end**: terminated on success or collision; truncated at the time limit (50 s).
+    ``info["outcome"]`` is one of 'running', 'success', 'collision', 'timeout'.
+
+    Parameters
+    ----------
+    config : a :class:`SimConfig`, an experiment name (``"fov90"``...) or a YAML path.
+    experiment : alternative way to name the experiment.
+    render_mode : None, "rgb_array" or "human" (a matplotlib window).
+    """
+
+    metadata = {"render_modes": ["rgb_array", "human"], "render_fps": 4}
+
+    def __init__(self, config: SimConfig | str | None = None, *, experiment: str | None = None,
+                 render_mode: str | None = None):
+        self.config = _resolve_config(config, experiment)
+        self.sim = BatchCrowdSim(self.config, 1)
+        self.observation_space = observation_space(self.config)
+        self.action_space = action_space(self.config)
+        self.metadata = dict(self.metadata, render_fps=int(round(1.0 / self.config.time_step)))
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ValueError(f"render_mode must be one of {self.metadata['render_modes']}, got {render_mode!r}")
+        self.render_mode = render_mode
+        self._trajectory: list[dict] = []
+        self._fig = None
+
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
+        super().reset(seed=seed)
+        if seed is not None:
+            # The episode of a seed is the same here, in the batch and in evaluation.
+            episode_seed = int(seed)
+        else:
+            episode_seed = int(self.np_random.integers(0, 2**63 - 1))
+        obs = self.sim.reset(seeds=[episode_seed])
+        self._trajectory = [self.sim.snapshot(0)]
+        return self._single(obs), self._info(K.RUNNING)
+
+    def step(self, action):
+        action = np.asarray(action, dtype=np.float64).reshape(1, 2)
+        obs, reward, terminated, truncated, outcome = self.sim.step(action)
+        self._trajectory.append(self.sim.snapshot(0))
+        if self.render_mode == "human":
+            self.render()
+        return self._single(obs), float(reward[0]), bool(terminated[0]), bool(truncated[0]), self._info(outcome[0])
+
+    def _single(self, obs):
+        return {k: v[0] for k, v in obs.items()}
+
+    def _info(self, outcome: int) -> dict[str, Any]:
+        s = self.sim.state
+        return {
+            "outcome": K.OUTCOME_NAMES[int(outcome)],
+            "is_success": int(outcome) == K.SUCCESS,
+            "time": float(s.time[0]),
+            "min_dist": float(self.sim.min_dist[0]),
+            "reward_terms": dict(zip(K.REWARD_TERMS, self.sim.reward_terms[0].tolist())),
+        }
+
+    @property
+    def trajectory(self) -> list[dict]:
+        """Snapshots of the current episode (for rendering)."""
+        return self._trajectory
+
+    def render(self):
+        from crowdnav_dsrnn.sim import render as R
+
+        if self.render_mode is None:
+            gym.logger.warn("render() called without a render_mode; pass render_mode='rgb_array'.")
+            return None
+        if self.render_mode == "rgb_array":
+            return R.frame_to_array(self.config, self._trajectory)
+        self._fig = R.show_frame(self.config, self._trajectory, self._fig, 1.0 / self.metadata["render_fps"])
+        return None
+
+    def close(self):
+        if self._fig is not None:
+            import matplotlib.pyplot as plt
+
+            plt.close(self._fig)
+            self._fig = None
+
+
+class CrowdSimVectorEnv(VectorEnv):
+    """``num_envs`` CrowdSim environments stepped in one compiled call, with same-step autoreset.
+
+    When an episode ends, the returned observation is already the first of the next episode; the
+    last observation of the finished one is in ``info["final_obs"]`` and its info in
+    ``info["final_info"]`` (Gymnasium's SAME_STEP autoreset), masked by ``info["_final_obs"]``.
+    ``info["outcome"]`` (int codes, :data:`~crowdnav_dsrnn.sim.kernels.OUTCOME_NAMES`),
+    ``info["episode_time"]`` and ``info["episode_return"]`` describe the step's finished episodes.
+
+    ``reset(seed=s)`` seeds environment i with ``s + i``; later episodes continue each env's stream.
+    """
+
+    metadata = {"autoreset_mode": AutoresetMode.SAME_STEP, "render_modes": []}
+
+    def __init__(self, config: SimConfig | str | None = None, num_envs: int = 16, *, experiment: str | None = None):
+        self.config = _resolve_config(config, experiment)
+        self.num_envs = int(num_envs)
+        self.sim = BatchCrowdSim(self.config, self.num_envs)
+        self.single_observation_space = observation_space(self.config)
+        self.single_action_space = action_space(self.config)
+        self.observation_space = batch_space(self.single_observation_space, self.num_envs)
+        self.action_space = batch_space(self.single_action_space, self.num_envs)
+        self._returns = np.zeros(self.num_envs)
+
+    def reset(self, *, seed: int | list[int] | None = None, options: dict[str, Any] | None = None):
+        super().reset(seed=seed if isinstance(seed, int) or seed is None else None)
+        if seed is None:
+            seeds = [int(x) for x in self.np_random.integers(0, 2**63 - 1, size=self.num_envs)]
+        elif isinstance(seed, int):
+            seeds = [seed + i for i in range(self.num_envs)]
+        else:
+            seeds = [int(s) for s in seed]
+        obs = self.sim.reset(seeds=seeds)
+        self._returns[:] = 0.0
+        return {k: v.copy() for k, v in obs.items()}, {}
+
+    def step(self, actions):
+        obs, reward, terminated, truncated, outcome = self.sim.step(np.asarray(actions, dtype=np.float64))
+        self._returns += reward
+        done = terminated | truncated
+        info: dict[str, Any] = {"outcome": outcome, "min_dist": self.sim.min_dist.copy()}
+        if done.any():
+            final_obs = {k: v.copy() for k, v in obs.items()}
+            info["final_obs"] = final_obs
+            info["_final_obs"] = done.copy()
+            info["final_info"] = {
+                "outcome": outcome.copy(), "episode_return": self._returns.copy(),
+                "episode_time": self.sim.state.time.copy(), "_outcome": done.copy(),
+                "_episode_return": done.copy(), "_episode_time": done.copy(),
+            }
+            info["_final_info"] = done.copy()
+            info["episode_return"] = np.where(done, self._returns, 0.0)
+            info["episode_time"] = np.where(done, self.sim.state.time, 0.0)
+            self._returns[done] = 0.0
+            obs = self.sim.reset(mask=done)
+        return {k: v.copy() for k, v in obs.items()}, reward, terminated, truncated, info
+
+
+def make_env(experiment: str = "fov360", **kwargs) -> CrowdSimEnv:
+    """Factory used by the Gymnasium registry."""
+    return CrowdSimEnv(experiment=experiment, **kwargs)
+
+
+__all__ = ["CrowdSimEnv", "CrowdSimVectorEnv", "observation_space", "action_space", "make_env"]

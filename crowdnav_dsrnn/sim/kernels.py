@@ -1,0 +1,565 @@
+"""Compiled hot loop of CrowdSim: per-environment RNG, scenario generation and one step.
+
+Every environment of a batch is a row of arrays (see :class:`crowdnav_dsrnn.sim.batch.SimState`);
+the kernels loop over rows in numba, so no Python object exists per environment or per human.
+Randomness comes from one xoshiro256** stream per environment (``rng`` (B, 4) uint64), seeded
+from the episode seed on the Python side, which makes every episode reproducible by its seed and
+independent of the batch it runs in.
+
+Parameters reach the kernels as one float64 vector; :func:`pack_params` builds it from a
+:class:`~crowdnav_dsrnn.sim.config.SimConfig` and the ``P_*`` constants index it.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+from crowdnav_dsrnn.sim.config import SimConfig
+from crowdnav_dsrnn.sim.orca import compute_new_velocity
+
+# Indices into the parameter vector.
+(P_DT, P_MAX_STEPS, P_CIRCLE_R, P_ARENA_W, P_ROBOT_GOAL_MIN, P_GROUP_ROBOT_R, P_GROUP_ROT_STEP,
+ P_GROUP_CENTER_RANGE, P_GROUP_MIN, P_GROUP_MAX, P_GROUP_MEMBER_R, P_MAX_MOVING_GROUP, P_SCENARIO,
+ P_KINEMATICS, P_ROBOT_R, P_ROBOT_VPREF, P_INIT_HEADING, P_MAX_DV, P_MAX_DTH, P_NH_LO, P_NH_HI,
+ P_H_RADIUS, P_H_VPREF, P_RANDOMIZE, P_R_LO, P_R_HI, P_V_LO, P_V_HI, P_START_NOISE,
+ P_GC_INTERVAL_STEPS, P_GC_CHANCE, P_END_GC_CHANCE, P_ORCA_NEIGHBOR_DIST, P_ORCA_MAX_NB,
+ P_ORCA_TH, P_ORCA_INFLATE, P_ORCA_RESP, P_RW_SUCCESS, P_RW_COLLISION, P_RW_TIMEOUT,
+ P_RW_DISC_DIST, P_RW_DISC_FACTOR, P_RW_POT, P_RW_SPIN, P_RW_BACK, NUM_PARAMS) = range(46)
+
+SCENARIO_FOV = 0
+SCENARIO_GROUP = 1
+KIN_HOLONOMIC = 0
+KIN_UNICYCLE = 1
+
+# Outcome codes.
+RUNNING = 0
+SUCCESS = 1
+COLLISION = 2
+TIMEOUT = 3
+OUTCOME_NAMES = ("running", "success", "collision", "timeout")
+
+# Reward terms (columns of the per-step reward-term array); they sum to the reward.
+REWARD_TERMS = ("success", "collision", "timeout", "discomfort", "progress", "spin", "backward")
+T_SUCCESS, T_COLLISION, T_TIMEOUT, T_DISCOMFORT, T_PROGRESS, T_SPIN, T_BACK = range(7)
+
+_MAX_TRIES = 1000
+
+
+def pack_params(cfg: SimConfig) -> np.ndarray:
+    """The kernels' parameter vector for ``cfg``."""
+    p = np.zeros(NUM_PARAMS)
+    h, r, rw, o = cfg.humans, cfg.robot, cfg.reward, cfg.humans.orca
+    lo, hi = h.num_humans_range if h.num_humans_range is not None else (h.num_humans, h.num_humans)
+    p[P_DT] = cfg.time_step
+    p[P_MAX_STEPS] = cfg.max_steps
+    p[P_CIRCLE_R] = cfg.circle_radius
+    p[P_ARENA_W] = cfg.arena_half_width
+    p[P_ROBOT_GOAL_MIN] = cfg.robot_goal_min_dist
+    p[P_GROUP_ROBOT_R] = cfg.group_robot_circle_radius
+    p[P_GROUP_ROT_STEP] = cfg.group_rotation_step
+    p[P_GROUP_CENTER_RANGE] = cfg.group_center_range
+    p[P_GROUP_MIN] = cfg.group_min_size
+    p[P_GROUP_MAX] = cfg.group_max_size
+    p[P_GROUP_MEMBER_R] = cfg.group_member_radius
+    p[P_MAX_MOVING_GROUP] = cfg.max_moving_in_group_env
+    p[P_SCENARIO] = SCENARIO_FOV if cfg.scenario == "fov" else SCENARIO_GROUP
+    p[P_KINEMATICS] = KIN_HOLONOMIC if r.kinematics == "holonomic" else KIN_UNICYCLE
+    p[P_ROBOT_R] = r.radius
+    p[P_ROBOT_VPREF] = r.v_pref
+    p[P_INIT_HEADING] = r.initial_heading
+    p[P_MAX_DV] = r.max_delta_v
+    p[P_MAX_DTH] = r.max_delta_theta
+    p[P_NH_LO] = lo
+    p[P_NH_HI] = hi
+    p[P_H_RADIUS] = h.radius
+    p[P_H_VPREF] = h.v_pref
+    p[P_RANDOMIZE] = 1.0 if h.randomize_attributes else 0.0
+    p[P_R_LO], p[P_R_HI] = h.radius_range
+    p[P_V_LO], p[P_V_HI] = h.v_pref_range
+    p[P_START_NOISE] = h.start_noise
+    p[P_GC_INTERVAL_STEPS] = max(1, int(round(h.goal_change_interval / cfg.time_step)))
+    p[P_GC_CHANCE] = h.goal_change_chance
+    p[P_END_GC_CHANCE] = h.end_goal_change_chance
+    p[P_ORCA_NEIGHBOR_DIST] = o.neighbor_dist
+    p[P_ORCA_MAX_NB] = o.max_neighbors
+    p[P_ORCA_TH] = o.time_horizon
+    p[P_ORCA_INFLATE] = o.radius_margin + o.safety_space
+    p[P_ORCA_RESP] = o.responsibility
+    p[P_RW_SUCCESS] = rw.success
+    p[P_RW_COLLISION] = rw.collision
+    p[P_RW_TIMEOUT] = rw.timeout
+    p[P_RW_DISC_DIST] = rw.discomfort_dist
+    p[P_RW_DISC_FACTOR] = rw.discomfort_penalty_factor
+    p[P_RW_POT] = rw.potential_factor
+    p[P_RW_SPIN] = rw.spin_penalty_factor
+    p[P_RW_BACK] = rw.back_penalty_factor
+    return p
+
+
+def seed_state(seed: int) -> np.ndarray:
+    """xoshiro256** state (4,) uint64 for an episode seed (SeedSequence-mixed, never all zero)."""
+    state = np.random.SeedSequence(int(seed)).generate_state(4, dtype=np.uint64)
+    if not state.any():
+        state[0] = np.uint64(0x9E3779B97F4A7C15)
+    return state
+
+
+# ---------------------------------------------------------------------------------------
+# RNG
+
+
+@njit(cache=True, inline="always")
+def _rotl(x, k):
+    return (x << np.uint64(k)) | (x >> np.uint64(64 - k))
+
+
+@njit(cache=True)
+def rng_next(rng, i):
+    """Next 64-bit output of environment ``i``'s xoshiro256** stream."""
+    s0 = rng[i, 0]
+    s1 = rng[i, 1]
+    s2 = rng[i, 2]
+    s3 = rng[i, 3]
+    result = _rotl(s1 * np.uint64(5), 7) * np.uint64(9)
+    t = s1 << np.uint64(17)
+    s2 ^= s0
+    s3 ^= s1
+    s1 ^= s2
+    s0 ^= s3
+    s2 ^= t
+    s3 = _rotl(s3, 45)
+    rng[i, 0] = s0
+    rng[i, 1] = s1
+    rng[i, 2] = s2
+    rng[i, 3] = s3
+    return result
+
+
+@njit(cache=True)
+def rng_uniform(rng, i):
+    """Uniform double in [0, 1)."""
+    return float(rng_next(rng, i) >> np.uint64(11)) * (1.0 / 9007199254740992.0)
+
+
+@njit(cache=True)
+def rng_range(rng, i, lo, hi):
+    """Uniform double in [lo, hi)."""
+    return lo + (hi - lo) * rng_uniform(rng, i)
+
+
+@njit(cache=True)
+def rng_int(rng, i, lo, hi):
+    """Uniform integer in [lo, hi) (hi > lo)."""
+    return lo + int(rng_uniform(rng, i) * (hi - lo))
+
+
+# ---------------------------------------------------------------------------------------
+# Scenario generation
+
+
+@njit(cache=True)
+def _sample_attributes(p, rng, i, j, h_radius, h_vpref):
+    if p[P_RANDOMIZE] > 0.5:
+        h_vpref[i, j] = rng_range(rng, i, p[P_V_LO], p[P_V_HI])
+        h_radius[i, j] = rng_range(rng, i, p[P_R_LO], p[P_R_HI])
+    else:
+        h_vpref[i, j] = p[P_H_VPREF]
+        h_radius[i, j] = p[P_H_RADIUS]
+
+
+@njit(cache=True)
+def _clear_of_agents(p, i, j, px, py, r_pos, r_goal, h_pos, h_goal, h_radius, h_present):
+    """True if (px, py) keeps the discomfort distance to the robot and humans 0..j-1 (positions and goals)."""
+    disc = p[P_RW_DISC_DIST]
+    if p[P_KINEMATICS] == KIN_UNICYCLE:
+        # The reference keeps humans farther from a unicycle robot, which cannot dodge quickly.
+        min_robot = p[P_CIRCLE_R] / 2.0
+    else:
+        min_robot = h_radius[i, j] + p[P_ROBOT_R] + disc
+    if math.hypot(px - r_pos[i, 0], py - r_pos[i, 1]) < min_robot:
+        return False
+    if math.hypot(px - r_goal[i, 0], py - r_goal[i, 1]) < min_robot:
+        return False
+    for k in range(j):
+        if not h_present[i, k]:
+            continue
+        min_dist = h_radius[i, j] + h_radius[i, k] + disc
+        if math.hypot(px - h_pos[i, k, 0], py - h_pos[i, k, 1]) < min_dist:
+            return False
+        if math.hypot(px - h_goal[i, k, 0], py - h_goal[i, k, 1]) < min_dist:
+            return False
+    return True
+
+
+@njit(cache=True)
+def _spawn_circle_crosser(p, rng, i, j, r_pos, r_goal, h_pos, h_vel, h_goal, h_radius, h_vpref,
+                          h_present, h_static):
+    """Human j starts on the circle (plus noise) and aims at the opposite point."""
+    _sample_attributes(p, rng, i, j, h_radius, h_vpref)
+    noise = p[P_START_NOISE]
+    px = 0.0
+    py = 0.0
+    for _ in range(_MAX_TRIES):
+        angle = rng_uniform(rng, i) * 2.0 * math.pi
+        nx = rng_range(rng, i, -noise, noise) * h_vpref[i, j]
+        ny = rng_range(rng, i, -noise, noise) * h_vpref[i, j]
+        px = p[P_CIRCLE_R] * math.cos(angle) + nx
+        py = p[P_CIRCLE_R] * math.sin(angle) + ny
+        # The goal is the opposite point; check it as well.
+        if _clear_of_agents(p, i, j, px, py, r_pos, r_goal, h_pos, h_goal, h_radius, h_present) and \
+                _clear_of_agents(p, i, j, -px, -py, r_pos, r_goal, h_pos, h_goal, h_radius, h_present):
+            break
+    h_pos[i, j, 0] = px
+    h_pos[i, j, 1] = py
+    h_goal[i, j, 0] = -px
+    h_goal[i, j, 1] = -py
+    h_vel[i, j, 0] = 0.0
+    h_vel[i, j, 1] = 0.0
+    h_present[i, j] = True
+    h_static[i, j] = False
+
+
+@njit(cache=True)
+def _new_goal(p, rng, i, j, h_pos, h_goal, h_radius, h_vpref, h_present):
+    """A new goal for moving human j on the circle, clear of the other humans' goals."""
+    noise = p[P_START_NOISE]
+    n = h_pos.shape[1]
+    gx = 0.0
+    gy = 0.0
+    for _ in range(_MAX_TRIES):
+        angle = rng_uniform(rng, i) * 2.0 * math.pi
+        gx = p[P_CIRCLE_R] * math.cos(angle) + rng_range(rng, i, -noise, noise) * h_vpref[i, j]
+        gy = p[P_CIRCLE_R] * math.sin(angle) + rng_range(rng, i, -noise, noise) * h_vpref[i, j]
+        ok = True
+        for k in range(n):
+            if k == j or not h_present[i, k]:
+                continue
+            min_dist = h_radius[i, j] + h_radius[i, k] + p[P_RW_DISC_DIST]
+            if math.hypot(gx - h_goal[i, k, 0], gy - h_goal[i, k, 1]) < min_dist:
+                ok = False
+                break
+        if ok:
+            break
+    h_goal[i, j, 0] = gx
+    h_goal[i, j, 1] = gy
+
+
+@njit(cache=True)
+def _reset_fov(p, rng, i, n_h, r_pos, r_goal, h_pos, h_vel, h_goal, h_radius, h_vpref, h_present, h_static):
+    w = p[P_ARENA_W]
+    for _ in range(_MAX_TRIES):
+        r_pos[i, 0] = rng_range(rng, i, -w, w)
+        r_pos[i, 1] = rng_range(rng, i, -w, w)
+        r_goal[i, 0] = rng_range(rng, i, -w, w)
+        r_goal[i, 1] = rng_range(rng, i, -w, w)
+        if math.hypot(r_goal[i, 0] - r_pos[i, 0], r_goal[i, 1] - r_pos[i, 1]) >= p[P_ROBOT_GOAL_MIN]:
+            break
+    for j in range(n_h):
+        _spawn_circle_crosser(p, rng, i, j, r_pos, r_goal, h_pos, h_vel, h_goal, h_radius, h_vpref,
+                              h_present, h_static)
+
+
+@njit(cache=True)
+def _reset_group(p, rng, i, n_h, r_pos, r_goal, h_pos, h_vel, h_goal, h_radius, h_vpref, h_present,
+                 h_static, group_center, group_radius):
+    """Static circle groups while more than ``max_moving`` humans are unassigned, then crossers."""
+    member_r = p[P_GROUP_MEMBER_R]
+    rng_c = p[P_GROUP_CENTER_RANGE]
+    n_groups = 0
+    assigned = 0
+    remaining = n_h
+    while remaining > p[P_MAX_MOVING_GROUP]:
+        hi = min(int(p[P_GROUP_MAX]), remaining)
+        lo = int(p[P_GROUP_MIN])
+        size = lo if hi <= lo else rng_int(rng, i, lo, hi)
+        radius = member_r * 2.0 * size / (2.0 * math.pi)
+        cx = 0.0
+        cy = 0.0
+        for _ in range(_MAX_TRIES):
+            cx = rng_range(rng, i, -rng_c, rng_c)
+            cy = rng_range(rng, i, -rng_c, rng_c)
+            ok = True
+            for g in range(n_groups):
+                gap = radius + group_radius[g] + 2.0 * member_r + p[P_RW_DISC_DIST]
+                if math.hypot(cx - group_center[g, 0], cy - group_center[g, 1]) < gap:
+                    ok = False
+                    break
+            if ok:
+                break
+        group_center[n_groups, 0] = cx
+        group_center[n_groups, 1] = cy
+        group_radius[n_groups] = radius
+        n_groups += 1
+        for m in range(size):
+            j = assigned + m
+            a = 2.0 * math.pi * m / size
+            h_pos[i, j, 0] = cx + radius * math.cos(a)
+            h_pos[i, j, 1] = cy + radius * math.sin(a)
+            h_goal[i, j, 0] = h_pos[i, j, 0]
+            h_goal[i, j, 1] = h_pos[i, j, 1]
+            h_vel[i, j, 0] = 0.0
+            h_vel[i, j, 1] = 0.0
+            h_radius[i, j] = member_r
+            h_vpref[i, j] = 0.0
+            h_present[i, j] = True
+            h_static[i, j] = True
+        assigned += size
+        remaining -= size
+
+    # Robot start and goal: opposite points of a circle, rotated until clear of every group.
+    rr = p[P_GROUP_ROBOT_R]
+    angle = rng_uniform(rng, i) * 2.0 * math.pi
+    clearance = p[P_ROBOT_R] + member_r + p[P_RW_DISC_DIST]
+    for _ in range(int(2.0 * math.pi / p[P_GROUP_ROT_STEP]) + 1):
+        sx = rr * math.cos(angle)
+        sy = rr * math.sin(angle)
+        ok = True
+        for g in range(n_groups):
+            limit = group_radius[g] + clearance
+            if math.hypot(sx - group_center[g, 0], sy - group_center[g, 1]) < limit or \
+                    math.hypot(-sx - group_center[g, 0], -sy - group_center[g, 1]) < limit:
+                ok = False
+                break
+        if ok:
+            break
+        angle += p[P_GROUP_ROT_STEP]
+    r_pos[i, 0] = rr * math.cos(angle)
+    r_pos[i, 1] = rr * math.sin(angle)
+    r_goal[i, 0] = -r_pos[i, 0]
+    r_goal[i, 1] = -r_pos[i, 1]
+
+    for j in range(assigned, n_h):
+        _spawn_circle_crosser(p, rng, i, j, r_pos, r_goal, h_pos, h_vel, h_goal, h_radius, h_vpref,
+                              h_present, h_static)
+
+
+@njit(cache=True)
+def reset_batch(p, mask, rng, r_pos, r_vel, r_theta, r_speed, r_goal, h_pos, h_vel, h_goal, h_radius,
+                h_vpref, h_present, h_static, n_humans, time, steps, prev_goal_dist):
+    """Start a new episode in every environment with ``mask[i]``, drawing from its own RNG stream."""
+    num_envs, n_slots = h_present.shape
+    group_center = np.zeros((n_slots + 1, 2))
+    group_radius = np.zeros(n_slots + 1)
+    for i in range(num_envs):
+        if not mask[i]:
+            continue
+        lo = int(p[P_NH_LO])
+        hi = int(p[P_NH_HI])
+        n_h = lo if hi <= lo else rng_int(rng, i, lo, hi + 1)
+        n_humans[i] = n_h
+        for j in range(n_slots):
+            h_present[i, j] = False
+            h_static[i, j] = False
+            h_pos[i, j, 0] = 0.0
+            h_pos[i, j, 1] = 0.0
+            h_vel[i, j, 0] = 0.0
+            h_vel[i, j, 1] = 0.0
+            h_goal[i, j, 0] = 0.0
+            h_goal[i, j, 1] = 0.0
+            h_radius[i, j] = p[P_H_RADIUS]
+            h_vpref[i, j] = 0.0
+        if p[P_SCENARIO] == SCENARIO_FOV:
+            _reset_fov(p, rng, i, n_h, r_pos, r_goal, h_pos, h_vel, h_goal, h_radius, h_vpref,
+                       h_present, h_static)
+        else:
+            _reset_group(p, rng, i, n_h, r_pos, r_goal, h_pos, h_vel, h_goal, h_radius, h_vpref,
+                         h_present, h_static, group_center, group_radius)
+        r_vel[i, 0] = 0.0
+        r_vel[i, 1] = 0.0
+        r_theta[i] = p[P_INIT_HEADING]
+        r_speed[i] = 0.0
+        time[i] = 0.0
+        steps[i] = 0
+        prev_goal_dist[i] = math.hypot(r_goal[i, 0] - r_pos[i, 0], r_goal[i, 1] - r_pos[i, 1])
+
+
+# ---------------------------------------------------------------------------------------
+# Step
+
+
+@njit(cache=True, inline="always")
+def _segment_distance(ax, ay, bx, by):
+    """Distance from the origin to the segment a-b."""
+    dx = bx - ax
+    dy = by - ay
+    l2 = dx * dx + dy * dy
+    if l2 < 1e-18:
+        return math.hypot(ax, ay)
+    t = -(ax * dx + ay * dy) / l2
+    if t < 0.0:
+        t = 0.0
+    elif t > 1.0:
+        t = 1.0
+    return math.hypot(ax + t * dx, ay + t * dy)
+
+
+@njit(cache=True)
+def robot_motion(p, ax, ay, px, py, theta, speed):
+    """Apply one action with the robot's kinematics.
+
+    Returns (new_px, new_py, vx, vy, new_theta, new_speed, dtheta) where (vx, vy) is the world
+    velocity after the step. Holonomic: the action is the desired velocity, norm-clipped to v_pref,
+    and the heading follows the velocity. Unicycle: the action is (dv, dtheta), each clipped; the
+    speed accumulates and is clipped to [-v_pref, v_pref]; the pose moves on the exact arc.
+    """
+    dt = p[P_DT]
+    v_pref = p[P_ROBOT_VPREF]
+    if p[P_KINEMATICS] == KIN_HOLONOMIC:
+        norm = math.hypot(ax, ay)
+        if norm > v_pref:
+            ax = ax / norm * v_pref
+            ay = ay / norm * v_pref
+            norm = v_pref
+        new_theta = theta
+        if norm > 1e-9:
+            new_theta = math.atan2(ay, ax)
+        return px + ax * dt, py + ay * dt, ax, ay, new_theta, norm, 0.0
+    dv = min(max(ax, -p[P_MAX_DV]), p[P_MAX_DV])
+    dth = min(max(ay, -p[P_MAX_DTH]), p[P_MAX_DTH])
+    v = min(max(speed + dv, -v_pref), v_pref)
+    omega = dth / dt
+    new_theta = theta + dth
+    if abs(omega) > 1e-9:
+        nx = px + v / omega * (math.sin(new_theta) - math.sin(theta))
+        ny = py - v / omega * (math.cos(new_theta) - math.cos(theta))
+    else:
+        nx = px + v * math.cos(theta) * dt
+        ny = py + v * math.sin(theta) * dt
+    new_theta = math.atan2(math.sin(new_theta), math.cos(new_theta))
+    return nx, ny, v * math.cos(new_theta), v * math.sin(new_theta), new_theta, v, dth
+
+
+@njit(cache=True)
+def human_velocities(p, i, h_pos, h_vel, h_goal, h_radius, h_vpref, h_present, h_static, out,
+                     radius_buf, lines, proj_lines, order, dist_sq_buf, result):
+    """ORCA velocities of env i's moving humans from one snapshot (humans ignore the robot).
+
+    Returns the number of humans for which linear_program3 was needed.
+    """
+    n = h_present.shape[1]
+    inflate = p[P_ORCA_INFLATE]
+    for j in range(n):
+        radius_buf[j] = h_radius[i, j] + inflate
+    pos = h_pos[i]
+    vel = h_vel[i]
+    active = h_present[i]
+    pref = np.empty(2)
+    n_lp3 = 0
+    for j in range(n):
+        out[j, 0] = 0.0
+        out[j, 1] = 0.0
+        if not h_present[i, j] or h_static[i, j]:
+            continue
+        gx = h_goal[i, j, 0] - h_pos[i, j, 0]
+        gy = h_goal[i, j, 1] - h_pos[i, j, 1]
+        dist = math.hypot(gx, gy)
+        # The reference's ORCA prefers a unit vector to the goal (the raw vector within 1 m).
+        if dist > 1.0:
+            gx /= dist
+            gy /= dist
+        pref[0] = gx
+        pref[1] = gy
+        n_lp3 += compute_new_velocity(j, pos, vel, radius_buf, pref, h_vpref[i, j], active,
+                                      p[P_ORCA_NEIGHBOR_DIST], int(p[P_ORCA_MAX_NB]), p[P_ORCA_TH],
+                                      p[P_DT], p[P_ORCA_RESP], lines, proj_lines, order, dist_sq_buf,
+                                      result)
+        out[j, 0] = result[0]
+        out[j, 1] = result[1]
+    return n_lp3
+
+
+@njit(cache=True)
+def step_batch(p, active_env, actions, rng, r_pos, r_vel, r_theta, r_speed, r_goal, h_pos, h_vel, h_goal,
+               h_radius, h_vpref, h_present, h_static, time, steps, prev_goal_dist,
+               out_reward, out_terms, out_outcome, out_dmin):
+    """Advance every environment with ``active_env[i]`` by one step of dt.
+
+    Order within a step (as in CrowdNav): all human velocities from the same snapshot; the robot
+    moves with its action; d_min is the smallest surface distance between the robot and any human
+    along both agents' straight motion during the step; then all positions are integrated, the
+    goal and time limit are checked, the reward is computed, and humans update their goals.
+    """
+    num_envs, n = h_present.shape
+    dt = p[P_DT]
+    new_vel = np.zeros((n, 2))
+    radius_buf = np.zeros(n)
+    lines = np.zeros((n, 4))
+    proj_lines = np.zeros((n, 4))
+    order = np.zeros(n, np.int64)
+    dist_sq_buf = np.zeros(n)
+    result = np.zeros(2)
+    n_terms = out_terms.shape[1]
+    gc_interval = int(p[P_GC_INTERVAL_STEPS])
+    for i in range(num_envs):
+        for k in range(n_terms):
+            out_terms[i, k] = 0.0
+        out_reward[i] = 0.0
+        out_outcome[i] = RUNNING
+        if not active_env[i]:
+            continue
+        human_velocities(p, i, h_pos, h_vel, h_goal, h_radius, h_vpref, h_present, h_static, new_vel,
+                         radius_buf, lines, proj_lines, order, dist_sq_buf, result)
+        nx, ny, vx, vy, new_theta, new_speed, dth = robot_motion(
+            p, actions[i, 0], actions[i, 1], r_pos[i, 0], r_pos[i, 1], r_theta[i], r_speed[i])
+
+        d_min = 1e9
+        for j in range(n):
+            if not h_present[i, j]:
+                continue
+            hx1 = h_pos[i, j, 0] + new_vel[j, 0] * dt
+            hy1 = h_pos[i, j, 1] + new_vel[j, 1] * dt
+            d = _segment_distance(r_pos[i, 0] - h_pos[i, j, 0], r_pos[i, 1] - h_pos[i, j, 1],
+                                  nx - hx1, ny - hy1) - h_radius[i, j] - p[P_ROBOT_R]
+            if d < d_min:
+                d_min = d
+            h_pos[i, j, 0] = hx1
+            h_pos[i, j, 1] = hy1
+            h_vel[i, j, 0] = new_vel[j, 0]
+            h_vel[i, j, 1] = new_vel[j, 1]
+        r_pos[i, 0] = nx
+        r_pos[i, 1] = ny
+        r_vel[i, 0] = vx
+        r_vel[i, 1] = vy
+        r_theta[i] = new_theta
+        r_speed[i] = new_speed
+        steps[i] += 1
+        time[i] = steps[i] * dt
+        out_dmin[i] = d_min
+
+        goal_dist = math.hypot(r_goal[i, 0] - nx, r_goal[i, 1] - ny)
+        if d_min < 0.0:
+            out_terms[i, T_COLLISION] = p[P_RW_COLLISION]
+            out_outcome[i] = COLLISION
+        elif goal_dist < p[P_ROBOT_R]:
+            out_terms[i, T_SUCCESS] = p[P_RW_SUCCESS]
+            out_outcome[i] = SUCCESS
+        elif steps[i] >= p[P_MAX_STEPS]:
+            out_terms[i, T_TIMEOUT] = p[P_RW_TIMEOUT]
+            out_outcome[i] = TIMEOUT
+        elif d_min < p[P_RW_DISC_DIST]:
+            out_terms[i, T_DISCOMFORT] = (d_min - p[P_RW_DISC_DIST]) * p[P_RW_DISC_FACTOR] * dt
+        else:
+            out_terms[i, T_PROGRESS] = p[P_RW_POT] * (prev_goal_dist[i] - goal_dist)
+        prev_goal_dist[i] = goal_dist
+        if p[P_KINEMATICS] == KIN_UNICYCLE:
+            out_terms[i, T_SPIN] = -p[P_RW_SPIN] * dth * dth
+            if new_speed < 0.0:
+                out_terms[i, T_BACK] = -p[P_RW_BACK] * abs(new_speed)
+        total = 0.0
+        for k in range(n_terms):
+            total += out_terms[i, k]
+        out_reward[i] = total
+
+        # Goal updates of moving humans: a new goal on arrival, random changes every interval.
+        periodic = steps[i] % gc_interval == 0
+        for j in range(n):
+            if not h_present[i, j] or h_static[i, j]:
+                continue
+            if math.hypot(h_goal[i, j, 0] - h_pos[i, j, 0], h_goal[i, j, 1] - h_pos[i, j, 1]) < h_radius[i, j]:
+                if rng_uniform(rng, i) < p[P_END_GC_CHANCE]:
+                    _new_goal(p, rng, i, j, h_pos, h_goal, h_radius, h_vpref, h_present)
+            elif periodic and rng_uniform(rng, i) < p[P_GC_CHANCE]:
+                _new_goal(p, rng, i, j, h_pos, h_goal, h_radius, h_vpref, h_present)
