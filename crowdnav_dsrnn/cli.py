@@ -2,6 +2,8 @@
 
 =============  ==================================================================
 ``sim``        run and render simulator episodes with a baseline or a trained model
+``train``      PPO training of DS-RNN / RNN+Attn with resumable checkpoints
+``evaluate``   the paper's protocol: a method on an experiment's test cases, summary JSON
 ``demo``       the main job of the README (see :mod:`crowdnav_dsrnn.demo`)
 ``version``    print the package version
 =============  ==================================================================
@@ -63,6 +65,12 @@ def _sim(args: argparse.Namespace) -> int:
     return 0
 
 
+def _train(args: argparse.Namespace) -> int:
+    from crowdnav_dsrnn.rl.ppo import main_train
+
+    return main_train(args.train_args)
+
+
 def _demo(args: argparse.Namespace) -> int:
     from crowdnav_dsrnn.demo import main as demo_main
 
@@ -88,6 +96,17 @@ def build_parser() -> argparse.ArgumentParser:
     sim.add_argument("--gif-stride", type=int, default=1, help="use every n-th step in GIFs")
     sim.add_argument("--no-png", action="store_true", help="do not write the PNG of the final frame")
     sim.set_defaults(func=_sim)
+
+    train = subparsers.add_parser(
+        "train", help="train DS-RNN / RNN+Attn with PPO (crowdnav train --help for options)", add_help=False)
+    train.add_argument("train_args", nargs=argparse.REMAINDER)
+    train.set_defaults(func=_train)
+
+    evaluate = subparsers.add_parser("evaluate", help="run a method on an experiment's test cases, write a summary JSON")
+    from crowdnav_dsrnn.eval.evaluate import add_evaluate_arguments, main_evaluate
+
+    add_evaluate_arguments(evaluate)
+    evaluate.set_defaults(func=main_evaluate)
 
     demo = subparsers.add_parser("demo", help="the README's main job")
     demo.add_argument("--episodes", type=int, default=100, help="episodes per experiment")

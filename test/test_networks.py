@@ -250,10 +250,11 @@ def test_forward_sequence_matches_single_steps(kind):
     hidden = hidden0
     for t in range(steps):
         v, m, _, hidden = policy({k: x[t] for k, x in seq.items()}, hidden, dones[t])
-        torch.testing.assert_close(values[t], v, rtol=0, atol=0)
-        torch.testing.assert_close(means[t], m, rtol=0, atol=0)
+        # Batched layers may round differently from per-step ones (BLAS blocking): float32 noise only.
+        torch.testing.assert_close(values[t], v, rtol=0, atol=1e-5)
+        torch.testing.assert_close(means[t], m, rtol=0, atol=1e-5)
     for key in last:
-        torch.testing.assert_close(last[key], hidden[key], rtol=0, atol=0)
+        torch.testing.assert_close(last[key], hidden[key], rtol=0, atol=1e-5)
 
 
 @pytest.mark.parametrize("kind", KINDS)

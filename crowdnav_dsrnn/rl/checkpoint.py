@@ -134,7 +134,9 @@ def load_checkpoint(path: str | os.PathLike, device: torch.device | str = "cpu")
             f"{path} is not a crowdnav_dsrnn checkpoint (expected a dict with format={FORMAT!r}, got {what})"
         )
     if payload.get("version") != VERSION:
-        raise CheckpointError(f"{path}: checkpoint version {payload.get('version')} is not supported (expected {VERSION})")
+        raise CheckpointError(
+            f"{path}: checkpoint version {payload.get('version')} is not supported (expected {VERSION})"
+        )
     return payload
 
 
@@ -214,6 +216,6 @@ def export_model(checkpoint_path: str | os.PathLike, out_path: str | os.PathLike
 
 
 __all__ = [
-    "FORMAT", "VERSION", "CheckpointError", "atomic_torch_save", "checkpoint_payload", "save_checkpoint", "load_checkpoint",
-    "load_policy", "export_model",
+    "FORMAT", "VERSION", "CheckpointError", "atomic_torch_save", "checkpoint_payload", "save_checkpoint",
+    "load_checkpoint", "load_policy", "export_model",
 ]

@@ -247,6 +247,56 @@ class DSRNNEncoder(nn.Module):
         new_hidden = {"spatial": h_spatial, "temporal": h_temporal, "node": h_node}
         return self.output(h_node), new_hidden, alpha
 
+    def forward_sequence(
+        self, obs_seq: dict[str, torch.Tensor], hidden0: Hidden, dones: torch.Tensor
+    ) -> tuple[torch.Tensor, Hidden]:
+        """The same math as ``T`` calls of :meth:`forward` (with the ``done`` resets), faster.
+
+        Only the three GRU recurrences loop over time; every layer that does not feed a
+        recurrence (embeddings, attention, f_edge, the output layer) runs once over all T x B
+        rows, which cuts the number of small ops of PPO's update several-fold. Returns features
+        (T, B, 256) and the hidden state after the last step.
+        """
+        spatial_edges = obs_seq["spatial_edges"]
+        steps, batch, num_humans = spatial_edges.shape[:3]
+        mask = _human_mask(obs_seq, self.cfg.human_mask)  # (T, B, N) or None
+        keep = 1.0 - dones.to(spatial_edges.dtype)  # (T, B)
+        x_spatial = self.spatial_embed(spatial_edges)  # (T, B, N, 64)
+        x_temporal = self.temporal_embed(obs_seq["temporal_edges"])  # (T, B, 64)
+        h_spatial = hidden0["spatial"]
+        h_temporal = hidden0["temporal"]
+        spatial_seq, temporal_seq = [], []
+        for t in range(steps):
+            k = keep[t]
+            h_spatial = self.spatial_rnn(
+                x_spatial[t].reshape(batch * num_humans, -1),
+                (h_spatial * k.view(-1, 1, 1)).reshape(batch * num_humans, -1),
+            ).view(batch, num_humans, -1)
+            if mask is not None:
+                h_spatial = torch.where(mask[t].unsqueeze(-1), h_spatial, torch.zeros_like(h_spatial))
+            h_temporal = self.temporal_rnn(x_temporal[t], h_temporal * k.view(-1, 1))
+            spatial_seq.append(h_spatial)
+            temporal_seq.append(h_temporal)
+        hs = torch.stack(spatial_seq)  # (T, B, N, 256)
+        ht = torch.stack(temporal_seq)  # (T, B, 256)
+        if mask is None:
+            n = torch.full((steps, batch, 1), float(num_humans), device=hs.device, dtype=hs.dtype)
+        else:
+            n = mask.sum(dim=-1, keepdim=True).clamp(min=1).to(hs.dtype)
+        scores = torch.einsum("tbnd,tbd->tbn", self.query(hs), self.key(ht)) * (
+            n / math.sqrt(self.cfg.attention_size))
+        alpha = masked_softmax(scores, mask)
+        v_att = torch.einsum("tbn,tbnh->tbh", alpha, hs)
+        node_in = torch.cat([self.edge_embed(torch.cat([v_att, ht], dim=-1)),
+                             self.robot_embed(obs_seq["robot_node"])], dim=-1)  # (T, B, 128)
+        h_node = hidden0["node"]
+        node_seq = []
+        for t in range(steps):
+            h_node = self.node_rnn(node_in[t], h_node * keep[t].view(-1, 1))
+            node_seq.append(h_node)
+        features = self.output(torch.stack(node_seq))
+        return features, {"spatial": h_spatial, "temporal": h_temporal, "node": h_node}
+
 
 class RNNAttnEncoder(nn.Module):
     """RNN+Attn ablation body: OM-SARL-style attention over humans followed by one RNN.
@@ -290,14 +340,12 @@ class RNNAttnEncoder(nn.Module):
         """Zero state: node (B, 128). ``num_humans`` is unused (no per-human state)."""
         return {"node": torch.zeros(batch_size, self.cfg.node_rnn_size, device=device)}
 
-    def forward(
-        self, obs: dict[str, torch.Tensor], hidden: Hidden
-    ) -> tuple[torch.Tensor, Hidden, torch.Tensor]:
-        """One step (hidden already reset). Returns features (B, 256), new hidden, alpha (B, N)."""
+    def _gru_input(self, obs: dict[str, torch.Tensor], return_alpha: bool = False):
+        """[attention-weighted human feature, robot embedding] (B, 128) of one step (stateless)."""
         robot_node = obs["robot_node"]
         temporal_edges = obs["temporal_edges"]
         spatial_edges = obs["spatial_edges"]
-        batch, num_humans = spatial_edges.shape[:2]
+        num_humans = spatial_edges.shape[1]
         mask = _human_mask(obs, self.cfg.human_mask)
 
         joint = torch.cat(
@@ -318,11 +366,32 @@ class RNNAttnEncoder(nn.Module):
         scores = self.attention(torch.cat([e, global_state.expand_as(e)], dim=-1)).squeeze(-1)
         alpha = masked_softmax(scores, mask)
         human_feature = torch.einsum("bn,bnh->bh", alpha, self.mlp2(e))
+        gru_input = torch.cat([human_feature, self.robot_embed(robot_node)], dim=-1)
+        return (gru_input, alpha) if return_alpha else gru_input
 
-        h_node = self.node_rnn(
-            torch.cat([human_feature, self.robot_embed(robot_node)], dim=-1), hidden["node"]
-        )
+    def forward(
+        self, obs: dict[str, torch.Tensor], hidden: Hidden
+    ) -> tuple[torch.Tensor, Hidden, torch.Tensor]:
+        """One step (hidden already reset). Returns features (B, 256), new hidden, alpha (B, N)."""
+        gru_input, alpha = self._gru_input(obs, return_alpha=True)
+        h_node = self.node_rnn(gru_input, hidden["node"])
         return self.output(h_node), {"node": h_node}, alpha
+
+    def forward_sequence(
+        self, obs_seq: dict[str, torch.Tensor], hidden0: Hidden, dones: torch.Tensor
+    ) -> tuple[torch.Tensor, Hidden]:
+        """The same math as ``T`` calls of :meth:`forward`; only the GRU loops over time."""
+        steps, batch = dones.shape
+        flat = {k: v.reshape(steps * batch, *v.shape[2:]) for k, v in obs_seq.items() if k in self.obs_keys}
+        # Everything before the GRU is per step and stateless: run it once over T x B rows.
+        node_in = self._gru_input(flat).view(steps, batch, -1)
+        keep = 1.0 - dones.to(node_in.dtype)
+        h_node = hidden0["node"]
+        node_seq = []
+        for t in range(steps):
+            h_node = self.node_rnn(node_in[t], h_node * keep[t].view(-1, 1))
+            node_seq.append(h_node)
+        return self.output(torch.stack(node_seq)), {"node": h_node}
 
 
 def reset_hidden(hidden: Hidden, done: torch.Tensor) -> Hidden:
@@ -397,18 +466,13 @@ class Policy(nn.Module):
     def forward_sequence(
         self, obs_seq: dict[str, torch.Tensor], hidden0: Hidden, dones: torch.Tensor
     ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, Hidden]:
-        """Run ``forward`` over a (T, B, ...) sequence from ``hidden0``.
+        """Run ``forward`` over a (T, B, ...) sequence from ``hidden0`` (same math, batched over T
+        wherever no recurrence is involved; equal to a step loop up to float rounding).
 
         Returns values (T, B), means (T, B, action_dim), log_std (action_dim,), last hidden.
         """
-        hidden = hidden0
-        values, means = [], []
-        for t in range(dones.shape[0]):
-            obs_t = {key: obs_seq[key][t] for key in self.obs_keys}
-            value, mean, _, hidden = self(obs_t, hidden, dones[t])
-            values.append(value)
-            means.append(mean)
-        return torch.stack(values), torch.stack(means), self.log_std, hidden
+        features, hidden = self.encoder.forward_sequence(obs_seq, hidden0, dones)
+        return self.critic(features).squeeze(-1), self.actor_mean(features), self.log_std, hidden
 
     def act(
         self,

@@ -51,6 +51,7 @@ from typing import Any
 import numpy as np
 import torch
 import yaml
+from tqdm import tqdm
 
 from crowdnav_dsrnn.rl.checkpoint import atomic_torch_save, checkpoint_payload, load_checkpoint
 from crowdnav_dsrnn.rl.networks import Hidden, NetworkConfig, Policy, build_network
@@ -286,6 +287,7 @@ def obs_to_torch(obs: dict[str, np.ndarray], keys: Sequence[str], device: torch.
 
 
 def clone_hidden(hidden: Hidden) -> Hidden:
+    """A copy of a recurrent state (the rollout's initial hidden must not alias the running one)."""
     return {k: v.clone() for k, v in hidden.items()}
 
 
@@ -476,7 +478,7 @@ def ppo_update(
 
             for key, value in (("policy_loss", pg_loss), ("value_loss", v_loss), ("entropy", entropy_loss),
                                ("approx_kl", approx_kl), ("clip_frac", clip_frac)):
-                sums[key] += float(value)
+                sums[key] += float(value.detach())
             count += 1
     stats = {k: v / count for k, v in sums.items()}
     y_pred, y_true = buf.values.flatten(), returns.flatten()
@@ -530,7 +532,7 @@ def _csv_value(value: Any) -> Any:
 
 
 def _truncate_csv(path: Path, last_update: int) -> None:
-    """Keep the header and the rows up to ``last_update`` (atomically)."""
+    """Keep the header and the complete rows up to ``last_update`` (atomically)."""
     if not path.is_file():
         return
     with open(path, newline="", encoding="utf-8") as fh:
@@ -538,7 +540,8 @@ def _truncate_csv(path: Path, last_update: int) -> None:
     if not rows:
         return
     col = rows[0].index("update")
-    kept = [rows[0]] + [r for r in rows[1:] if r and int(r[col]) <= last_update]
+    # A run killed mid-write can leave a short last row: drop it with the rows after the checkpoint.
+    kept = [rows[0]] + [r for r in rows[1:] if len(r) == len(rows[0]) and int(r[col]) <= last_update]
     tmp = path.with_name(path.name + ".tmp")
     with open(tmp, "w", newline="", encoding="utf-8") as fh:
         csv.writer(fh).writerows(kept)
@@ -674,14 +677,12 @@ def train(cfg: TrainConfig, resume: str | os.PathLike | None = None, progress: b
         return checkpoint_payload(policy, sim_config, config=config_dict, global_step=global_step, update=update,
                                   state=state)
 
-    from tqdm import tqdm
-
     bar = tqdm(total=num_updates * batch_size, initial=min(global_step, num_updates * batch_size),
                disable=not progress, unit="step", dynamic_ncols=True, desc=run_dir.name)
     session_start = time.perf_counter()
     update, wall_time = start_update, wall_before
     boundary, saved_update = None, start_update
-    interrupted = _sigterm_as_keyboard_interrupt()
+    restore_sigterm = _sigterm_as_keyboard_interrupt()
     try:
         for update in range(start_update + 1, num_updates + 1):
             t_start = time.perf_counter()
@@ -739,7 +740,7 @@ def train(cfg: TrainConfig, resume: str | os.PathLike | None = None, progress: b
             atomic_torch_save(boundary, run_dir / "checkpoints" / "last.pt")
         raise
     finally:
-        interrupted()
+        restore_sigterm()
         bar.close()
         csv_file.close()
         if writer is not None:
@@ -756,7 +757,7 @@ def _sigterm_as_keyboard_interrupt():
         raise KeyboardInterrupt(f"signal {signum}")
 
     previous = signal.signal(signal.SIGTERM, handler)
-    return lambda: signal.signal(signal.SIGTERM, previous)
+    return lambda: signal.signal(signal.SIGTERM, signal.SIG_DFL if previous is None else previous)
 
 
 # ---------------------------------------------------------------------------------------------

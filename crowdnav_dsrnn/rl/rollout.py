@@ -79,11 +79,12 @@ class TorchPolicyAdapter:
 def _as_episode_policy(policy: Any, deterministic: bool) -> EpisodePolicy:
     if isinstance(policy, Policy):
         return TorchPolicyAdapter(policy, next(policy.parameters()).device, deterministic)
-    if hasattr(policy, "act") and hasattr(policy, "reset"):
+    if hasattr(policy, "act") and hasattr(policy, "reset") and not isinstance(policy, type):
         return policy
-    if callable(policy):  # a factory
+    if callable(policy):  # a factory (a class counts)
         return _as_episode_policy(policy(), deterministic)
-    raise TypeError(f"expected a Policy network, an object with reset()/act(), or a factory; got {type(policy).__name__}")
+    raise TypeError("expected a Policy network, an object with reset()/act(), or a factory; "
+                    f"got {type(policy).__name__}")
 
 
 def _wrap_angle(a: np.ndarray) -> np.ndarray:

@@ -1,0 +1,410 @@
+"""The policy node's logic without ROS: :class:`PolicyController`.
+
+One control step (:meth:`PolicyController.step`) turns the latest robot state, tracked humans and
+goal into a velocity command:
+
+1. safety checks: a goal exists, robot state and humans are at most ``input_timeout`` old
+   (everything reaching the controller has already been checked for NaN / inf); otherwise a
+   zero command with the reason;
+2. goal reached (distance < ``goal_tolerance``): zero command, status "reached", goal cleared;
+3. the observation, built by the simulator's own
+   :func:`~crowdnav_dsrnn.sim.observation.build_observation` from the human slots of
+   :class:`~crowdnav_dsrnn.control.tracks.TrackSlots` and the human memory (FoV, last-seen
+   positions, extrapolation);
+4. the policy's action (DS-RNN with hidden state kept per slot, or a baseline);
+5. the action as a velocity: holonomic [vx, vy] (world) -> ``linear.x/y`` in the base frame;
+   unicycle [dv, dtheta] clipped as in the simulator -> ``linear.x`` = new speed and
+   ``angular.z`` = dtheta / dt; then the speed and acceleration limits.
+
+A new goal starts a new episode for the policy, exactly like a simulator reset: hidden state,
+human memory and slot assignment are cleared (tracks are re-acquired from the next humans
+message). Time is in seconds of whatever clock stamps the inputs; "now" is never taken to be
+earlier than the newest input stamp, so a clock that lags its inputs (sim time arriving on
+/clock after the data) cannot make fresh data look stale.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from crowdnav_dsrnn.control.frames import world_to_base
+from crowdnav_dsrnn.control.tracks import HumanDetections, TrackSlots
+from crowdnav_dsrnn.sim.config import SimConfig
+from crowdnav_dsrnn.sim.observation import DEFAULT_HUMAN_RADIUS, HumanMemory, build_observation
+
+DEFAULT_MODEL = "dsrnn_fov360.pt"
+BASELINE_NAMES = ("orca", "sf")
+
+
+@dataclass(frozen=True)
+class PolicyNodeConfig:
+    """Parameters of the policy node (one ROS parameter per field)."""
+
+    model: str = DEFAULT_MODEL
+    """Checkpoint to run (a relative path not found from the working directory is looked up in the
+    package's models/ directory), or a baseline: 'orca' or 'sf'."""
+    experiment: str = "fov360"
+    """Experiment (name or YAML path) that configures the baselines (dt, robot, FoV); a checkpoint
+    brings its own training experiment and ignores this."""
+    lockstep: bool = False
+    """Compute one command per (robot state, humans) pair with equal stamps instead of on a timer
+    of period dt; for the simulator bridge's deterministic lockstep mode."""
+    nav_frame: str = "odom"
+    """Frame of the robot state, the humans and the goal; inputs in other frames are rejected."""
+    input_timeout: float = 0.5
+    """Robot state or humans older than this (s) stop the robot."""
+    goal_tolerance: float = 0.3
+    """The goal counts as reached within this distance (m); the simulator's success radius is the
+    robot radius (0.3 m), the paper's robot used 0.6 m."""
+    max_linear_speed: float = 1.0
+    """Largest commanded linear speed (m/s); holonomic commands are norm-clipped."""
+    max_angular_speed: float = 1.0
+    """Largest commanded |angular.z| (rad/s)."""
+    max_linear_accel: float = 0.0
+    """Largest change of the commanded linear velocity (m/s^2); 0 = no limit. Safety stops are
+    immediate."""
+    max_angular_accel: float = 0.0
+    """Largest change of the commanded angular velocity (rad/s^2); 0 = no limit."""
+    track_timeout: float = 5.0
+    """A track missing from the humans messages keeps its slot (extrapolated) for this long (s)."""
+
+    def __post_init__(self) -> None:
+        if not self.model:
+            raise ValueError("model must name a checkpoint or a baseline ('orca', 'sf')")
+        if not self.nav_frame:
+            raise ValueError("nav_frame must not be empty")
+        positive = ("input_timeout", "max_linear_speed", "max_angular_speed", "track_timeout")
+        for name in positive:
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value > 0.0):
+                raise ValueError(f"{name} must be a positive number, got {value}")
+        for name in ("goal_tolerance", "max_linear_accel", "max_angular_accel"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value >= 0.0):
+                raise ValueError(f"{name} must be >= 0, got {value}")
+
+
+class ModelNotFoundError(FileNotFoundError):
+    """The policy node's ``model`` names no file."""
+
+
+def resolve_model(model: str) -> Path:
+    """The checkpoint file named by ``model``: as given if it exists, else under models/.
+
+    Raises
+    ------
+    ModelNotFoundError
+        Naming every place looked at and how to get a model.
+    """
+    path = Path(model).expanduser()
+    tried = [path.resolve()]
+    if path.is_file():
+        return path
+    if not path.is_absolute():
+        from crowdnav_dsrnn.paths import models_dir
+
+        try:
+            candidate = models_dir() / path
+        except FileNotFoundError:
+            candidate = None
+        if candidate is not None:
+            if candidate.is_file():
+                return candidate
+            tried.append(candidate)
+    raise ModelNotFoundError(
+        f"model file not found: {' or '.join(str(p) for p in tried)}. Train a model (`crowdnav train`) "
+        f"and export it to models/{DEFAULT_MODEL}, or set the policy node's `model` parameter to a "
+        f"checkpoint path or to a baseline ({', '.join(BASELINE_NAMES)})."
+    )
+
+
+class NetworkPolicy:
+    """A recurrent DS-RNN / RNN+Attn network driving one robot, hidden state kept across steps.
+
+    The hidden state of human slot i is row ``hidden["spatial"][0, i]``; :meth:`forget_slots`
+    zeroes the rows of slots whose human changed.
+    """
+
+    def __init__(self, network):
+        from crowdnav_dsrnn.rl.rollout import TorchPolicyAdapter
+
+        self.adapter = TorchPolicyAdapter(network, next(network.parameters()).device, deterministic=True)
+        self.reset()
+
+    def reset(self) -> None:
+        """Start a new episode: the next step begins from a zero hidden state."""
+        self.adapter.reset(1)
+        self._done = np.ones(1, bool)
+
+    def forget_slots(self, slots: list[int]) -> None:
+        hidden = self.adapter.hidden
+        if slots and hidden is not None and "spatial" in hidden:
+            hidden["spatial"][:, slots] = 0.0
+
+    def act(self, obs: dict[str, np.ndarray]) -> np.ndarray:
+        """(2,) action for a batch-of-one observation."""
+        action = self.adapter.act(obs, self._done)
+        self._done = np.zeros(1, bool)
+        return action[0]
+
+
+class BaselinePolicy:
+    """A memoryless baseline (ORCA, social force) with the same interface as :class:`NetworkPolicy`."""
+
+    def __init__(self, policy):
+        self.policy = policy
+
+    def reset(self) -> None:
+        self.policy.reset(1)
+
+    def forget_slots(self, slots: list[int]) -> None:
+        """Baselines keep nothing per slot."""
+
+    def act(self, obs: dict[str, np.ndarray]) -> np.ndarray:
+        return np.asarray(self.policy.act(obs), dtype=np.float64).reshape(-1, 2)[0]
+
+
+def load_policy_for_node(config: PolicyNodeConfig) -> tuple[Any, SimConfig, str]:
+    """The policy, the experiment it drives and a description, from ``config.model``.
+
+    Raises
+    ------
+    ModelNotFoundError, crowdnav_dsrnn.rl.checkpoint.CheckpointError, ValueError
+    """
+    from crowdnav_dsrnn.sim.config import load_sim_config
+
+    if config.model in BASELINE_NAMES:
+        from crowdnav_dsrnn.policies import make_baseline
+
+        sim_config = load_sim_config(config.experiment)
+        return BaselinePolicy(make_baseline(config.model, sim_config)), sim_config, \
+            f"{config.model} baseline on {config.experiment}"
+    from crowdnav_dsrnn.rl.checkpoint import load_policy
+
+    path = resolve_model(config.model)
+    network, meta = load_policy(path)
+    return NetworkPolicy(network), meta["sim_config"], f"{meta['network_config'].kind} model {path}"
+
+
+@dataclass
+class RobotState:
+    """The robot in the navigation frame, as the localization node publishes it."""
+
+    stamp: float
+    """Measurement time (s)."""
+    position: np.ndarray
+    """(2,) m."""
+    velocity: np.ndarray
+    """(2,) world-frame velocity (m/s)."""
+    theta: float
+    """Heading (rad)."""
+
+    def __post_init__(self) -> None:
+        self.position = np.asarray(self.position, dtype=np.float64).reshape(2)
+        self.velocity = np.asarray(self.velocity, dtype=np.float64).reshape(2)
+        self.theta = float(self.theta)
+        values = np.concatenate([self.position, self.velocity, [self.theta, self.stamp]])
+        if not np.all(np.isfinite(values)):
+            raise ValueError("robot state contains NaN or inf")
+
+
+@dataclass
+class Goal:
+    """A navigation goal."""
+
+    stamp: float
+    position: np.ndarray
+
+    def __post_init__(self) -> None:
+        self.position = np.asarray(self.position, dtype=np.float64).reshape(2)
+        if not (np.all(np.isfinite(self.position)) and math.isfinite(self.stamp)):
+            raise ValueError("goal contains NaN or inf")
+
+    def same_as(self, other: "Goal | None") -> bool:
+        return other is not None and other.stamp == self.stamp and np.array_equal(other.position, self.position)
+
+
+@dataclass
+class Command:
+    """One control step's output."""
+
+    linear_x: float = 0.0
+    """Base frame (m/s)."""
+    linear_y: float = 0.0
+    """Base frame (m/s); holonomic models only."""
+    angular_z: float = 0.0
+    """rad/s; unicycle models only."""
+    stop_reason: str | None = None
+    """Why the command is a stop (None for a policy command)."""
+    action: np.ndarray | None = None
+    """The policy's raw action (holonomic world [vx, vy] or unicycle [dv, dtheta]), if it ran."""
+
+
+class PolicyController:
+    """Policy + observation + safety + limits for one robot (see the module docstring).
+
+    Parameters
+    ----------
+    policy : :class:`NetworkPolicy` or :class:`BaselinePolicy` (``reset``, ``forget_slots``, ``act``).
+    sim_config : the experiment the policy was trained for / configured with: dt, robot radius,
+        v_pref, kinematics, FoV, number of human slots, dummy position.
+    config : the node parameters.
+    """
+
+    def __init__(self, policy, sim_config: SimConfig, config: PolicyNodeConfig):
+        self.policy = policy
+        self.sim_config = sim_config
+        self.config = config
+        self.dt = sim_config.time_step
+        self.fov = math.radians(sim_config.robot.fov_deg)
+        self.holonomic = sim_config.robot.kinematics == "holonomic"
+        self.slots = TrackSlots(sim_config.humans.max_humans, config.track_timeout)
+        self.goal: Goal | None = None
+        self.status = "idle"
+        self.robot: RobotState | None = None
+        self.humans_stamp: float | None = None
+        self._newest_stamp = -math.inf
+        self._consumed_stamp = -math.inf  # robot stamp of the last step (lockstep: one step per stamp)
+        self._memory_stamp: float | None = None  # robot stamp of the last observation
+        self._last_velocity = np.zeros(2)  # last command: holonomic world [vx, vy], unicycle [v, omega]
+        self._reset_episode()
+
+    # -- inputs -------------------------------------------------------------------------
+    def set_config(self, config: PolicyNodeConfig) -> None:
+        """Apply changed parameters (limits, timeouts, tolerance)."""
+        self.config = config
+        self.slots.timeout = config.track_timeout
+
+    def set_goal(self, goal: Goal) -> bool:
+        """Take a goal; returns False for a repeat of the current goal (same stamp and position).
+
+        A new goal resets the hidden state, the human memory and the slots.
+        """
+        if goal.same_as(self.goal):
+            return False
+        self.goal = goal
+        self.status = "active"
+        self._reset_episode()
+        return True
+
+    def update_robot(self, state: RobotState) -> None:
+        self.robot = state
+        self._newest_stamp = max(self._newest_stamp, state.stamp)
+
+    def update_humans(self, detections: HumanDetections) -> None:
+        self.slots.update(detections, None if self.robot is None else self.robot.position)
+        self.humans_stamp = detections.stamp
+        self._newest_stamp = max(self._newest_stamp, detections.stamp)
+
+    def lockstep_ready(self) -> bool:
+        """A robot state and humans with the same stamp, newer than the last step, are waiting."""
+        return (self.robot is not None and self.humans_stamp is not None
+                and self.robot.stamp == self.humans_stamp and self.robot.stamp > self._consumed_stamp)
+
+    # -- the control step ------------------------------------------------------------------
+    def step(self, now: float) -> Command:
+        """One control step at time ``now`` (s); always returns a command (a stop when unsafe)."""
+        cfg = self.config
+        now = max(now, self._newest_stamp)
+        if self.robot is not None:
+            self._consumed_stamp = max(self._consumed_stamp, self.robot.stamp)
+        if self.goal is None:
+            return self._stop("no goal")
+        if self.robot is None or now - self.robot.stamp > cfg.input_timeout:
+            return self._stop("robot state missing or older than input_timeout")
+        if self.humans_stamp is None or now - self.humans_stamp > cfg.input_timeout:
+            return self._stop("humans missing or older than input_timeout")
+        robot = self.robot
+        if float(np.hypot(*(self.goal.position - robot.position))) < cfg.goal_tolerance:
+            self.goal = None
+            self.status = "reached"
+            return self._stop("goal reached")
+
+        obs = self._observe(robot)
+        action = np.asarray(self.policy.act(obs), dtype=np.float64)
+        if action.shape != (2,) or not np.all(np.isfinite(action)):
+            return self._stop("policy output is not a finite 2-vector")
+        command = self._command(action, robot)
+        command.action = action
+        return command
+
+    def _observe(self, robot: RobotState) -> dict[str, np.ndarray]:
+        """The batch-of-one observation of the current slots (updates the human memory)."""
+        self.slots.expire(robot.stamp)
+        freed = self.slots.pop_freed()
+        if freed:
+            self.memory.clear((0, freed))
+            self.policy.forget_slots(freed)
+        elapsed = 0.0 if self._memory_stamp is None else max(0.0, robot.stamp - self._memory_stamp)
+        self._memory_stamp = robot.stamp
+
+        s, mem = self.slots, self.memory
+        detected = s.detected
+        # A lost track the robot remembers goes in at exactly the position the builder would
+        # extrapolate it to, so its memory evolves as for a human out of view; a lost track never
+        # seen (it was only ever outside the FoV) has nothing to remember.
+        lost = s.occupied & ~detected & mem.seen[0]
+        extrapolated = mem.position[0] + mem.velocity[0] * elapsed
+        lost2 = lost[:, None]
+        human_pos = np.where(lost2, extrapolated, s.position)
+        human_vel = np.where(lost2, mem.velocity[0], s.velocity)
+        human_radius = np.where(lost, mem.radius[0], np.where(detected, s.radius, DEFAULT_HUMAN_RADIUS))
+        present = detected | lost
+        r = self.sim_config.robot
+        obs, self.memory = build_observation(
+            robot.position[None], robot.velocity[None], np.array([robot.theta]), r.radius, r.v_pref,
+            self.goal.position[None], human_pos[None], human_vel[None], human_radius[None], present[None],
+            self.fov, mem, np.array([elapsed]), self.sim_config.dummy_position)
+        obs["visible"][0, lost] = 0.0
+        return obs
+
+    def _command(self, action: np.ndarray, robot: RobotState) -> Command:
+        cfg, r = self.config, self.sim_config.robot
+        if self.holonomic:
+            velocity = action.copy()
+            speed = float(np.hypot(*velocity))
+            limit = min(cfg.max_linear_speed, r.v_pref)
+            if speed > limit:
+                velocity = velocity / speed * limit
+            if cfg.max_linear_accel > 0.0:
+                change = velocity - self._last_velocity
+                max_change = cfg.max_linear_accel * self.dt
+                norm = float(np.hypot(*change))
+                if norm > max_change:
+                    velocity = self._last_velocity + change / norm * max_change
+            self._last_velocity = velocity
+            linear = world_to_base(velocity, robot.theta)
+            return Command(float(linear[0]), float(linear[1]), 0.0)
+        # Unicycle: the simulator's kinematics (crowdnav_dsrnn.sim.kernels.robot_motion).
+        dv = min(max(action[0], -r.max_delta_v), r.max_delta_v)
+        dtheta = min(max(action[1], -r.max_delta_theta), r.max_delta_theta)
+        speed = robot.velocity[0] * math.cos(robot.theta) + robot.velocity[1] * math.sin(robot.theta)
+        v = min(max(speed + dv, -r.v_pref), r.v_pref)
+        omega = dtheta / self.dt
+        v = min(max(v, -cfg.max_linear_speed), cfg.max_linear_speed)
+        omega = min(max(omega, -cfg.max_angular_speed), cfg.max_angular_speed)
+        last_v, last_omega = self._last_velocity
+        if cfg.max_linear_accel > 0.0:
+            step = cfg.max_linear_accel * self.dt
+            v = min(max(v, last_v - step), last_v + step)
+        if cfg.max_angular_accel > 0.0:
+            step = cfg.max_angular_accel * self.dt
+            omega = min(max(omega, last_omega - step), last_omega + step)
+        self._last_velocity = np.array([v, omega])
+        return Command(float(v), 0.0, float(omega))
+
+    def _stop(self, reason: str) -> Command:
+        self._last_velocity = np.zeros(2)
+        return Command(stop_reason=reason)
+
+    def _reset_episode(self) -> None:
+        self.policy.reset()
+        self.slots.reset()
+        self.slots.pop_freed()
+        self.memory = HumanMemory.empty((1, self.slots.num_slots))
+        self._memory_stamp = None

@@ -1,0 +1,367 @@
+"""The sim bridge's logic without ROS: CrowdSim episodes one after another, and when to step.
+
+:class:`EpisodeRunner` plays the test cases ``first_case .. first_case + num_episodes - 1``
+(seed 1000 + k) in a one-environment :class:`~crowdnav_dsrnn.sim.batch.BatchCrowdSim` and
+measures each episode exactly as :func:`crowdnav_dsrnn.rl.rollout.run_episodes` does (same record
+keys), so the ROS graph's results compare one to one with the pure-simulator evaluation.
+
+:class:`Stepper` decides when to publish and step. Sim time advances by dt per step and per
+episode start, from dt (never 0, which a ROS clock reads as "no time yet"); stamps are integer
+nanoseconds. An episode goes
+
+1. publish the goal (stamped with the episode's first state) and wait until the policy node
+   acknowledges it on its goal status (re-published every second; ``goal_ack_timeout``), so the
+   policy has reset before it sees the episode's first state;
+2. publish a state (clock, odometry, humans); then
+   - lockstep: wait for the policy's one ``cmd_vel`` answer (``answer_timeout``: zero action and a
+     warning), pace to ``real_time_factor`` (0 = no pacing), step, publish the next state;
+   - real time: step every dt / real_time_factor with the latest ``cmd_vel`` (zero if none arrived
+     within ``answer_timeout``);
+3. the step that ends the episode publishes its outcome instead of a state (the policy never
+   answers a terminal state, so no command is in flight when the next episode starts).
+
+Before the first episode, lockstep also waits for the graph (the node reports when its
+publishers and the cmd_vel subscription are matched). In lockstep without timeouts the
+episode depends on nothing but the seed and the policy, whatever the machine's speed.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from crowdnav_dsrnn.control.frames import base_to_world, wrap_angle
+from crowdnav_dsrnn.sim import kernels as K
+from crowdnav_dsrnn.sim.batch import BatchCrowdSim
+from crowdnav_dsrnn.sim.config import SimConfig
+
+GOAL_REPUBLISH_PERIOD = 1.0  # s (wall) between goal re-publications while waiting for the ack
+
+
+@dataclass(frozen=True)
+class CrowdSimNodeConfig:
+    """Parameters of the crowdsim node (one ROS parameter per field)."""
+
+    experiment: str = "fov360"
+    """Experiment name (fov90 ... group20) or YAML path."""
+    first_case: int = 0
+    """First test case k (seed 1000 + k)."""
+    num_episodes: int = 10
+    """Number of test cases to run, k .. k + num_episodes - 1."""
+    real_time_factor: float = 1.0
+    """Sim seconds per wall second; 0 = as fast as the policy answers (lockstep only)."""
+    lockstep: bool = True
+    """Step only when the policy has answered the last state (deterministic); False = step on a
+    timer with the latest cmd_vel, like a real robot."""
+    answer_timeout: float = 5.0
+    """Wall seconds to wait for a cmd_vel (lockstep), or the age after which the last cmd_vel is
+    ignored (real time); the action is then zero."""
+    goal_ack_timeout: float = 10.0
+    """Wall seconds to wait for the policy's goal acknowledgement before starting anyway."""
+    apply_fov: bool = False
+    """Publish only the humans inside the robot's FoV (as a camera would); False = all (the policy
+    applies its FoV itself, exactly as the simulator does)."""
+    nav_frame: str = "odom"
+    """frame_id of the humans, the goal and the scene markers (the world frame)."""
+    gif_path: str = ""
+    """Write a GIF of one episode here ("" = none)."""
+    gif_episode: int = 0
+    """Which episode of the run (0-based) the GIF shows."""
+
+    def __post_init__(self) -> None:
+        if not self.experiment or not self.nav_frame:
+            raise ValueError("experiment and nav_frame must not be empty")
+        if self.first_case < 0 or self.num_episodes < 1 or self.first_case + self.num_episodes > 1000:
+            raise ValueError(f"test cases must lie in 0..999, got first_case={self.first_case}, "
+                             f"num_episodes={self.num_episodes}")
+        if not (math.isfinite(self.real_time_factor) and self.real_time_factor >= 0.0):
+            raise ValueError(f"real_time_factor must be >= 0, got {self.real_time_factor}")
+        if self.real_time_factor == 0.0 and not self.lockstep:
+            raise ValueError("real_time_factor 0 (as fast as possible) needs lockstep: true")
+        for name in ("answer_timeout", "goal_ack_timeout"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value > 0.0):
+                raise ValueError(f"{name} must be a positive number, got {value}")
+        if not 0 <= self.gif_episode < self.num_episodes:
+            raise ValueError(f"gif_episode must be in 0..{self.num_episodes - 1}, got {self.gif_episode}")
+
+
+@dataclass
+class SimFrame:
+    """What the robot's drivers would report at one instant (world frame = navigation frame)."""
+
+    stamp_ns: int
+    robot_position: np.ndarray
+    """(2,) m."""
+    robot_velocity: np.ndarray
+    """(2,) world frame, m/s."""
+    robot_theta: float
+    yaw_rate: float
+    """rad/s over the last step."""
+    robot_radius: float
+    goal: np.ndarray
+    """(2,)."""
+    human_ids: np.ndarray
+    """(K,) track ids = simulator slot indices."""
+    human_positions: np.ndarray
+    """(K, 2)."""
+    human_radii: np.ndarray
+    """(K,)."""
+    human_visible: np.ndarray
+    """(K,) bool, inside the robot's FoV."""
+    fov: float
+    """rad."""
+
+
+class EpisodeRunner:
+    """Test cases one after another in a one-environment simulator, with run_episodes' metrics.
+
+    Parameters
+    ----------
+    sim_config : the experiment.
+    seeds : one episode per seed, in order.
+    cases : the test case number of each seed (for the records).
+    gif_path, gif_index : write a GIF of episode ``gif_index`` (0-based) to ``gif_path``.
+    title : GIF title prefix.
+    gamma : as in :func:`~crowdnav_dsrnn.rl.rollout.run_episodes`.
+    """
+
+    def __init__(self, sim_config: SimConfig, seeds: list[int], cases: list[int] | None = None,
+                 gif_path: str | Path | None = None, gif_index: int = 0, title: str = "",
+                 gamma: float = 0.99):
+        self.config = sim_config
+        self.seeds = [int(s) for s in seeds]
+        self.cases = list(cases) if cases is not None else list(range(len(self.seeds)))
+        self.sim = BatchCrowdSim(sim_config, 1)
+        self.dt = sim_config.time_step
+        self.dt_ns = int(round(self.dt * 1e9))
+        self.index = -1
+        self.clock_steps = 0
+        self.gif_path = Path(gif_path) if gif_path else None
+        self.gif_index = gif_index
+        self.title = title
+        self.discount = gamma ** (sim_config.time_step * sim_config.robot.v_pref)
+        self.frames: list[dict] = []
+        self.yaw_rate = 0.0
+
+    @property
+    def stamp_ns(self) -> int:
+        """Sim time of the current state (ns)."""
+        return self.clock_steps * self.dt_ns
+
+    @property
+    def finished(self) -> bool:
+        return self.index >= len(self.seeds)
+
+    def start_next(self) -> bool:
+        """Reset to the next seed; False when every episode has been played."""
+        self.index += 1
+        if self.finished:
+            return False
+        self.sim.reset(seeds=[self.seeds[self.index]])
+        self.clock_steps += 1
+        self._ret = self._disc_ret = self._path = self._heading = 0.0
+        self._min_dist, self._disc_steps, self._disc_dist = math.inf, 0, 0.0
+        self.yaw_rate = 0.0
+        self.frames = [self.sim.snapshot(0)] if self._recording else []
+        return True
+
+    @property
+    def _recording(self) -> bool:
+        return self.gif_path is not None and self.index == self.gif_index
+
+    def frame(self) -> SimFrame:
+        s = self.sim.state
+        present = np.flatnonzero(s.human_present[0])
+        return SimFrame(
+            stamp_ns=self.stamp_ns, robot_position=s.robot_pos[0].copy(), robot_velocity=s.robot_vel[0].copy(),
+            robot_theta=float(s.robot_theta[0]), yaw_rate=self.yaw_rate, robot_radius=self.config.robot.radius,
+            goal=s.robot_goal[0].copy(), human_ids=present.astype(np.int64),
+            human_positions=s.human_pos[0, present].copy(), human_radii=s.human_radius[0, present].copy(),
+            human_visible=self.sim.observation["visible"][0, present] > 0.5, fov=self.sim.fov)
+
+    def action_from_twist(self, linear_x: float, linear_y: float, angular_z: float) -> np.ndarray:
+        """The simulator action of a base-frame Twist at the current state.
+
+        Holonomic: the base-frame velocity in the world frame. Unicycle: [new speed - current
+        speed, angular.z * dt], which the simulator clips as usual.
+        """
+        s = self.sim.state
+        theta = float(s.robot_theta[0])
+        if self.config.robot.kinematics == "holonomic":
+            return base_to_world((linear_x, linear_y), theta)
+        return np.array([linear_x - float(s.robot_speed[0]), angular_z * self.dt])
+
+    def step(self, action) -> dict[str, Any] | None:
+        """Advance by dt with ``action`` (2,); the episode's record when it ends, else None."""
+        s = self.sim.state
+        prev_pos = s.robot_pos[0].copy()
+        prev_theta = float(s.robot_theta[0])
+        steps_before = int(s.steps[0])
+        _, reward, terminated, truncated, outcome = self.sim.step(np.asarray(action, dtype=np.float64).reshape(1, 2))
+        self.clock_steps += 1
+        r = float(reward[0])
+        self._ret += r
+        self._disc_ret += self.discount ** steps_before * r
+        self._path += float(np.linalg.norm(s.robot_pos[0] - prev_pos))
+        turn = wrap_angle(float(s.robot_theta[0]) - prev_theta)
+        self._heading += abs(turn)
+        self.yaw_rate = turn / self.dt
+        d = float(self.sim.min_dist[0])
+        self._min_dist = min(self._min_dist, d)
+        if d < self.config.reward.discomfort_dist:
+            self._disc_steps += 1
+            self._disc_dist += d
+        if self._recording:
+            self.frames.append(self.sim.snapshot(0))
+        if not (terminated[0] or truncated[0]):
+            return None
+        return self._record(int(outcome[0]))
+
+    def _record(self, code: int) -> dict[str, Any]:
+        s = self.sim.state
+        steps = int(s.steps[0])
+        time = float(s.time[0])
+        record = {
+            "episode": self.index,
+            "case": self.cases[self.index],
+            "seed": self.seeds[self.index],
+            "outcome": K.OUTCOME_NAMES[code],
+            "time": time,
+            "nav_time": time if code == K.SUCCESS else math.nan,
+            "steps": steps,
+            "return": self._ret,
+            "discounted_return": self._disc_ret,
+            "path_length": self._path,
+            "min_dist": self._min_dist,
+            "time_in_discomfort": self._disc_steps / max(steps, 1),
+            "mean_dist_in_discomfort": self._disc_dist / self._disc_steps if self._disc_steps else math.nan,
+            "heading_change": self._heading,
+        }
+        if self._recording:
+            from crowdnav_dsrnn.sim import render
+
+            title = f"{self.title}case {record['case']}: {record['outcome']}"
+            record["gif"] = str(render.save_gif(self.frames, self.gif_path, title, stride=2))
+        return record
+
+
+@dataclass
+class Events:
+    """What the node must do after a Stepper call, in this order."""
+
+    outcomes: list[dict[str, Any]] = field(default_factory=list)
+    """Finished episodes' records, to publish."""
+    publish_goal: bool = False
+    """Publish the current episode's goal (and the clock)."""
+    publish_state: bool = False
+    """Publish the current state: clock, odometry, humans, scene."""
+    warnings: list[tuple[str, str]] = field(default_factory=list)
+    """(kind, message): kinds "ack timeout", "answer timeout"."""
+    done: bool = False
+    """Every episode has been played."""
+
+
+class Stepper:
+    """When the sim bridge publishes and steps (see the module docstring). Times ``now`` are wall
+    seconds of a monotonic clock."""
+
+    WAIT_GRAPH, WAIT_ACK, WAIT_ANSWER, RUNNING, DONE = "wait_graph", "wait_ack", "wait_answer", "running", "done"
+
+    def __init__(self, config: CrowdSimNodeConfig, runner: EpisodeRunner):
+        self.config = config
+        self.runner = runner
+        self.phase = self.WAIT_GRAPH
+        self._cmd = np.zeros(3)
+        self._cmd_time = -math.inf
+        self._answered = False
+        self._state_time = -math.inf
+        self._ack_start = self._goal_time = -math.inf
+        self._goal_stamp_ns = -1
+
+    @property
+    def goal_stamp_ns(self) -> int:
+        """Stamp of the current episode's goal (= its first state)."""
+        return self._goal_stamp_ns
+
+    @property
+    def period(self) -> float:
+        """Wall seconds per step when paced (inf when not)."""
+        rtf = self.config.real_time_factor
+        return self.runner.dt / rtf if rtf > 0.0 else math.inf
+
+    # -- events -------------------------------------------------------------------------
+    def on_timer(self, now: float, graph_ready: bool = True) -> Events:
+        events = Events()
+        if self.phase == self.WAIT_GRAPH:
+            if graph_ready or not self.config.lockstep:
+                self._start_episode(now, events)
+        elif self.phase == self.WAIT_ACK:
+            if now - self._ack_start > self.config.goal_ack_timeout:
+                events.warnings.append(("ack timeout", f"no goal acknowledgement from the policy within "
+                                                       f"{self.config.goal_ack_timeout} s; starting the episode anyway"))
+                self._publish_state(now, events)
+            elif now - self._goal_time >= GOAL_REPUBLISH_PERIOD:
+                self._goal_time = now
+                events.publish_goal = True
+        elif self.phase == self.WAIT_ANSWER:
+            if self._answered:
+                if now >= self._state_time + self._pace():
+                    self._advance(self._cmd, now, events)
+            elif now - self._state_time > self.config.answer_timeout:
+                events.warnings.append(("answer timeout", f"no cmd_vel within {self.config.answer_timeout} s; "
+                                                          "stepping with a zero action"))
+                self._advance(np.zeros(3), now, events)
+        elif self.phase == self.RUNNING:
+            fresh = now - self._cmd_time <= self.config.answer_timeout
+            self._advance(self._cmd if fresh else np.zeros(3), now, events)
+        return events
+
+    def on_goal_status(self, goal_stamp_ns: int | None, now: float) -> Events:
+        """The policy reports the goal it is driving to (its stamp), or None."""
+        events = Events()
+        if self.phase == self.WAIT_ACK and goal_stamp_ns == self._goal_stamp_ns:
+            self._publish_state(now, events)
+        return events
+
+    def on_cmd(self, linear_x: float, linear_y: float, angular_z: float, now: float) -> Events:
+        events = Events()
+        self._cmd = np.array([linear_x, linear_y, angular_z], dtype=np.float64)
+        self._cmd_time = now
+        if self.phase == self.WAIT_ANSWER and not self._answered:
+            self._answered = True
+            if now >= self._state_time + self._pace():
+                self._advance(self._cmd, now, events)
+        return events
+
+    # -- transitions ----------------------------------------------------------------------
+    def _pace(self) -> float:
+        return 0.0 if self.config.real_time_factor == 0.0 else self.period
+
+    def _start_episode(self, now: float, events: Events) -> None:
+        if not self.runner.start_next():
+            self.phase = self.DONE
+            events.done = True
+            return
+        self._goal_stamp_ns = self.runner.stamp_ns
+        self.phase = self.WAIT_ACK
+        self._ack_start = self._goal_time = now
+        events.publish_goal = True
+
+    def _publish_state(self, now: float, events: Events) -> None:
+        events.publish_state = True
+        self._state_time = now
+        self._answered = False
+        self.phase = self.WAIT_ANSWER if self.config.lockstep else self.RUNNING
+
+    def _advance(self, cmd: np.ndarray, now: float, events: Events) -> None:
+        record = self.runner.step(self.runner.action_from_twist(*cmd))
+        if record is None:
+            self._publish_state(now, events)
+            return
+        events.outcomes.append(record)
+        self._start_episode(now, events)

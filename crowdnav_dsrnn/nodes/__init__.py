@@ -1,0 +1,10 @@
+"""The ROS 2 nodes of crowdnav_dsrnn, one class per module (the sim bridge's is ``sim_bridge.crowdsim_node``).
+
+=====================  ====================================================================
+``policy_node``        robot state + tracked humans + goal -> /cmd_vel (DS-RNN or a baseline)
+``localization_node``  T265 odometry -> robot state in the re-zeroed navigation frame
+=====================  ====================================================================
+
+Topics, QoS and message conventions: :mod:`crowdnav_dsrnn.ros_interface`. The logic lives in
+:mod:`crowdnav_dsrnn.control` and is tested without ROS.
+"""

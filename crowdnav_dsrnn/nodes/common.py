@@ -1,0 +1,134 @@
+"""Helpers shared by the nodes: dataclass-backed parameters, throttled warnings, guarded callbacks.
+
+:class:`DataclassParameters` maps ROS parameters 1:1 onto the fields of a frozen library dataclass:
+it declares one parameter per field, with the field's default and its
+docstring as the description; builds the dataclass from the values the node started with (its
+``__post_init__`` validates them: an invalid params file fails at start-up, naming the field);
+then validates every later change in a set-parameters callback by building the candidate
+dataclass, and hands the accepted one to the node in a post-set callback.
+"""
+
+from __future__ import annotations
+
+import ast
+import dataclasses
+import functools
+import inspect
+import textwrap
+import time
+import traceback
+from typing import Any, Callable, get_origin, get_type_hints
+
+from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+
+
+def field_docs(cls: type) -> dict[str, str]:
+    """The docstrings under a dataclass's fields (``x: float = 1.0`` then ``\"\"\"doc\"\"\"``)."""
+    tree = ast.parse(textwrap.dedent(inspect.getsource(cls)))
+    body = tree.body[0].body
+    docs = {}
+    for node, after in zip(body, body[1:]):
+        if (isinstance(node, ast.AnnAssign) and isinstance(node.target, ast.Name) and isinstance(after, ast.Expr)
+                and isinstance(after.value, ast.Constant) and isinstance(after.value.value, str)):
+            docs[node.target.id] = " ".join(after.value.value.split())
+    return docs
+
+
+def _to_parameter(value: Any) -> Any:
+    return list(value) if isinstance(value, tuple) else value
+
+
+class DataclassParameters:
+    """The parameters of ``node`` for the fields of ``cls`` (see the module docstring).
+
+    Parameters
+    ----------
+    node : the node that declares them.
+    cls : a frozen dataclass whose fields all have defaults of type bool, int, float, str or
+        tuple[float, ...].
+    read_only : fields that cannot change after start-up (the node would have to be rebuilt).
+    on_change : called with the new config after an accepted change.
+
+    Attributes
+    ----------
+    config : the current config (an instance of ``cls``).
+    """
+
+    def __init__(self, node: Node, cls: type, read_only: tuple[str, ...] = (),
+                 on_change: Callable[[Any], None] | None = None):
+        self._node = node
+        self._cls = cls
+        self._hints = get_type_hints(cls)
+        self._on_change = on_change
+        docs = field_docs(cls)
+        defaults = cls()
+        self._names = [f.name for f in dataclasses.fields(cls)]
+        for name in self._names:
+            descriptor = ParameterDescriptor(description=docs.get(name, ""), read_only=name in read_only)
+            node.declare_parameter(name, _to_parameter(getattr(defaults, name)), descriptor)
+        values = {name: self._convert(name, node.get_parameter(name).value) for name in self._names}
+        try:
+            self.config = cls(**values)
+        except (TypeError, ValueError) as exc:
+            raise ValueError(f"{node.get_name()}: invalid parameters: {exc}") from exc
+        node.add_on_set_parameters_callback(self._validate)
+        node.add_post_set_parameters_callback(self._apply)
+
+    def _convert(self, name: str, value: Any) -> Any:
+        if get_origin(self._hints[name]) is tuple:
+            return tuple(float(v) for v in value)
+        return value
+
+    def _candidate(self, parameters: list[Parameter]):
+        changes = {p.name: self._convert(p.name, p.value) for p in parameters if p.name in self._names}
+        return dataclasses.replace(self.config, **changes) if changes else None
+
+    def _validate(self, parameters: list[Parameter]) -> SetParametersResult:
+        try:
+            self._candidate(parameters)
+        except (TypeError, ValueError) as exc:
+            return SetParametersResult(successful=False, reason=str(exc))
+        return SetParametersResult(successful=True)
+
+    def _apply(self, parameters: list[Parameter]) -> None:
+        if not any(p.name in self._names for p in parameters):
+            return
+        self.config = self._candidate(parameters)
+        if self._on_change is not None:
+            self._on_change(self.config)
+
+
+class WarningThrottle:
+    """Warnings at most once per ``period`` seconds (wall clock) per key, counting the repeats."""
+
+    def __init__(self, logger, period: float = 2.0):
+        self._logger = logger
+        self._period = period
+        self._last: dict[str, float] = {}
+        self._suppressed: dict[str, int] = {}
+
+    def warn(self, key: str, message: str) -> None:
+        now = time.monotonic()
+        if now - self._last.get(key, -float("inf")) < self._period:
+            self._suppressed[key] = self._suppressed.get(key, 0) + 1
+            return
+        repeats = self._suppressed.pop(key, 0)
+        self._last[key] = now
+        self._logger.warning(message + (f" ({repeats} more since the last report)" if repeats else ""))
+
+
+def guarded(throttle: WarningThrottle, callback: Callable) -> Callable:
+    """``callback`` that logs (throttled) instead of raising, so a bad message never kills the node."""
+
+    @functools.wraps(callback)
+    def wrapper(*args, **kwargs):
+        try:
+            return callback(*args, **kwargs)
+        except Exception as exc:  # noqa: BLE001 - the node must survive anything a message can cause
+            throttle.warn(f"exception in {callback.__name__}",
+                          f"{callback.__name__} failed: {exc!r}\n{traceback.format_exc()}")
+            return None
+
+    return wrapper

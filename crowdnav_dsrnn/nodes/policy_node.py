@@ -1,0 +1,143 @@
+"""``ros2 run crowdnav_dsrnn policy_node``: robot state + tracked humans + goal -> /cmd_vel.
+
+Subscribes ``crowdnav/odom`` (nav_msgs/Odometry from the localization node), ``crowdnav/humans``
+(visualization_msgs/MarkerArray, id = track id) and ``goal_pose`` (geometry_msgs/PoseStamped, as
+RViz sends it); publishes ``cmd_vel`` (geometry_msgs/Twist, base frame) and
+``crowdnav/goal_status`` (std_msgs/String, JSON ``{"status": "idle" | "active" | "reached",
+"goal": [x, y] | null, "goal_stamp_ns": int | null, "frame_id": ...}``, latched; every goal
+message, repeats included, is answered with the current status).
+
+One command per control period dt of the model (a timer on the node's clock, sim time under
+``use_sim_time``), or with ``lockstep`` one per (robot state, humans) pair with equal stamps.
+The logic is :class:`~crowdnav_dsrnn.control.controller.PolicyController`.
+"""
+
+from __future__ import annotations
+
+import sys
+
+import rclpy
+from geometry_msgs.msg import PoseStamped, Twist
+from nav_msgs.msg import Odometry
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from std_msgs.msg import String
+from visualization_msgs.msg import MarkerArray
+
+from crowdnav_dsrnn import ros_interface as ri
+from crowdnav_dsrnn.control.controller import PolicyController, PolicyNodeConfig, load_policy_for_node
+from crowdnav_dsrnn.nodes.common import DataclassParameters, WarningThrottle, guarded
+
+
+class PolicyNode(Node):
+    """The policy node (see the module docstring). Raises at construction when the model cannot
+    be loaded or a parameter is invalid."""
+
+    def __init__(self, **kwargs):
+        super().__init__("policy_node", **kwargs)
+        self._throttle = WarningThrottle(self.get_logger())
+        self._params = DataclassParameters(self, PolicyNodeConfig, read_only=("model", "experiment", "lockstep"),
+                                           on_change=self._on_parameters)
+        config = self._params.config
+        policy, sim_config, description = load_policy_for_node(config)
+        self._controller = PolicyController(policy, sim_config, config)
+        self._status = None
+        self._goal_stamp_ns = None
+
+        self._cmd_pub = self.create_publisher(Twist, ri.CMD_VEL, ri.COMMAND_QOS)
+        self._status_pub = self.create_publisher(String, ri.GOAL_STATUS, ri.LATCHED_QOS)
+        self.create_subscription(Odometry, ri.ROBOT_STATE, guarded(self._throttle, self._on_robot_state),
+                                 ri.SENSOR_QOS)
+        self.create_subscription(MarkerArray, ri.HUMANS, guarded(self._throttle, self._on_humans), ri.SENSOR_QOS)
+        self.create_subscription(PoseStamped, ri.GOAL, guarded(self._throttle, self._on_goal), ri.COMMAND_QOS)
+        self._timer = None
+        if not config.lockstep:
+            self._timer = self.create_timer(sim_config.time_step, guarded(self._throttle, self._control))
+        self._publish_status()
+        mode = "lockstep" if config.lockstep else f"every {sim_config.time_step} s"
+        self.get_logger().info(f"running the {description} ({sim_config.robot.kinematics}, "
+                               f"FoV {sim_config.robot.fov_deg:g} deg, {sim_config.humans.max_humans} human "
+                               f"slots), one command {mode}")
+
+    def _now(self) -> float:
+        return self.get_clock().now().nanoseconds / 1e9
+
+    def _on_parameters(self, config: PolicyNodeConfig) -> None:
+        self._controller.set_config(config)
+
+    def _on_robot_state(self, msg: Odometry) -> None:
+        try:
+            state = ri.odometry_to_robot_state(msg, self._params.config.nav_frame)
+        except ValueError as exc:
+            self._throttle.warn("robot state", f"robot state dropped: {exc}")
+            return
+        self._controller.update_robot(state)
+        self._lockstep()
+
+    def _on_humans(self, msg: MarkerArray) -> None:
+        try:
+            detections = ri.markers_to_detections(msg, self._params.config.nav_frame, self._now())
+        except ValueError as exc:
+            self._throttle.warn("humans", f"humans message dropped: {exc}")
+            return
+        self._controller.update_humans(detections)
+        self._lockstep()
+
+    def _on_goal(self, msg: PoseStamped) -> None:
+        try:
+            goal = ri.pose_to_goal(msg, self._params.config.nav_frame)
+        except ValueError as exc:
+            self._throttle.warn("goal", f"goal ignored: {exc}")
+            return
+        if self._controller.set_goal(goal):
+            self._goal_stamp_ns = ri.stamp_to_ns(msg.header.stamp)
+            self.get_logger().info(f"new goal ({goal.position[0]:.2f}, {goal.position[1]:.2f}): state reset")
+        self._publish_status(force=True)
+
+    def _lockstep(self) -> None:
+        if self._params.config.lockstep and self._controller.lockstep_ready():
+            self._control()
+
+    def _control(self) -> None:
+        command = self._controller.step(self._now())
+        self._cmd_pub.publish(ri.command_to_twist(command))
+        if command.stop_reason == "goal reached":
+            self.get_logger().info("goal reached: stopped")
+        elif command.stop_reason is not None:
+            self._throttle.warn(command.stop_reason, f"stopping: {command.stop_reason}")
+        self._publish_status()
+
+    def _publish_status(self, force: bool = False) -> None:
+        controller = self._controller
+        goal = controller.goal
+        status = {
+            "status": controller.status,
+            "goal": None if goal is None else [float(goal.position[0]), float(goal.position[1])],
+            "goal_stamp_ns": None if goal is None else self._goal_stamp_ns,
+            "frame_id": self._params.config.nav_frame,
+        }
+        if force or status != self._status:
+            self._status = status
+            self._status_pub.publish(ri.json_message(status))
+
+
+def main(args=None) -> int:
+    rclpy.init(args=args)
+    try:
+        node = PolicyNode()
+    except (OSError, ValueError) as exc:  # missing or invalid model, invalid parameters
+        rclpy.logging.get_logger("policy_node").fatal(str(exc))
+        rclpy.try_shutdown()
+        return 1
+    try:
+        rclpy.spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,139 @@
+"""``ros2 run sim_bridge crowdsim_node``: CrowdSim publishing what the robot's drivers would.
+
+Publishes ``/clock`` (rosgraph_msgs/Clock: run the other nodes with ``use_sim_time``),
+``camera/odom/sample`` (T265-style nav_msgs/Odometry: camera = base, pose in the world frame,
+twist in the body frame), ``goal_pose`` (geometry_msgs/PoseStamped, once per episode, latched),
+``crowdsim/humans`` (ground-truth humans as tracked humans, id = slot; remap the policy's
+``crowdnav/humans`` to it to bypass perception), ``crowdsim/markers`` (RViz scene) and
+``crowdsim/episode`` (std_msgs/String, one JSON record per finished episode with the keys of
+:func:`crowdnav_dsrnn.rl.rollout.run_episodes` plus ``episode``, ``case`` and ``gif``; latched,
+depth 1000). Subscribes ``cmd_vel`` (geometry_msgs/Twist, base frame) and
+``crowdnav/goal_status`` (the policy's goal acknowledgement).
+
+The stepping scheme (lockstep or real time) is :class:`crowdnav_dsrnn.control.episodes.Stepper`.
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+import time
+
+import rclpy
+from geometry_msgs.msg import PoseStamped, Twist
+from nav_msgs.msg import Odometry
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from rosgraph_msgs.msg import Clock
+from std_msgs.msg import String
+from visualization_msgs.msg import MarkerArray
+
+from crowdnav_dsrnn import ros_interface as ri
+from crowdnav_dsrnn.control.episodes import CrowdSimNodeConfig, EpisodeRunner, Events, Stepper
+from crowdnav_dsrnn.nodes.common import DataclassParameters, WarningThrottle, guarded
+
+WATCHDOG_PERIOD = 0.05  # s: timeouts and goal re-publication when stepping is not paced
+
+
+class CrowdSimNode(Node):
+    """The sim bridge node (see the module docstring)."""
+
+    def __init__(self, **kwargs):
+        super().__init__("crowdsim_node", **kwargs)
+        from crowdnav_dsrnn.eval.evaluate import test_seeds
+        from crowdnav_dsrnn.sim.config import load_sim_config
+
+        self._throttle = WarningThrottle(self.get_logger())
+        # Everything defines the episodes being played: no change after start-up.
+        self._params = DataclassParameters(self, CrowdSimNodeConfig,
+                                           read_only=tuple(CrowdSimNodeConfig.__dataclass_fields__))
+        config = self._params.config
+        sim_config = load_sim_config(config.experiment)
+        seeds = test_seeds(config.first_case, config.num_episodes)
+        cases = list(range(config.first_case, config.first_case + config.num_episodes))
+        self._runner = EpisodeRunner(sim_config, seeds, cases, gif_path=config.gif_path or None,
+                                     gif_index=config.gif_episode, title=f"{config.experiment} / ROS graph / ")
+        self._stepper = Stepper(config, self._runner)
+
+        self._clock_pub = self.create_publisher(Clock, ri.CLOCK, ri.SENSOR_QOS)
+        self._odom_pub = self.create_publisher(Odometry, ri.CAMERA_ODOM, ri.SENSOR_QOS)
+        self._goal_pub = self.create_publisher(PoseStamped, ri.GOAL, ri.LATCHED_QOS)
+        self._humans_pub = self.create_publisher(MarkerArray, ri.SIM_HUMANS, ri.SENSOR_QOS)
+        self._scene_pub = self.create_publisher(MarkerArray, ri.SIM_SCENE, ri.SENSOR_QOS)
+        self._episode_pub = self.create_publisher(String, ri.SIM_EPISODE, ri.EPISODE_QOS)
+        self._cmd_sub = self.create_subscription(Twist, ri.CMD_VEL, guarded(self._throttle, self._on_cmd),
+                                                 ri.COMMAND_QOS)
+        self.create_subscription(String, ri.GOAL_STATUS, guarded(self._throttle, self._on_goal_status),
+                                 ri.LATCHED_QOS)
+        period = self._stepper.period if math.isfinite(self._stepper.period) else WATCHDOG_PERIOD
+        self.create_timer(min(period, WATCHDOG_PERIOD) if config.lockstep else period,
+                          guarded(self._throttle, self._on_timer))
+        self._done_logged = False
+        mode = "lockstep" if config.lockstep else "real time"
+        self.get_logger().info(
+            f"{config.experiment}: test cases {config.first_case}..{config.first_case + config.num_episodes - 1}, "
+            f"{mode}, real-time factor {config.real_time_factor:g}")
+
+    def _graph_ready(self) -> bool:
+        """The policy and localization nodes are connected (lockstep waits for them)."""
+        return (self._odom_pub.get_subscription_count() > 0 and self._humans_pub.get_subscription_count() > 0
+                and self._cmd_sub.get_publisher_count() > 0)
+
+    def _on_timer(self) -> None:
+        self._handle(self._stepper.on_timer(time.monotonic(), self._graph_ready()))
+
+    def _on_cmd(self, msg: Twist) -> None:
+        if not ri.twist_is_finite(msg):
+            self._throttle.warn("cmd", "cmd_vel with NaN or inf ignored")
+            return
+        self._handle(self._stepper.on_cmd(msg.linear.x, msg.linear.y, msg.angular.z, time.monotonic()))
+
+    def _on_goal_status(self, msg: String) -> None:
+        try:
+            stamp = ri.parse_json_message(msg).get("goal_stamp_ns")
+        except ValueError as exc:
+            self._throttle.warn("goal status", f"goal status ignored: {exc}")
+            return
+        self._handle(self._stepper.on_goal_status(stamp, time.monotonic()))
+
+    def _handle(self, events: Events) -> None:
+        for kind, warning in events.warnings:
+            self._throttle.warn(kind, warning)
+        for record in events.outcomes:
+            self._episode_pub.publish(ri.json_message(record))
+            self.get_logger().info(f"case {record['case']}: {record['outcome']} after {record['time']:.2f} s")
+        if events.publish_goal or events.publish_state:
+            frame = self._runner.frame()
+            nav_frame = self._params.config.nav_frame
+            self._clock_pub.publish(Clock(clock=ri.ns_to_stamp(frame.stamp_ns)))
+            if events.publish_goal:
+                self._goal_pub.publish(ri.goal_to_pose(frame.goal, self._stepper.goal_stamp_ns, nav_frame))
+            if events.publish_state:
+                self._odom_pub.publish(ri.sim_frame_to_camera_odometry(frame))
+                self._humans_pub.publish(ri.humans_to_markers(frame, nav_frame, self._params.config.apply_fov))
+                self._scene_pub.publish(ri.scene_markers(frame, nav_frame))
+        if events.done and not self._done_logged:
+            self._done_logged = True
+            self.get_logger().info("all episodes played")
+
+
+def main(args=None) -> int:
+    rclpy.init(args=args)
+    try:
+        node = CrowdSimNode()
+    except (OSError, ValueError) as exc:  # unknown experiment, invalid parameters
+        rclpy.logging.get_logger("crowdsim_node").fatal(str(exc))
+        rclpy.try_shutdown()
+        return 1
+    try:
+        rclpy.spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
