@@ -65,12 +65,6 @@ def _sim(args: argparse.Namespace) -> int:
     return 0
 
 
-def _train(args: argparse.Namespace) -> int:
-    from crowdnav_dsrnn.rl.ppo import main_train
-
-    return main_train(args.train_args)
-
-
 def _demo(args: argparse.Namespace) -> int:
     from crowdnav_dsrnn.demo import main as demo_main
 
@@ -98,9 +92,7 @@ def build_parser() -> argparse.ArgumentParser:
     sim.set_defaults(func=_sim)
 
     train = subparsers.add_parser(
-        "train", help="train DS-RNN / RNN+Attn with PPO (crowdnav train --help for options)", add_help=False)
-    train.add_argument("train_args", nargs=argparse.REMAINDER)
-    train.set_defaults(func=_train)
+        "train", help="train DS-RNN / RNN+Attn with PPO (crowdnav train --help for options)")
 
     evaluate = subparsers.add_parser("evaluate", help="run a method on an experiment's test cases, write a summary JSON")
     from crowdnav_dsrnn.eval.evaluate import add_evaluate_arguments, main_evaluate
@@ -117,6 +109,12 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the subcommand named in ``argv`` (default: ``sys.argv[1:]``); return its exit code."""
+    argv = list(sys.argv[1:] if argv is None else argv)
+    if argv[:1] == ["train"]:
+        # `train` owns its options (argparse.REMAINDER cannot pass a leading "--help" through).
+        from crowdnav_dsrnn.rl.ppo import main_train
+
+        return main_train(argv[1:])
     args = build_parser().parse_args(argv)
     return args.func(args)
 

@@ -215,7 +215,9 @@ def test_group_env_start_states(experiment):
         for point in (s.robot_pos[i], s.robot_goal[i]):
             gap = np.linalg.norm(members - point, axis=1) - member_r - cfg.robot.radius
             assert gap.min() >= disc - 1e-9, f"{experiment} seed {i}: robot start/goal inside a group"
-        # Moving humans keep the discomfort distance to everyone; groups keep it to each other.
+        # Moving humans keep the discomfort distance to everyone, groups to each other. Members of
+        # one group stand shoulder to shoulder (a circle of circumference 2 r n, as in the
+        # reference: neighbours overlap by up to 6 cm) and are exempt.
         idx = np.flatnonzero(present)
         pos, rad = s.human_pos[i][idx], s.human_radius[i][idx]
         gap = surface_distances(pos, rad, pos, rad)
@@ -224,10 +226,10 @@ def test_group_env_start_states(experiment):
         same_group = (group_of[:, None] == group_of[None]) & (group_of[:, None] >= 0)
         gap[same_group | np.eye(len(idx), dtype=bool)] = np.inf
         assert gap.min() >= disc - 1e-9, f"{experiment} seed {i}: humans start too close"
-        moving = moving[idx]
-        pos, rad = pos[moving], rad[moving]
-        robot_gap = np.linalg.norm(pos - s.robot_pos[i], axis=1) - rad - cfg.robot.radius
-        assert robot_gap.size == 0 or robot_gap.min() >= disc - 1e-9
+        walkers = moving[idx]
+        for point in (s.robot_pos[i], s.robot_goal[i]):
+            robot_gap = np.linalg.norm(pos[walkers] - point, axis=1) - rad[walkers] - cfg.robot.radius
+            assert np.all(robot_gap >= disc - 1e-9), f"{experiment} seed {i}: human at the robot start/goal"
     assert len(sizes_seen) >= 3, f"group sizes never vary: {sizes_seen}"
 
 
