@@ -38,6 +38,9 @@ HERE = os.path.dirname(os.path.abspath(__file__))
 # return value. One line per executable.
 EXECUTABLES: list[tuple[str, str, str]] = [
     ("crowdnav_dsrnn", "crowdnav", "crowdnav_dsrnn.cli:main"),
+    ("crowdnav_dsrnn", "policy_node", "crowdnav_dsrnn.nodes.policy_node:main"),
+    ("crowdnav_dsrnn", "localization_node", "crowdnav_dsrnn.nodes.localization_node:main"),
+    ("sim_bridge", "crowdsim_node", "sim_bridge.crowdsim_node:main"),
 ]
 
 ROS_PACKAGES = ("crowdnav_dsrnn", "sim_bridge")

@@ -120,7 +120,7 @@ def test_discomfort():
     assert reward == pytest.approx(-0.625) and not terminated
     # Outside the zone: no discomfort, only progress (zero when standing still).
     place(sim, robot=(0.0, 0.0), goal=(5.0, 0.0), human=(0.9, 0.0))
-    reward, *_ , terms = step(sim, STILL)
+    reward, *_, terms = step(sim, STILL)
     assert reward == 0.0 and nonzero(terms) == {}
 
 

@@ -86,13 +86,11 @@ def test_antipodal_circles_never_overlap_and_all_arrive():
 
     present = s.human_present
     pair = present[:, :, None] & present[:, None, :] & ~np.eye(n_slots, dtype=bool)
-    min_gap = np.inf
     arrived_at = np.full(len(scenes), -1)
     for step in range(400):
         sim.step(np.zeros((len(scenes), 2)))
         centre = np.linalg.norm(s.human_pos[:, :, None] - s.human_pos[:, None], axis=-1)
         gap = np.where(pair, centre - 2 * human_radius, np.inf)
-        min_gap = min(min_gap, gap.min())
         assert gap.min() >= 0.0, f"humans overlap at step {step}: surface gap {gap.min():.4f} m"
         speed = np.linalg.norm(s.human_vel, axis=-1)
         assert speed.max() <= 1.0 + 1e-9
@@ -101,7 +99,6 @@ def test_antipodal_circles_never_overlap_and_all_arrive():
         if (arrived_at >= 0).all():
             break
     assert (arrived_at >= 0).all(), f"scenes not finished in 100 s: {np.flatnonzero(arrived_at < 0)}"
-    assert min_gap >= 0.0
 
 
 # ---------------------------------------------------------------------------------------

@@ -311,9 +311,12 @@ def _reset_group(p, rng, i, n_h, r_pos, r_goal, h_pos, h_vel, h_goal, h_radius, 
 
     # Robot start and goal: opposite points of a circle, rotated until clear of every group.
     rr = p[P_GROUP_ROBOT_R]
-    angle = rng_uniform(rng, i) * 2.0 * math.pi
+    angle0 = rng_uniform(rng, i) * 2.0 * math.pi
+    angle = angle0
     clearance = p[P_ROBOT_R] + member_r + p[P_RW_DISC_DIST]
-    for _ in range(int(2.0 * math.pi / p[P_GROUP_ROT_STEP]) + 1):
+    # If no rotation is clear (never seen in thousands of seeds) the last one tried is kept.
+    for k in range(int(2.0 * math.pi / p[P_GROUP_ROT_STEP]) + 1):
+        angle = angle0 + k * p[P_GROUP_ROT_STEP]
         sx = rr * math.cos(angle)
         sy = rr * math.sin(angle)
         ok = True
@@ -325,7 +328,6 @@ def _reset_group(p, rng, i, n_h, r_pos, r_goal, h_pos, h_vel, h_goal, h_radius, 
                 break
         if ok:
             break
-        angle += p[P_GROUP_ROT_STEP]
     r_pos[i, 0] = rr * math.cos(angle)
     r_pos[i, 1] = rr * math.sin(angle)
     r_goal[i, 0] = -r_pos[i, 0]

@@ -1,0 +1,19 @@
+# Parameters of `ros2 run sim_bridge crowdsim_node --ros-args --params-file config/crowdsim_node.yaml`.
+# One entry per field of crowdnav_dsrnn.control.episodes.CrowdSimNodeConfig.
+crowdsim_node:
+  ros__parameters:
+    experiment: fov360
+    # Test cases first_case .. first_case + num_episodes - 1 (seed 1000 + k).
+    first_case: 0
+    num_episodes: 10
+    # 1.0 = wall clock; 0.0 = as fast as the policy answers (needs lockstep).
+    real_time_factor: 1.0
+    # Step only after the policy answered each state: results independent of machine speed.
+    lockstep: true
+    answer_timeout: 5.0
+    goal_ack_timeout: 10.0
+    # true = publish only the humans inside the robot's FoV, as a camera would.
+    apply_fov: false
+    nav_frame: odom
+    gif_path: ""
+    gif_episode: 0

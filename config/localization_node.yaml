@@ -1,0 +1,18 @@
+# Parameters of `ros2 run crowdnav_dsrnn localization_node --ros-args --params-file config/localization_node.yaml`.
+# One entry per field of crowdnav_dsrnn.control.localization.LocalizationConfig.
+localization_node:
+  ros__parameters:
+    # Mounting pose of the T265 body frame in the robot's base frame (a URDF joint's xyz / rpy).
+    camera_xyz: [0.0, 0.0, 0.0]
+    camera_rpy: [0.0, 0.0, 0.0]
+    # REP 105: the T265's twist is in its body frame.
+    twist_in_child_frame: true
+    # The robot starts at initial_pose; also on `ros2 service call /localization_node/rezero std_srvs/srv/Trigger`.
+    zero_on_start: true
+    initial_pose: [0.0, 0.0, 0.0]
+    nav_frame: odom
+    base_frame: base_link
+    input_timeout: 0.5
+    max_speed: 3.0
+    # realsense-ros reports 0.01 x 10^(3 - confidence): 0.01 at high confidence, 0.1 at medium.
+    max_position_variance: 0.05

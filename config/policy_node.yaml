@@ -1,0 +1,20 @@
+# Parameters of `ros2 run crowdnav_dsrnn policy_node --ros-args --params-file config/policy_node.yaml`.
+# One entry per field of crowdnav_dsrnn.control.controller.PolicyNodeConfig (descriptions there and
+# in `ros2 param describe`). Floats must be written with a decimal point (ROS parameters are typed).
+policy_node:
+  ros__parameters:
+    # A checkpoint (relative paths are also looked up in the package's models/), or orca / sf.
+    model: dsrnn_fov360.pt
+    # Configures the baselines only; a checkpoint brings its training experiment.
+    experiment: fov360
+    lockstep: false
+    nav_frame: odom
+    input_timeout: 0.5
+    # The simulator's success radius is the robot radius (0.3 m); the paper's TurtleBot used 0.6 m.
+    goal_tolerance: 0.3
+    max_linear_speed: 1.0
+    max_angular_speed: 1.0
+    # 0.0 = no limit (the simulated robot has none); a Kobuki is comfortable below about 1.0 m/s^2.
+    max_linear_accel: 0.0
+    max_angular_accel: 0.0
+    track_timeout: 5.0
