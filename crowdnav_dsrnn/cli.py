@@ -4,6 +4,8 @@
 ``sim``        run and render simulator episodes with a baseline or a trained model
 ``train``      PPO training of DS-RNN / RNN+Attn with resumable checkpoints
 ``evaluate``   the paper's protocol: a method on an experiment's test cases, summary JSON
+``report``     the paper's figures and Table I from committed evaluation files
+``curve``      plot a training curve (progress.csv) as a PNG
 ``demo``       the main job of the README (see :mod:`crowdnav_dsrnn.demo`)
 ``version``    print the package version
 =============  ==================================================================
@@ -65,6 +67,16 @@ def _sim(args: argparse.Namespace) -> int:
     return 0
 
 
+def _curve(args: argparse.Namespace) -> int:
+    from crowdnav_dsrnn.eval.curves import plot_training_curve
+
+    run = Path(args.run)
+    csv_path = run / "progress.csv" if run.is_dir() else run
+    out = Path(args.out) if args.out else csv_path.with_suffix(".png")
+    print(f"wrote {plot_training_curve(csv_path, out, args.title)}")
+    return 0
+
+
 def _demo(args: argparse.Namespace) -> int:
     from crowdnav_dsrnn.demo import main as demo_main
 
@@ -99,6 +111,18 @@ def build_parser() -> argparse.ArgumentParser:
 
     add_evaluate_arguments(evaluate)
     evaluate.set_defaults(func=main_evaluate)
+
+    report = subparsers.add_parser("report", help="Fig. 5/6/7 and Table I from results/<experiment>/<method>.json")
+    from crowdnav_dsrnn.eval.report import add_report_arguments, main_report
+
+    add_report_arguments(report)
+    report.set_defaults(func=main_report)
+
+    curve = subparsers.add_parser("curve", help="plot a run's training curve (progress.csv) as a PNG")
+    curve.add_argument("run", help="run directory or progress.csv")
+    curve.add_argument("--out", help="PNG path (default: next to the CSV)")
+    curve.add_argument("--title", help="figure title")
+    curve.set_defaults(func=_curve)
 
     demo = subparsers.add_parser("demo", help="the README's main job")
     demo.add_argument("--episodes", type=int, default=100, help="episodes per experiment")

@@ -1,0 +1,253 @@
+"""``crowdnav report``: the paper's Fig. 5, Fig. 6, Table I and Fig. 7 from committed evaluation files.
+
+Inputs are ``results/<experiment>/<method>.json`` written by ``crowdnav evaluate``; a method
+without a file is shown as "not yet", never with invented numbers. Fig. 7 replays a few test
+cases with every method that can run (baselines, and models found under ``models/``).
+Outputs: ``results/fig5_fov.png``, ``results/fig6_group.png``, ``results/fig7_*.png``,
+``results/table1.md`` and ``results/README.md``.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+from typing import Any
+
+FOV_EXPERIMENTS = ("fov90", "fov180", "fov360")
+GROUP_EXPERIMENTS = ("group10", "group15", "group20")
+METHODS = ("orca", "sf", "cadrl", "om_sarl", "rgl", "rnn_attn", "dsrnn")
+METHOD_LABELS = {"orca": "ORCA", "sf": "SF", "cadrl": "CADRL", "om_sarl": "OM-SARL", "rgl": "RGL",
+                 "rnn_attn": "RNN+Attn", "dsrnn": "DS-RNN"}
+EXPERIMENT_LABELS = {"fov90": "FoV 90°", "fov180": "FoV 180°", "fov360": "FoV 360°",
+                     "group10": "10 humans", "group15": "15 humans", "group20": "20 humans"}
+
+# Paper Table I (navigation time, s), from shared/REFERENCE.md.
+PAPER_NAV_TIME = {
+    "orca": (9.12, 9.96, 10.40, 15.94, 19.09, 19.66),
+    "sf": (20.86, 24.28, 23.96, 24.60, 30.26, 31.12),
+    "cadrl": (30.84, 27.54, 33.46, 32.62, 36.81, 41.75),
+    "om_sarl": (18.32, 13.70, 21.04, 27.25, 23.79, 29.24),
+    "rgl": (9.54, 9.48, 9.59, 13.22, 14.75, 16.44),
+    "rnn_attn": (16.57, 14.00, 10.96, 16.01, 21.31, 25.55),
+    "dsrnn": (11.83, 10.99, 11.79, 13.51, 15.64, 15.52),
+}
+
+# Models used for each (method, experiment); the Group experiments share one model trained with
+# 10-20 humans per episode.
+MODEL_FILES = {
+    ("dsrnn", "fov90"): "dsrnn_fov90.pt", ("dsrnn", "fov180"): "dsrnn_fov180.pt",
+    ("dsrnn", "fov360"): "dsrnn_fov360.pt", ("rnn_attn", "fov90"): "rnn_attn_fov90.pt",
+    ("rnn_attn", "fov180"): "rnn_attn_fov180.pt", ("rnn_attn", "fov360"): "rnn_attn_fov360.pt",
+    **{("dsrnn", g): "dsrnn_group10_20.pt" for g in GROUP_EXPERIMENTS},
+    **{("rnn_attn", g): "rnn_attn_group10_20.pt" for g in GROUP_EXPERIMENTS},
+}
+
+
+def load_results(results_dir: Path) -> dict[tuple[str, str], dict[str, Any]]:
+    """(method, experiment) -> summary dict (records dropped) for every file present."""
+    out = {}
+    for experiment in FOV_EXPERIMENTS + GROUP_EXPERIMENTS:
+        for method in METHODS:
+            path = results_dir / experiment / f"{method}.json"
+            if path.is_file():
+                data = json.loads(path.read_text())
+                data.pop("records", None)
+                out[(method, experiment)] = data
+    return out
+
+
+def _fmt(value, digits=2) -> str:
+    if value is None or (isinstance(value, float) and math.isnan(value)):
+        return "–"
+    return f"{value:.{digits}f}"
+
+
+def table1_markdown(results) -> str:
+    """Table I: navigation time (s), ours with the paper's in parentheses; 'not yet' without results."""
+    experiments = FOV_EXPERIMENTS + GROUP_EXPERIMENTS
+    header = "| method | " + " | ".join(EXPERIMENT_LABELS[e] for e in experiments) + " |"
+    lines = [header, "|" + "---|" * (len(experiments) + 1)]
+    for method in METHODS:
+        cells = []
+        for k, e in enumerate(experiments):
+            r = results.get((method, e))
+            paper = PAPER_NAV_TIME[method][k]
+            cells.append(f"{_fmt(r['nav_time_s'])} ({paper:.2f})" if r else f"not yet ({paper:.2f})")
+        lines.append(f"| {METHOD_LABELS[method]} | " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
+def outcomes_markdown(results) -> str:
+    """Success / collision / timeout rates per method and experiment."""
+    experiments = FOV_EXPERIMENTS + GROUP_EXPERIMENTS
+    lines = ["| method | " + " | ".join(EXPERIMENT_LABELS[e] for e in experiments) + " |",
+             "|" + "---|" * (len(experiments) + 1)]
+    for method in METHODS:
+        cells = []
+        for e in experiments:
+            r = results.get((method, e))
+            cells.append(f"{r['success_rate']:.2f} / {r['collision_rate']:.2f} / {r['timeout_rate']:.2f}"
+                         if r else "not yet")
+        lines.append(f"| {METHOD_LABELS[method]} | " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
+def plot_outcome_bars(results, experiments, out_png: Path, title: str) -> Path:
+    """Stacked success / timeout / collision bars, one panel per method (paper Fig. 5 / Fig. 6)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, len(METHODS), figsize=(2.1 * len(METHODS), 3.2), sharey=True)
+    colors = {"success": "tab:green", "timeout": "tab:orange", "collision": "tab:red"}
+    x = range(len(experiments))
+    for ax, method in zip(axes, METHODS):
+        ax.set_title(METHOD_LABELS[method], fontsize=10)
+        ax.set_xticks(list(x), [EXPERIMENT_LABELS[e].replace(" humans", "") for e in experiments], fontsize=8)
+        ax.set_ylim(0, 100)
+        have = [results.get((method, e)) for e in experiments]
+        if not any(have):
+            ax.text(0.5, 0.5, "not yet", ha="center", va="center", transform=ax.transAxes, color="0.5")
+            continue
+        for i, r in enumerate(have):
+            if r is None:
+                ax.text(i, 50, "not\nyet", ha="center", va="center", fontsize=7, color="0.5")
+                continue
+            bottom = 0.0
+            for key in ("success", "timeout", "collision"):
+                h = 100.0 * r[f"{key}_rate"]
+                ax.bar(i, h, bottom=bottom, color=colors[key], width=0.7,
+                       label=key if (i == 0 and method == METHODS[0]) else None)
+                if h >= 6:
+                    ax.text(i, bottom + h / 2, f"{h:.0f}", ha="center", va="center", fontsize=7, color="white")
+                bottom += h
+    axes[0].set_ylabel("% of 500 test cases")
+    handles = [plt.Rectangle((0, 0), 1, 1, color=c) for c in colors.values()]
+    fig.legend(handles, list(colors), loc="lower center", ncol=3, fontsize=8, frameon=False)
+    fig.suptitle(title, fontsize=11)
+    fig.tight_layout(rect=(0, 0.07, 1, 0.95))
+    out_png.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(out_png, dpi=110)
+    plt.close(fig)
+    return out_png
+
+
+def available_policies(experiment: str, models_dir: Path | None):
+    """(label, policy) for every method that can run on ``experiment`` now."""
+    from crowdnav_dsrnn.policies import make_baseline
+    from crowdnav_dsrnn.sim.config import load_sim_config
+
+    cfg = load_sim_config(experiment)
+    out = [(METHOD_LABELS[m], make_baseline(m, cfg)) for m in ("orca", "sf")]
+    if models_dir is not None:
+        from crowdnav_dsrnn.rl.checkpoint import load_policy
+        from crowdnav_dsrnn.rl.rollout import TorchPolicyAdapter
+
+        for method in ("rnn_attn", "dsrnn"):
+            path = models_dir / MODEL_FILES[(method, experiment)]
+            if path.is_file():
+                network, _ = load_policy(path)
+                out.append((METHOD_LABELS[method], TorchPolicyAdapter(network)))
+    return cfg, out
+
+
+def plot_fig7(experiment: str, cases: list[int], out_png: Path, models_dir: Path | None) -> Path:
+    """Trajectories of every available method on the same test cases (paper Fig. 7)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from crowdnav_dsrnn.eval.record import record_episode
+    from crowdnav_dsrnn.sim.env import CrowdSimEnv
+    from crowdnav_dsrnn.sim.render import plot_trajectories
+
+    cfg, policies = available_policies(experiment, models_dir)
+    env = CrowdSimEnv(cfg)
+    fig, axes = plt.subplots(1, len(cases), figsize=(5 * len(cases), 5))
+    axes = [axes] if len(cases) == 1 else list(axes)
+    for ax, case in zip(axes, cases):
+        episodes = {}
+        for label, policy in policies:
+            ep = record_episode(env, policy, 1000 + case)
+            episodes[f"{label}: {ep.outcome}"] = ep.frames
+        plot_trajectories(ax, episodes, f"{EXPERIMENT_LABELS[experiment]}, test case {case}")
+    fig.tight_layout()
+    out_png.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(out_png, dpi=100)
+    plt.close(fig)
+    return out_png
+
+
+def build_report(results_dir: Path, models_dir: Path | None, fig7_cases: list[int]) -> Path:
+    """Write every figure, the tables and ``results/README.md``; returns the README path."""
+    results = load_results(results_dir)
+    fig5 = plot_outcome_bars(results, FOV_EXPERIMENTS, results_dir / "fig5_fov.png",
+                             "Success, timeout and collision rates w.r.t. the FoV (FoV env, 5 humans)")
+    fig6 = plot_outcome_bars(results, GROUP_EXPERIMENTS, results_dir / "fig6_group.png",
+                             "Success, timeout and collision rates w.r.t. the number of humans (Group env)")
+    fig7 = [plot_fig7(e, fig7_cases, results_dir / f"fig7_{e}.png", models_dir) for e in ("group20", "fov90")]
+    table = table1_markdown(results)
+    (results_dir / "table1.md").write_text(table + "\n")
+    missing = [f"{METHOD_LABELS[m]} / {e}" for m in METHODS for e in FOV_EXPERIMENTS + GROUP_EXPERIMENTS
+               if (m, e) not in results]
+    episodes = sorted({r["episodes"] for r in results.values()})
+    text = [
+        "# Results: the paper's evaluation, reproduced",
+        "",
+        "Generated by `crowdnav report` from the evaluation files `results/<experiment>/<method>.json`",
+        "(each written by `crowdnav evaluate ... --episodes 500 --out results/<experiment>/<method>.json`,",
+        "test cases 0..499 = seeds 1000..1499). Do not edit by hand.",
+        "",
+        f"Episodes per result: {', '.join(map(str, episodes)) if episodes else 'none yet'}.",
+        "",
+        "## Table I: navigation time (s) of successful episodes — ours (paper)",
+        "",
+        table,
+        "",
+        "## Success / collision / timeout rates",
+        "",
+        outcomes_markdown(results),
+        "",
+        "## Fig. 5: outcomes w.r.t. the FoV",
+        "",
+        f"![Fig. 5]({fig5.name})",
+        "",
+        "## Fig. 6: outcomes w.r.t. the number of humans",
+        "",
+        f"![Fig. 6]({fig6.name})",
+        "",
+        "## Fig. 7: trajectories of the methods on the same test cases",
+        "",
+        *[f"![Fig. 7]({p.name})" for p in fig7],
+        "",
+        "Humans ignore the robot, so they move identically for every method on a given test case.",
+        "",
+        "## Not yet evaluated",
+        "",
+        ", ".join(missing) if missing else "nothing: every method has every experiment.",
+        "",
+    ]
+    readme = results_dir / "README.md"
+    readme.write_text("\n".join(text))
+    return readme
+
+
+def main_report(args) -> int:
+    from crowdnav_dsrnn.paths import models_dir
+
+    try:
+        mdir = Path(args.models) if args.models else models_dir()
+    except FileNotFoundError:
+        mdir = None
+    readme = build_report(Path(args.results), mdir, [int(c) for c in args.fig7_cases.split(",")])
+    print(f"wrote {readme} and the figures beside it")
+    return 0
+
+
+def add_report_arguments(parser) -> None:
+    parser.add_argument("--results", default="results", help="directory of <experiment>/<method>.json files")
+    parser.add_argument("--models", help="directory of trained models (default: the package's models/)")
+    parser.add_argument("--fig7-cases", default="0,1,2", help="test cases shown in Fig. 7 (comma-separated)")
