@@ -23,7 +23,7 @@ TEST_SEED_OFFSET = 1000
 MAX_TEST_CASES = 1000  # seeds 1000..1999; 2000+ belong to training
 
 
-def test_seeds(first_case: int, episodes: int) -> list[int]:
+def case_seeds(first_case: int, episodes: int) -> list[int]:
     """Seeds of test cases ``first_case .. first_case + episodes - 1``."""
     if first_case < 0 or episodes < 1:
         raise ValueError(f"need first_case >= 0 and episodes >= 1, got {first_case}, {episodes}")
@@ -72,7 +72,7 @@ def evaluate(policy, sim_config: SimConfig, *, method: str, experiment: str, epi
     """Run test cases ``first_case..first_case+episodes-1`` and return the summary dict."""
     from crowdnav_dsrnn.rl.rollout import run_episodes
 
-    seeds = test_seeds(first_case, episodes)
+    seeds = case_seeds(first_case, episodes)
     t0 = time.perf_counter()
     records = run_episodes(policy, sim_config, seeds, num_envs=num_envs, progress=progress)
     wall = time.perf_counter() - t0

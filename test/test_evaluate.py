@@ -1,0 +1,82 @@
+"""The evaluation protocol, the CLI around it and the report (baselines only: no training needed)."""
+
+import json
+import math
+
+import pytest
+
+from crowdnav_dsrnn.cli import main
+from crowdnav_dsrnn.eval import report
+from crowdnav_dsrnn.eval.evaluate import evaluate, summarize, case_seeds
+from crowdnav_dsrnn.policies import make_baseline
+from crowdnav_dsrnn.sim.config import load_sim_config
+
+REQUIRED = ("method", "experiment", "episodes", "success_rate", "collision_rate", "timeout_rate", "nav_time_s")
+
+
+def test_test_seeds_are_the_reference_convention_and_stay_off_training_seeds():
+    assert case_seeds(0, 3) == [1000, 1001, 1002]
+    assert case_seeds(42, 1) == [1042]
+    with pytest.raises(ValueError, match="training"):
+        case_seeds(999, 2)
+    with pytest.raises(ValueError):
+        case_seeds(-1, 2)
+
+
+def test_evaluate_cli_writes_summary_with_required_keys(tmp_path):
+    out = tmp_path / "orca.json"
+    assert main(["evaluate", "--method", "orca", "--experiment", "fov90", "--episodes", "6",
+                 "--first-case", "10", "--out", str(out), "--quiet"]) == 0
+    data = json.loads(out.read_text())
+    for key in REQUIRED:
+        assert key in data
+    assert data["episodes"] == 6 and data["method"] == "orca" and data["experiment"] == "fov90"
+    assert math.isclose(data["success_rate"] + data["collision_rate"] + data["timeout_rate"], 1.0)
+    assert [r["case"] for r in data["records"]] == list(range(10, 16))
+    assert [r["seed"] for r in data["records"]] == list(range(1010, 1016))
+
+
+def test_any_first_case_gives_the_same_episodes_as_a_longer_run():
+    cfg = load_sim_config("group10")
+    policy = make_baseline("sf", cfg)
+    long = evaluate(policy, cfg, method="sf", experiment="group10", episodes=6, first_case=0,
+                    num_envs=4, progress=False)["records"]
+    short = evaluate(policy, cfg, method="sf", experiment="group10", episodes=3, first_case=3,
+                     num_envs=2, progress=False)["records"]
+    for a, b in zip(long[3:], short):
+        assert a["seed"] == b["seed"]
+        assert a["outcome"] == b["outcome"]
+        assert a["time"] == b["time"]
+        assert a["path_length"] == pytest.approx(b["path_length"], abs=1e-9)
+
+
+def test_summarize_nav_time_is_over_successes_only():
+    records = [
+        {"outcome": "success", "time": 10.0, "path_length": 8.0, "time_in_discomfort": 0.0,
+         "mean_dist_in_discomfort": math.nan, "discounted_return": 5.0, "heading_change": 1.0},
+        {"outcome": "collision", "time": 3.0, "path_length": 2.0, "time_in_discomfort": 0.5,
+         "mean_dist_in_discomfort": 0.1, "discounted_return": -15.0, "heading_change": 0.2},
+    ]
+    s = summarize(records)
+    assert s["success_rate"] == 0.5 and s["collision_rate"] == 0.5 and s["timeout_rate"] == 0.0
+    assert s["nav_time_s"] == 10.0 and s["path_length_m"] == 8.0
+    assert s["min_dist_in_discomfort_m"] == pytest.approx(0.1)
+
+
+def test_report_marks_missing_methods_as_not_yet_and_fills_readme(tmp_path):
+    results = tmp_path / "results"
+    (results / "fov90").mkdir(parents=True)
+    (results / "fov90" / "orca.json").write_text(json.dumps({
+        "method": "orca", "experiment": "fov90", "episodes": 500, "success_rate": 0.75,
+        "collision_rate": 0.2, "timeout_rate": 0.05, "nav_time_s": 9.5}))
+    loaded = report.load_results(results)
+    table = report.table1_markdown(loaded)
+    assert "| ORCA | 9.50 (9.12) | not yet (9.96)" in table
+    assert "| DS-RNN | not yet (11.83)" in table
+    readme = tmp_path / "README.md"
+    readme.write_text(f"intro\n{report.README_START}\nold\n{report.README_END}\nrest\n")
+    assert report.update_readme_table(readme, loaded)
+    text = readme.read_text()
+    assert "old" not in text and "0.75 / 0.20 / 0.05" in text and text.endswith("rest\n")
+    png = report.plot_outcome_bars(loaded, report.FOV_EXPERIMENTS, tmp_path / "fig5.png", "t")
+    assert png.stat().st_size > 1000

@@ -1,0 +1,396 @@
+"""The ROS nodes in-process: each alone with fake publishers, then the three together (parity).
+
+Every test spins a SingleThreadedExecutor until the messages it waits for have arrived (a wall
+clock deadline only bounds a failing test); nothing sleeps to synchronise.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+import time
+
+import numpy as np
+import pytest
+import yaml
+
+rclpy = pytest.importorskip("rclpy")
+
+from geometry_msgs.msg import PoseStamped, Twist  # noqa: E402
+from nav_msgs.msg import Odometry  # noqa: E402
+from rclpy.executors import SingleThreadedExecutor  # noqa: E402
+from rclpy.parameter import Parameter  # noqa: E402
+from std_msgs.msg import String  # noqa: E402
+from std_srvs.srv import Trigger  # noqa: E402
+from visualization_msgs.msg import Marker, MarkerArray  # noqa: E402
+
+from crowdnav_dsrnn import ros_interface as ri  # noqa: E402
+from crowdnav_dsrnn.control.controller import ModelNotFoundError  # noqa: E402
+from crowdnav_dsrnn.control.frames import base_to_world, yaw_to_quaternion  # noqa: E402
+from crowdnav_dsrnn.nodes.localization_node import LocalizationNode  # noqa: E402
+from crowdnav_dsrnn.nodes.policy_node import PolicyNode  # noqa: E402
+from crowdnav_dsrnn.nodes.policy_node import main as policy_main  # noqa: E402
+from crowdnav_dsrnn.rl.checkpoint import save_checkpoint  # noqa: E402
+from crowdnav_dsrnn.rl.networks import NetworkConfig, build_network  # noqa: E402
+from crowdnav_dsrnn.rl.rollout import TorchPolicyAdapter  # noqa: E402
+from crowdnav_dsrnn.sim.batch import BatchCrowdSim  # noqa: E402
+from crowdnav_dsrnn.sim.config import load_sim_config, to_dict  # noqa: E402
+from sim_bridge.crowdsim_node import CrowdSimNode  # noqa: E402
+
+pytestmark = pytest.mark.ros
+
+TINY = NetworkConfig(edge_rnn_size=16, node_rnn_size=16, output_size=16, head_hidden_size=16, attention_size=8,
+                     edge_input_embedding_size=8, edge_embedding_size=8, robot_embedding_size=8)
+PARITY_CASE = 3
+SHORT_FOV360 = dataclasses.replace(load_sim_config("fov360"), time_limit=15.0)
+
+
+def tiny_network(seed: int = 0, action_gain: float = 100.0):
+    """An untrained tiny DS-RNN with O(1) actions (the initial actor is scaled up)."""
+    import torch
+
+    torch.manual_seed(seed)
+    network = build_network(TINY)
+    with torch.no_grad():
+        network.actor_mean[-1].weight.mul_(action_gain)
+    return network.eval()
+
+
+@pytest.fixture(scope="module")
+def model_path(tmp_path_factory):
+    """A tiny model file trained (not really) on fov360 with a 15 s time limit."""
+    return save_checkpoint(tmp_path_factory.mktemp("model") / "tiny.pt", tiny_network(), SHORT_FOV360, kind="model")
+
+
+@pytest.fixture(scope="module")
+def short_experiment(tmp_path_factory):
+    path = tmp_path_factory.mktemp("experiment") / "fov360_short.yaml"
+    path.write_text(yaml.safe_dump(to_dict(SHORT_FOV360)))
+    return path
+
+
+@pytest.fixture
+def ros():
+    """A fresh ROS context and executor; every node made with ``make`` is destroyed afterwards."""
+    context = rclpy.Context()
+    rclpy.init(context=context)
+    executor = SingleThreadedExecutor(context=context)
+    nodes = []
+
+    def make(factory, **kwargs):
+        node = factory(context=context, **kwargs)
+        nodes.append(node)
+        executor.add_node(node)
+        return node
+
+    yield make, executor
+    executor.shutdown()
+    for node in nodes:
+        node.destroy_node()
+    rclpy.try_shutdown(context=context)
+
+
+def spin_until(executor, predicate, timeout: float = 20.0) -> None:
+    deadline = time.monotonic() + timeout
+    while not predicate():
+        assert time.monotonic() < deadline, "timed out waiting for the nodes"
+        executor.spin_once(timeout_sec=0.05)
+
+
+class Probe:
+    """A test node: publishers and recording subscriptions on the nodes' topics."""
+
+    def __init__(self, make, name="probe"):
+        self.node = make(lambda **kw: rclpy.create_node(name, **kw))
+        self.received: dict[str, list] = {}
+
+    def publisher(self, msg_type, topic, qos=ri.SENSOR_QOS):
+        return self.node.create_publisher(msg_type, topic, qos)
+
+    def record(self, msg_type, topic, qos=ri.SENSOR_QOS, callback=None):
+        self.received[topic] = []
+
+        def on_message(msg):
+            self.received[topic].append(msg)
+            if callback is not None:
+                callback(msg)
+
+        return self.node.create_subscription(msg_type, topic, on_message, qos)
+
+
+def robot_state(stamp_ns, position=(0.0, 0.0), theta=0.0, velocity=(0.0, 0.0), frame="odom"):
+    msg = Odometry()
+    msg.header.stamp = ri.ns_to_stamp(stamp_ns)
+    msg.header.frame_id = frame
+    msg.pose.pose.position.x, msg.pose.pose.position.y = position
+    (msg.pose.pose.orientation.x, msg.pose.pose.orientation.y, msg.pose.pose.orientation.z,
+     msg.pose.pose.orientation.w) = yaw_to_quaternion(theta)
+    msg.twist.twist.linear.x, msg.twist.twist.linear.y = velocity
+    return msg
+
+
+def humans(stamp_ns, positions, frame="odom", ids=None):
+    stamp = ri.ns_to_stamp(stamp_ns)
+    markers = [Marker(action=Marker.DELETEALL)]
+    markers[0].header.stamp, markers[0].header.frame_id = stamp, frame
+    for i, (x, y) in enumerate(positions):
+        m = Marker(id=i if ids is None else ids[i], type=Marker.CYLINDER, action=Marker.ADD)
+        m.header.stamp, m.header.frame_id = stamp, frame
+        m.pose.position.x, m.pose.position.y = x, y
+        m.scale.x = m.scale.y = 0.6
+        markers.append(m)
+    return MarkerArray(markers=markers)
+
+
+def goal(stamp_ns, x, y, frame="odom"):
+    msg = PoseStamped()
+    msg.header.stamp, msg.header.frame_id = ri.ns_to_stamp(stamp_ns), frame
+    msg.pose.position.x, msg.pose.position.y = x, y
+    return msg
+
+
+# -- policy node ---------------------------------------------------------------------------------------
+def test_policy_node_reads_a_params_file_and_validates_changes(ros, model_path, tmp_path):
+    make, _ = ros
+    params = tmp_path / "policy.yaml"
+    params.write_text(yaml.safe_dump({"policy_node": {"ros__parameters": {
+        "model": str(model_path), "lockstep": True, "goal_tolerance": 0.45, "max_linear_accel": 2.0}}}))
+    node = make(PolicyNode, cli_args=["--ros-args", "--params-file", str(params)])
+    config = node._controller.config
+    assert (config.model, config.lockstep, config.goal_tolerance, config.max_linear_accel) == \
+        (str(model_path), True, 0.45, 2.0)
+    assert config.input_timeout == 0.5  # default
+    described = node.describe_parameter("input_timeout")
+    assert "older than this" in described.description
+
+    rejected = node.set_parameters([Parameter("input_timeout", value=-1.0)])[0]
+    assert not rejected.successful and "input_timeout" in rejected.reason
+    assert not node.set_parameters([Parameter("model", value="orca")])[0].successful  # read-only
+    assert node.set_parameters([Parameter("max_linear_speed", value=0.5)])[0].successful
+    assert node._controller.config.max_linear_speed == 0.5
+
+
+def test_shipped_config_files_declare_every_parameter():
+    from crowdnav_dsrnn.control.controller import PolicyNodeConfig
+    from crowdnav_dsrnn.control.episodes import CrowdSimNodeConfig
+    from crowdnav_dsrnn.control.localization import LocalizationConfig
+    from crowdnav_dsrnn.paths import config_dir
+
+    for name, cls in (("policy_node", PolicyNodeConfig), ("localization_node", LocalizationConfig),
+                      ("crowdsim_node", CrowdSimNodeConfig)):
+        values = yaml.safe_load((config_dir() / f"{name}.yaml").read_text())[name]["ros__parameters"]
+        assert set(values) == {f.name for f in dataclasses.fields(cls)}, name
+        converted = {k: tuple(v) if isinstance(v, list) else v for k, v in values.items()}
+        assert cls(**converted) == cls(), f"config/{name}.yaml differs from the dataclass defaults"
+
+
+def test_policy_node_fails_at_start_up_without_its_model(ros, tmp_path):
+    make, _ = ros
+    missing = tmp_path / "absent.pt"
+    with pytest.raises(ModelNotFoundError, match=str(missing)):
+        make(PolicyNode, parameter_overrides=[Parameter("model", value=str(missing))])
+    assert policy_main(["--ros-args", "-p", f"model:={missing}"]) == 1
+
+
+def test_policy_node_survives_bad_input_and_stops_safely(ros, model_path):
+    make, executor = ros
+    # Sim time without a /clock: "now" is the newest input stamp, the test's stamps are never stale.
+    node = make(PolicyNode, parameter_overrides=[Parameter("model", value=str(model_path)),
+                                                 Parameter("lockstep", value=True),
+                                                 Parameter("use_sim_time", value=True)])
+    probe = Probe(make)
+    state_pub, humans_pub = probe.publisher(Odometry, ri.ROBOT_STATE), probe.publisher(MarkerArray, ri.HUMANS)
+    goal_pub = probe.publisher(PoseStamped, ri.GOAL, ri.COMMAND_QOS)
+    probe.record(Twist, ri.CMD_VEL, ri.COMMAND_QOS)
+    probe.record(String, ri.GOAL_STATUS, ri.LATCHED_QOS)
+    cmds, statuses = probe.received[ri.CMD_VEL], probe.received[ri.GOAL_STATUS]
+    spin_until(executor, lambda: statuses and state_pub.get_subscription_count() and humans_pub.get_subscription_count()
+               and goal_pub.get_subscription_count())
+    assert json.loads(statuses[-1].data)["status"] == "idle"
+
+    def pair(stamp_ns, **kwargs):
+        state_pub.publish(robot_state(stamp_ns, **kwargs))
+        humans_pub.publish(humans(stamp_ns, [(3.0, 1.0)]))
+        count = len(cmds)
+        spin_until(executor, lambda: len(cmds) > count)
+        return cmds[-1]
+
+    no_goal = pair(1_000_000_000)
+    assert (no_goal.linear.x, no_goal.linear.y) == (0.0, 0.0)
+
+    goal_pub.publish(goal(1_500_000_000, 4.0, 0.0))
+    spin_until(executor, lambda: json.loads(statuses[-1].data)["status"] == "active")
+    assert json.loads(statuses[-1].data)["goal_stamp_ns"] == 1_500_000_000
+
+    bad = robot_state(2_000_000_000)
+    bad.pose.pose.position.x = math.nan
+    state_pub.publish(bad)
+    wrong_frame = humans(2_000_000_000, [(3.0, 1.0)], frame="map")
+    humans_pub.publish(wrong_frame)
+    nan_humans = humans(2_000_000_000, [(math.nan, 1.0)])
+    humans_pub.publish(nan_humans)
+    broken = MarkerArray(markers=[Marker(id=1, type=Marker.CYLINDER)])  # scale 0: a non-positive radius
+    humans_pub.publish(broken)
+    probe_stamp = 2_500_000_000
+    moving = pair(probe_stamp)  # the node is alive and drives
+    assert math.hypot(moving.linear.x, moving.linear.y) > 0.05
+
+    reached = pair(3_000_000_000, position=(3.9, 0.0))
+    assert (reached.linear.x, reached.linear.y, reached.angular.z) == (0.0, 0.0, 0.0)
+    spin_until(executor, lambda: json.loads(statuses[-1].data)["status"] == "reached")
+    assert node._controller.goal is None
+
+
+def test_policy_node_stops_on_stale_input(ros, model_path):
+    make, executor = ros
+    make(PolicyNode, parameter_overrides=[Parameter("model", value=str(model_path))])  # timer mode, wall clock
+    probe = Probe(make)
+    state_pub, humans_pub = probe.publisher(Odometry, ri.ROBOT_STATE), probe.publisher(MarkerArray, ri.HUMANS)
+    goal_pub = probe.publisher(PoseStamped, ri.GOAL, ri.COMMAND_QOS)
+    probe.record(Twist, ri.CMD_VEL, ri.COMMAND_QOS)
+    probe.record(String, ri.GOAL_STATUS, ri.LATCHED_QOS)
+    cmds, statuses = probe.received[ri.CMD_VEL], probe.received[ri.GOAL_STATUS]
+    spin_until(executor, lambda: state_pub.get_subscription_count() and humans_pub.get_subscription_count()
+               and goal_pub.get_subscription_count())
+    now_ns = probe.node.get_clock().now().nanoseconds
+    goal_pub.publish(goal(now_ns, 4.0, 0.0))
+    spin_until(executor, lambda: statuses and json.loads(statuses[-1].data)["status"] == "active")
+    old = now_ns - 2_000_000_000
+    state_pub.publish(robot_state(old))
+    humans_pub.publish(humans(old, [(3.0, 1.0)]))
+    count = len(cmds)
+    spin_until(executor, lambda: len(cmds) > count + 1)  # two timer periods
+    assert all((c.linear.x, c.linear.y) == (0.0, 0.0) for c in cmds[count:])
+
+
+# -- localization node -------------------------------------------------------------------------------------
+def test_localization_node_applies_the_extrinsic_and_rezeroes(ros):
+    make, executor = ros
+    make(LocalizationNode, parameter_overrides=[
+        Parameter("camera_xyz", value=[0.2, 0.0, 0.3]), Parameter("camera_rpy", value=[0.0, 0.0, math.pi / 2]),
+        Parameter("zero_on_start", value=False), Parameter("initial_pose", value=[1.0, 2.0, 0.0])])
+    probe = Probe(make)
+    camera_pub = probe.publisher(Odometry, ri.CAMERA_ODOM)
+    probe.record(Odometry, ri.ROBOT_STATE)
+    states = probe.received[ri.ROBOT_STATE]
+    client = probe.node.create_client(Trigger, "/localization_node/rezero")
+    spin_until(executor, lambda: camera_pub.get_subscription_count() and client.service_is_ready())
+
+    def camera(stamp_ns, x, y, yaw, forward=0.0):
+        msg = Odometry()
+        msg.header.stamp = ri.ns_to_stamp(stamp_ns)
+        msg.header.frame_id, msg.child_frame_id = ri.CAMERA_ODOM_FRAME, ri.CAMERA_POSE_FRAME
+        msg.pose.pose.position.x, msg.pose.pose.position.y = x, y
+        (msg.pose.pose.orientation.x, msg.pose.pose.orientation.y, msg.pose.pose.orientation.z,
+         msg.pose.pose.orientation.w) = yaw_to_quaternion(yaw)
+        msg.twist.twist.linear.y = -forward  # the camera looks left: the base's forward is its -y
+        msg.pose.covariance[0] = msg.pose.covariance[7] = 0.01
+        return msg
+
+    # Base at (1, 0) heading +x: the camera sits 0.2 m ahead, turned 90 degrees.
+    camera_pub.publish(camera(1_000_000_000, 1.2, 0.0, math.pi / 2, forward=0.5))
+    spin_until(executor, lambda: len(states) == 1)
+    state = states[-1]
+    assert state.header.frame_id == "odom" and state.child_frame_id == "base_link"
+    assert (state.pose.pose.position.x, state.pose.pose.position.y) == pytest.approx((1.0, 0.0), abs=1e-12)
+    assert state.pose.pose.orientation.z == pytest.approx(0.0, abs=1e-12)
+    assert (state.twist.twist.linear.x, state.twist.twist.linear.y) == pytest.approx((0.5, 0.0), abs=1e-12)
+
+    bad = camera(1_100_000_000, math.nan, 0.0, math.pi / 2)
+    camera_pub.publish(bad)
+    future = client.call_async(Trigger.Request())
+    spin_until(executor, future.done)
+    assert future.result().success
+    camera_pub.publish(camera(1_200_000_000, 3.2, 0.0, math.pi / 2))
+    spin_until(executor, lambda: len(states) == 2)  # the NaN message produced nothing
+    assert (states[-1].pose.pose.position.x, states[-1].pose.pose.position.y) == pytest.approx((1.0, 2.0))
+
+
+# -- crowdsim node ------------------------------------------------------------------------------------------
+def test_crowdsim_node_plays_episodes_in_lockstep(ros, short_experiment, tmp_path):
+    make, executor = ros
+    short = dataclasses.replace(SHORT_FOV360, time_limit=1.0)
+    experiment = tmp_path / "fov360_1s.yaml"
+    experiment.write_text(yaml.safe_dump(to_dict(short)))
+    gif = tmp_path / "episode.gif"
+    make(CrowdSimNode, parameter_overrides=[
+        Parameter("experiment", value=str(experiment)), Parameter("first_case", value=5),
+        Parameter("num_episodes", value=2), Parameter("real_time_factor", value=0.0),
+        Parameter("gif_path", value=str(gif)), Parameter("gif_episode", value=1)])
+
+    # A fake policy: acknowledge every goal, answer every odometry message with a forward command.
+    probe = Probe(make, "fake_policy")
+    status_pub = probe.publisher(String, ri.GOAL_STATUS, ri.LATCHED_QOS)
+    cmd_pub = probe.publisher(Twist, ri.CMD_VEL, ri.COMMAND_QOS)
+    forward = Twist()
+    forward.linear.x = 0.5
+    probe.record(PoseStamped, ri.GOAL, ri.COMMAND_QOS,
+                 lambda g: status_pub.publish(ri.json_message({"goal_stamp_ns": ri.stamp_to_ns(g.header.stamp)})))
+    probe.record(Odometry, ri.CAMERA_ODOM, callback=lambda _: cmd_pub.publish(forward))
+    probe.record(MarkerArray, ri.SIM_HUMANS)
+    probe.record(String, ri.SIM_EPISODE, ri.EPISODE_QOS)
+    outcomes = probe.received[ri.SIM_EPISODE]
+    spin_until(executor, lambda: len(outcomes) == 2, timeout=60.0)
+
+    records = [json.loads(m.data) for m in outcomes]
+    assert [(r["case"], r["seed"], r["outcome"], r["steps"]) for r in records] == \
+        [(5, 1005, "timeout", 4), (6, 1006, "timeout", 4)]
+    assert records[1]["gif"] == str(gif) and gif.stat().st_size > 0
+    assert records[0]["path_length"] == pytest.approx(4 * 0.25 * 0.5)
+    odometry, markers = probe.received[ri.CAMERA_ODOM], probe.received[ri.SIM_HUMANS]
+    assert len(odometry) == len(markers) == 8  # 4 non-terminal states per episode
+    stamps = [ri.stamp_to_ns(m.header.stamp) for m in odometry]
+    assert stamps == sorted(set(stamps)) and stamps[0] == 250_000_000
+    first = markers[0].markers
+    assert first[0].action == Marker.DELETEALL and [m.id for m in first[1:]] == [0, 1, 2, 3, 4]
+    assert all(m.header.frame_id == "odom" and m.scale.x > 0.5 for m in first[1:])
+    assert odometry[1].twist.twist.linear.x == pytest.approx(0.5) and odometry[1].twist.twist.linear.y == \
+        pytest.approx(0.0, abs=1e-12)  # body frame
+
+
+# -- the three nodes together -----------------------------------------------------------------------------------
+def test_an_episode_through_the_nodes_matches_the_simulator_rollout(ros, model_path, short_experiment):
+    """crowdsim_node -> localization_node -> policy_node -> crowdsim_node in lockstep gives the
+    in-simulator rollout's actions (within 1e-5) and outcome for the same model and seed."""
+    make, executor = ros
+    seed = 1000 + PARITY_CASE
+    sim = BatchCrowdSim(SHORT_FOV360, 1)
+    obs = sim.reset(seeds=[seed])
+    adapter = TorchPolicyAdapter(tiny_network())
+    adapter.reset(1)
+    expected, done = [], np.ones(1, bool)
+    while True:
+        expected.append(adapter.act(obs, done)[0])
+        done[:] = False
+        obs, _, terminated, truncated, outcome = sim.step(expected[-1][None])
+        if terminated[0] or truncated[0]:
+            break
+    expected_outcome = sim.outcome_names(outcome)[0]
+
+    sim_time = Parameter("use_sim_time", value=True)
+    make(CrowdSimNode, parameter_overrides=[
+        Parameter("experiment", value=str(short_experiment)), Parameter("first_case", value=PARITY_CASE),
+        Parameter("num_episodes", value=1), Parameter("real_time_factor", value=0.0)])
+    make(LocalizationNode, parameter_overrides=[Parameter("zero_on_start", value=False), sim_time])
+    make(PolicyNode, parameter_overrides=[Parameter("model", value=str(model_path)),
+                                          Parameter("lockstep", value=True), sim_time],
+         cli_args=["--ros-args", "-r", f"{ri.HUMANS}:={ri.SIM_HUMANS}"])
+    probe = Probe(make)
+    probe.record(Odometry, ri.CAMERA_ODOM)
+    probe.record(Twist, ri.CMD_VEL, ri.COMMAND_QOS)
+    probe.record(String, ri.SIM_EPISODE, ri.EPISODE_QOS)
+    spin_until(executor, lambda: probe.received[ri.SIM_EPISODE], timeout=120.0)
+
+    record = json.loads(probe.received[ri.SIM_EPISODE][0].data)
+    assert (record["seed"], record["outcome"], record["steps"]) == (seed, expected_outcome, len(expected))
+    odometry, cmds = probe.received[ri.CAMERA_ODOM], probe.received[ri.CMD_VEL]
+    assert len(odometry) == len(cmds) == len(expected)
+    v_pref = SHORT_FOV360.robot.v_pref
+    for k, (odom, cmd, action) in enumerate(zip(odometry, cmds, expected)):
+        theta = 2.0 * math.atan2(odom.pose.pose.orientation.z, odom.pose.pose.orientation.w)
+        executed = base_to_world((cmd.linear.x, cmd.linear.y), theta)
+        speed = float(np.hypot(*action))
+        clipped = action / speed * v_pref if speed > v_pref else action
+        np.testing.assert_allclose(executed, clipped, atol=1e-5, err_msg=f"step {k}")
+    assert max(float(np.hypot(*a)) for a in expected) > 0.3  # the robot really moved
