@@ -125,7 +125,8 @@ def build_parser() -> argparse.ArgumentParser:
     curve.set_defaults(func=_curve)
 
     demo = subparsers.add_parser("demo", help="the README's main job")
-    demo.add_argument("--episodes", type=int, default=100, help="episodes per experiment")
+    demo.add_argument("--episodes", type=int, default=20, help="test cases run through the ROS graph")
+    demo.add_argument("--sim-episodes", type=int, default=100, help="test cases per experiment in the batched simulator")
     demo.add_argument("--out", default="outputs/demo", help="output directory")
     demo.set_defaults(func=_demo)
     return parser

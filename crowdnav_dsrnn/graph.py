@@ -48,14 +48,16 @@ def default_domain_id() -> int:
     return 1 + (os.getpid() + 50) % 100
 
 
-def _model_experiment(model: str) -> tuple[str, dict[str, Any] | None]:
-    """(the policy parameter, the training experiment as a dict, or None for a baseline)."""
+def _model_experiment(model: str) -> tuple[str, dict[str, Any] | None, str]:
+    """(the policy parameter, the training experiment as a dict or None for a baseline, its name)."""
     if model in BASELINE_NAMES:
-        return model, None
+        return model, None, "fov360"
     from crowdnav_dsrnn.rl.checkpoint import load_checkpoint
 
     path = resolve_model(model).resolve()
-    return str(path), load_checkpoint(path)["sim_config"]
+    payload = load_checkpoint(path)
+    name = Path(str((payload.get("config") or {}).get("experiment") or "model")).stem
+    return str(path), payload["sim_config"], name
 
 
 def _node_parameters(name: str) -> dict[str, Any]:
@@ -190,10 +192,11 @@ def run_graph(model: str = DEFAULT_MODEL, *, experiment: str | None = None, epis
     GraphError
         A node died or the run took longer than ``timeout`` (with the logs' tails).
     """
-    from crowdnav_dsrnn.eval.evaluate import summarize, test_seeds
+    from crowdnav_dsrnn.eval.evaluate import case_seeds, summarize
 
-    test_seeds(first_case, episodes)  # validates the range
-    policy_param, trained = _model_experiment(str(model))
+    case_seeds(first_case, episodes)  # validates the range
+    policy_param, trained, label = _model_experiment(str(model))
+    label = Path(experiment).stem if experiment else label
     with tempfile.TemporaryDirectory(prefix="crowdnav_graph_") as tmp:
         logs = Path(log_dir) if log_dir is not None else Path(tmp)
         logs.mkdir(parents=True, exist_ok=True)
@@ -232,7 +235,7 @@ def run_graph(model: str = DEFAULT_MODEL, *, experiment: str | None = None, epis
         wall = time.monotonic() - t0
     summary = {
         "method": Path(str(model)).stem,
-        "experiment": Path(experiment).stem,
+        "experiment": label,
         "runner": "ros_graph",
         "episodes": episodes,
         "first_case": first_case,
@@ -258,18 +261,20 @@ def simulator_summary(model: str, *, experiment: str | None = None, episodes: in
     from crowdnav_dsrnn.eval.evaluate import evaluate
     from crowdnav_dsrnn.sim.config import load_sim_config
 
+    _, _, label = _model_experiment(model)
     if model in BASELINE_NAMES:
         from crowdnav_dsrnn.policies import make_baseline
 
-        sim_config = load_sim_config(experiment or "fov360")
+        sim_config = load_sim_config(experiment or label)
         policy = make_baseline(model, sim_config)
     else:
         from crowdnav_dsrnn.rl.checkpoint import load_policy
 
         policy, meta = load_policy(resolve_model(model))
         sim_config = load_sim_config(experiment) if experiment else meta["sim_config"]
-    summary = evaluate(policy, sim_config, method=Path(model).stem, experiment=Path(experiment or "model").stem,
-                       episodes=episodes, first_case=first_case, num_envs=1, progress=False)
+    summary = evaluate(policy, sim_config, method=Path(model).stem, experiment=Path(experiment).stem if experiment
+                       else label, episodes=episodes, first_case=first_case, num_envs=1, progress=False)
+    summary["runner"] = "simulator"
     summary.pop("sim_config", None)
     return summary
 

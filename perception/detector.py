@@ -7,11 +7,13 @@ Two loaders:
   OpenCV would silently accept a truncated file. OpenCV 5 removed this importer.
 - **ONNX** ``.onnx`` (loads on OpenCV 4 and 5). The single output holds one row per candidate
   box, ``(cx, cy, w, h, [objectness,] class scores...)`` in network-input pixels, as YOLOv5
-  (with objectness) and YOLOv8 (without; transposed, which is detected from the shape) export.
+  (with objectness) and YOLOv8 (without; transposed: the longer output axis is taken as the
+  candidates) export.
 
 The image is resized to the network input without letterboxing, so boxes scale back to image
 pixels by the two axis ratios. Only the person class is kept: its score (objectness x class
-probability) must reach ``confidence_threshold``; overlapping boxes are then suppressed (NMS).
+probability) must reach ``confidence_threshold``; overlapping boxes are then suppressed (NMS),
+and so are boxes nested inside a larger one (see ``containment_threshold``).
 """
 
 from __future__ import annotations
@@ -35,10 +37,14 @@ class DetectorConfig:
     """Path of the Darknet ``.weights`` file (unused for ONNX)."""
     person_class: int = 0
     """Index of the person class (0 in COCO)."""
-    confidence_threshold: float = 0.4
+    confidence_threshold: float = 0.25
     """Minimum person score (objectness x class probability)."""
     nms_threshold: float = 0.45
     """Boxes overlapping a higher-scoring one by more than this IoU are dropped."""
+    containment_threshold: float = 0.8
+    """A box with more than this fraction of its area inside a larger box is dropped unless it
+    scores more than twice that box (YOLO's nested duplicates of one person, which NMS keeps);
+    1 disables it."""
     input_width: int = 416
     """Network input width (px); a multiple of 32 for YOLO."""
     input_height: int = 416
@@ -52,9 +58,9 @@ class DetectorConfig:
     def __post_init__(self) -> None:
         if not self.model:
             raise ValueError("model must name a .cfg or .onnx file")
-        if not 0.0 <= self.confidence_threshold <= 1.0 or not 0.0 <= self.nms_threshold <= 1.0:
-            raise ValueError(f"thresholds must lie in [0, 1], got confidence {self.confidence_threshold} "
-                             f"and nms {self.nms_threshold}")
+        thresholds = (self.confidence_threshold, self.nms_threshold, self.containment_threshold)
+        if not all(0.0 <= t <= 1.0 for t in thresholds):
+            raise ValueError(f"thresholds must lie in [0, 1], got confidence, nms, containment {thresholds}")
         if self.input_width < 32 or self.input_height < 32 or self.input_width % 32 or self.input_height % 32:
             raise ValueError(f"input size must be a multiple of 32 (>= 32), got {self.input_width}x{self.input_height}")
         if self.person_class < 0:
@@ -116,9 +122,10 @@ class PersonDetector:
                 raise ValueError(f"feature_layer {config.feature_layer!r} is not a layer of {config.model}")
             self._outputs.append(config.feature_layer)
 
-    def set_thresholds(self, confidence_threshold: float, nms_threshold: float) -> None:
-        """Change the score and NMS thresholds (the network stays loaded)."""
-        self.config = replace(self.config, confidence_threshold=confidence_threshold, nms_threshold=nms_threshold)
+    def set_thresholds(self, confidence_threshold: float, nms_threshold: float, containment_threshold: float) -> None:
+        """Change the filtering thresholds (the network stays loaded)."""
+        self.config = replace(self.config, confidence_threshold=confidence_threshold, nms_threshold=nms_threshold,
+                              containment_threshold=containment_threshold)
 
     def detect(self, image_rgb: np.ndarray) -> Detections:
         """Person boxes in an (H, W, 3) uint8 RGB image."""
@@ -143,6 +150,8 @@ class PersonDetector:
             kept = np.asarray(kept, dtype=np.int64).reshape(-1)
             kept = kept[np.argsort(-scores[kept], kind="stable")]
             boxes, scores = boxes[kept], scores[kept]
+            keep = _not_contained(boxes, scores, config.containment_threshold)
+            boxes, scores = boxes[keep], scores[keep]
         return Detections(_clip(boxes, width, height), scores.astype(np.float64), feature_map)
 
     def _person_rows(self, outputs, width: int, height: int) -> tuple[np.ndarray, np.ndarray]:
@@ -168,6 +177,27 @@ class PersonDetector:
         cxcywh = rows[:, :4].astype(np.float64) * scale
         tlwh = np.concatenate([cxcywh[:, :2] - 0.5 * cxcywh[:, 2:], cxcywh[:, 2:]], axis=1)
         return tlwh, scores
+
+
+def _not_contained(tlwh: np.ndarray, scores: np.ndarray, threshold: float) -> np.ndarray:
+    """(N,) bool: False for the inner box of each nested pair.
+
+    A box more than ``threshold`` of whose area lies inside another box is the inner one, and
+    is dropped unless it scores more than twice the outer box (a confident person standing in
+    front of a doubtful large box).
+    """
+    keep = np.ones(len(tlwh), bool)
+    if threshold >= 1.0 or len(tlwh) < 2:
+        return keep
+    tlbr = np.concatenate([tlwh[:, :2], tlwh[:, :2] + tlwh[:, 2:]], axis=1)
+    area = np.maximum(tlwh[:, 2] * tlwh[:, 3], 1e-9)
+    size = np.clip(np.minimum(tlbr[:, None, 2:], tlbr[None, :, 2:]) - np.maximum(tlbr[:, None, :2], tlbr[None, :, :2]),
+                   0.0, None)
+    inside = size[..., 0] * size[..., 1] / area[:, None] > threshold  # [i, j]: box i lies inside box j
+    np.fill_diagonal(inside, False)
+    inside &= area[:, None] < area[None, :]
+    inside &= scores[:, None] <= 2.0 * scores[None, :]
+    return ~inside.any(axis=1)
 
 
 def _clip(tlwh: np.ndarray, width: int, height: int) -> np.ndarray:

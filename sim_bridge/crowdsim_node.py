@@ -15,7 +15,7 @@ The stepping scheme (lockstep or real time) is :class:`crowdnav_dsrnn.control.ep
 
 from __future__ import annotations
 
-import math
+import dataclasses
 import sys
 import time
 
@@ -30,29 +30,27 @@ from visualization_msgs.msg import MarkerArray
 
 from crowdnav_dsrnn import ros_interface as ri
 from crowdnav_dsrnn.control.episodes import CrowdSimNodeConfig, EpisodeRunner, Events, Stepper
+from crowdnav_dsrnn.eval.evaluate import case_seeds
 from crowdnav_dsrnn.nodes.common import DataclassParameters, WarningThrottle, guarded
-
-WATCHDOG_PERIOD = 0.05  # s: timeouts and goal re-publication when stepping is not paced
-
+from crowdnav_dsrnn.sim.config import load_sim_config
 
 class CrowdSimNode(Node):
     """The sim bridge node (see the module docstring)."""
 
     def __init__(self, **kwargs):
         super().__init__("crowdsim_node", **kwargs)
-        from crowdnav_dsrnn.eval.evaluate import test_seeds
-        from crowdnav_dsrnn.sim.config import load_sim_config
-
         self._throttle = WarningThrottle(self.get_logger())
         # Everything defines the episodes being played: no change after start-up.
         self._params = DataclassParameters(self, CrowdSimNodeConfig,
-                                           read_only=tuple(CrowdSimNodeConfig.__dataclass_fields__))
+                                           read_only=tuple(f.name for f in dataclasses.fields(CrowdSimNodeConfig)))
         config = self._params.config
         sim_config = load_sim_config(config.experiment)
-        seeds = test_seeds(config.first_case, config.num_episodes)
+        seeds = case_seeds(config.first_case, config.num_episodes)
         cases = list(range(config.first_case, config.first_case + config.num_episodes))
+        half_step = 0 if config.lockstep else int(round(sim_config.time_step * 1e9)) // 2
         self._runner = EpisodeRunner(sim_config, seeds, cases, gif_path=config.gif_path or None,
-                                     gif_index=config.gif_episode, title=f"{config.experiment} / ROS graph / ")
+                                     gif_index=config.gif_episode, title=f"{config.experiment} / ROS graph / ",
+                                     clock_offset_ns=half_step)
         self._stepper = Stepper(config, self._runner)
 
         self._clock_pub = self.create_publisher(Clock, ri.CLOCK, ri.SENSOR_QOS)
@@ -65,9 +63,7 @@ class CrowdSimNode(Node):
                                                  ri.COMMAND_QOS)
         self.create_subscription(String, ri.GOAL_STATUS, guarded(self._throttle, self._on_goal_status),
                                  ri.LATCHED_QOS)
-        period = self._stepper.period if math.isfinite(self._stepper.period) else WATCHDOG_PERIOD
-        self.create_timer(min(period, WATCHDOG_PERIOD) if config.lockstep else period,
-                          guarded(self._throttle, self._on_timer))
+        self.create_timer(self._stepper.timer_period, guarded(self._throttle, self._on_timer))
         self._done_logged = False
         mode = "lockstep" if config.lockstep else "real time"
         self.get_logger().info(
@@ -105,13 +101,16 @@ class CrowdSimNode(Node):
         if events.publish_goal or events.publish_state:
             frame = self._runner.frame()
             nav_frame = self._params.config.nav_frame
-            self._clock_pub.publish(Clock(clock=ri.ns_to_stamp(frame.stamp_ns)))
             if events.publish_goal:
                 self._goal_pub.publish(ri.goal_to_pose(frame.goal, self._stepper.goal_stamp_ns, nav_frame))
             if events.publish_state:
                 self._odom_pub.publish(ri.sim_frame_to_camera_odometry(frame))
                 self._humans_pub.publish(ri.humans_to_markers(frame, nav_frame, self._params.config.apply_fov))
                 self._scene_pub.publish(ri.scene_markers(frame, nav_frame))
+            # Time t starts once its data is out: a policy timer on sim time then finds it waiting.
+            self._clock_pub.publish(Clock(clock=ri.ns_to_stamp(frame.stamp_ns)))
+        if events.clock_ns is not None:
+            self._clock_pub.publish(Clock(clock=ri.ns_to_stamp(events.clock_ns)))
         if events.done and not self._done_logged:
             self._done_logged = True
             self.get_logger().info("all episodes played")

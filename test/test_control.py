@@ -14,7 +14,9 @@ from crowdnav_dsrnn.control.controller import (
     load_policy_for_node, resolve_model,
 )
 from crowdnav_dsrnn.control.episodes import CrowdSimNodeConfig, EpisodeRunner, Stepper
-from crowdnav_dsrnn.control.frames import base_to_world, quaternion_to_yaw, rpy_to_matrix, world_to_base, yaw_to_quaternion
+from crowdnav_dsrnn.control.frames import (
+    base_to_world, quaternion_to_yaw, rpy_to_matrix, world_to_base, yaw_to_quaternion,
+)
 from crowdnav_dsrnn.control.localization import CameraOdometry, LocalizationConfig, Localizer
 from crowdnav_dsrnn.control.tracks import HumanDetections, TrackSlots
 from crowdnav_dsrnn.rl.networks import NetworkConfig, build_network
@@ -39,6 +41,18 @@ def tiny_network(seed: int = 0, action_gain: float = 100.0):
 def detections(stamp, ids, positions, radius=0.3, ended=()):
     positions = np.asarray(positions, dtype=float).reshape(-1, 2)
     return HumanDetections(stamp, ids, positions, np.full(len(ids), radius), np.asarray(ended, dtype=np.int64))
+
+
+@pytest.fixture(scope="module", autouse=True)
+def one_torch_thread():
+    """Batch-of-one inference as the policy node runs it (its main() sets one thread); more
+    threads only contend on a loaded machine."""
+    import torch
+
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(threads)
 
 
 # -- tracks ---------------------------------------------------------------------------------
@@ -198,6 +212,7 @@ def test_a_new_goal_resets_hidden_state_memory_and_slots():
     assert ctl.set_goal(Goal(2.0, (-4.0, 4.0)))
     assert not ctl.set_goal(Goal(2.0, (-4.0, 4.0)))  # a repeat is not a new goal
     assert not ctl.slots.occupied.any()
+    assert "humans" in ctl.step(1.0).stop_reason  # empty slots are not "nobody around"
     feed(ctl, 2.0, robot=(0.5, 0.0), humans=((2.0, 1.5),))
     after_reset = ctl.step(2.0).action
 
@@ -214,7 +229,7 @@ def test_a_reassigned_slot_starts_from_a_zero_hidden_state():
     for k in range(3):
         feed(ctl, 0.25 * k, humans=((2.0, 1.0),), ids=[11])
         ctl.step(0.25 * k)
-    hidden = ctl.policy.adapter.hidden["spatial"]
+    hidden = ctl.policy.hidden["spatial"]
     assert hidden[0, 0].abs().sum() > 0
     ctl.update_humans(detections(0.75, [12], [[2.0, 1.0]], ended=[11]))
     ctl.update_robot(RobotState(0.75, (0, 0), (0, 0), 0.0))
@@ -224,7 +239,7 @@ def test_a_reassigned_slot_starts_from_a_zero_hidden_state():
     ctl.step(0.75)
     assert recording.forgotten == [[0]]
     policy.forget_slots([0])
-    assert policy.adapter.hidden["spatial"][0, 0].abs().sum() == 0
+    assert policy.hidden["spatial"][0, 0].abs().sum() == 0
 
 
 def test_lost_humans_are_extrapolated_then_forgotten():
@@ -465,18 +480,24 @@ def test_paced_lockstep_and_real_time_stepping():
     assert not paced.on_cmd(0.0, 0.0, 0.0, 0.01).publish_state  # answered, but dt / 2 has not passed
     assert paced.on_timer(0.125).publish_state
 
-    real_time = Stepper(CrowdSimNodeConfig(real_time_factor=1.0, lockstep=False, answer_timeout=0.5),
-                        _short_runner())
+    config = CrowdSimNodeConfig(real_time_factor=1.0, lockstep=False, answer_timeout=0.5)
+    runner = _short_runner()
+    runner.clock_offset_ns = runner.dt_ns // 2  # as the node sets it in real time
+    real_time = Stepper(config, runner)
+    assert real_time.timer_period == 0.125
     real_time.on_timer(0.0)
-    real_time.on_goal_status(real_time.goal_stamp_ns, 0.0)
+    assert real_time.on_goal_status(real_time.goal_stamp_ns, 0.0).publish_state
+    assert runner.stamp_ns == 375_000_000  # off the dt grid by half a step
     real_time.on_cmd(1.0, 0.0, 0.0, 0.0)
-    x0 = real_time.runner.sim.state.robot_pos[0].copy()
-    assert real_time.on_timer(0.25).publish_state  # steps on the timer with the latest command
-    moved = real_time.runner.sim.state.robot_pos[0] - x0
-    np.testing.assert_allclose(np.hypot(*moved), 0.25)
-    x1 = real_time.runner.sim.state.robot_pos[0].copy()
+    x0 = runner.sim.state.robot_pos[0].copy()
+    mid = real_time.on_timer(0.125)  # the mid-step tick: only the clock, on the dt grid
+    assert mid.clock_ns == 500_000_000 and not mid.publish_state
+    assert real_time.on_timer(0.25).publish_state  # steps with the latest command
+    np.testing.assert_allclose(np.hypot(*(runner.sim.state.robot_pos[0] - x0)), 0.25)
+    x1 = runner.sim.state.robot_pos[0].copy()
+    real_time.on_timer(0.875)
     real_time.on_timer(1.0)  # the command is 1 s old: zero action
-    np.testing.assert_allclose(real_time.runner.sim.state.robot_pos[0], x1)
+    np.testing.assert_allclose(runner.sim.state.robot_pos[0], x1)
 
 
 @pytest.mark.parametrize("bad", [dict(real_time_factor=0.0, lockstep=False), dict(num_episodes=0),

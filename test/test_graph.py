@@ -42,7 +42,7 @@ def tiny_network(seed: int = 0, action_gain: float = 100.0):
 
 @pytest.mark.parametrize("method", ["dsrnn", "orca"])
 def test_graph_reproduces_the_simulator_evaluation(method, tmp_path):
-    seeds = evaluate.test_seeds(0, EPISODES)
+    seeds = evaluate.case_seeds(0, EPISODES)
     if method == "dsrnn":
         model = str(save_checkpoint(tmp_path / "tiny.pt", tiny_network(), SHORT_FOV360, kind="model"))
         reference = run_episodes(tiny_network(), SHORT_FOV360, seeds, num_envs=1)
@@ -60,7 +60,7 @@ def test_graph_reproduces_the_simulator_evaluation(method, tmp_path):
     for key in ("success_rate", "collision_rate", "timeout_rate"):
         assert summary[key] == expected[key], key
     if summary["nav_time_s"] is not None:
-        assert summary["nav_time_s"] == pytest.approx(expected["nav_time_s"], abs=1e-9)
+        assert summary["nav_time_s"] == pytest.approx(expected["nav_time_s"], abs=1e-9, nan_ok=True)
     for got_record, want in zip(summary["records"], reference):
         assert got_record["path_length"] == pytest.approx(want["path_length"], abs=1e-4)
     outcomes = {r["outcome"] for r in reference}

@@ -57,6 +57,18 @@ def tiny_network(seed: int = 0, action_gain: float = 100.0):
     return network.eval()
 
 
+@pytest.fixture(scope="module", autouse=True)
+def one_torch_thread():
+    """Batch-of-one inference as the policy node runs it (its main() sets one thread); more
+    threads only contend on a loaded machine."""
+    import torch
+
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(threads)
+
+
 @pytest.fixture(scope="module")
 def model_path(tmp_path_factory):
     """A tiny model file trained (not really) on fov360 with a 15 s time limit."""
@@ -308,7 +320,7 @@ def test_localization_node_applies_the_extrinsic_and_rezeroes(ros):
 
 
 # -- crowdsim node ------------------------------------------------------------------------------------------
-def test_crowdsim_node_plays_episodes_in_lockstep(ros, short_experiment, tmp_path):
+def test_crowdsim_node_plays_episodes_in_lockstep(ros, tmp_path):
     make, executor = ros
     short = dataclasses.replace(SHORT_FOV360, time_limit=1.0)
     experiment = tmp_path / "fov360_1s.yaml"

@@ -51,6 +51,13 @@ def _executables() -> list[tuple[str, str, str]]:
 
 
 EXECUTABLES = _executables()
+# The nodes start through their wrappers as `ros2 run` starts them: given an impossible parameter,
+# each stops at start-up with exit code 1 and a message naming the problem (no ROS graph needed).
+NODE_START_FAILURES = {
+    "crowdnav_dsrnn/policy_node": ("model:=/nonexistent/model.pt", "model file not found: /nonexistent/model.pt"),
+    "crowdnav_dsrnn/localization_node": ("input_timeout:=-1.0", "input_timeout must be a positive number"),
+    "sim_bridge/crowdsim_node": ("num_episodes:=0", "test cases must lie in 0..999"),
+}
 
 
 def _clean_env(**extra: str) -> dict[str, str]:
@@ -80,7 +87,8 @@ def _resolve(prefix_path: str, monkeypatch: pytest.MonkeyPatch) -> dict[str, Pat
 
 
 def _check_executables(executables: dict[str, Path], env: dict[str, str], cwd: Path) -> None:
-    """Each executable exists and its target imports; ``crowdnav --help`` and ``version`` run."""
+    """Each executable exists and its target imports; ``crowdnav --help`` and ``version`` run; the
+    nodes start (and stop on a bad parameter)."""
     for package, executable, target in EXECUTABLES:
         path = executables[f"{package}/{executable}"]
         assert path.is_file(), f"ros2 run {package} {executable}: {path} is missing"
@@ -97,6 +105,11 @@ def _check_executables(executables: dict[str, Path], env: dict[str, str], cwd: P
     version = subprocess.run([crowdnav, "version"], **run)
     assert version.returncode == 0, version.stderr
     assert version.stdout.strip() == crowdnav_dsrnn.__version__
+
+    for name, (parameter, message) in NODE_START_FAILURES.items():
+        failed = subprocess.run([str(executables[name]), "--ros-args", "-p", parameter], **run)
+        assert failed.returncode == 1, f"{name}: {failed.stdout}{failed.stderr}"
+        assert message in failed.stderr, f"{name}: {failed.stderr}"
 
 
 @pytest.mark.parametrize("package", ROS_PACKAGES)

@@ -268,9 +268,11 @@ def test_sigterm_saves_the_last_completed_update(tmp_path):
     )
     proc = subprocess.Popen([sys.executable, "-c", script])
     try:
-        deadline = time.monotonic() + 60
+        # Generous: on 2 loaded cores the child's imports and numba cache loads alone can take a while.
+        deadline = time.monotonic() + 300
         while time.monotonic() < deadline and (not (run_dir / "progress.csv").is_file() or len(read_csv(run_dir)) < 2):
             time.sleep(0.2)
+        assert len(read_csv(run_dir)) >= 2, "the training child did not complete 2 updates in time"
         proc.terminate()
         proc.wait(timeout=30)
     finally:

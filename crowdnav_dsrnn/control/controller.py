@@ -126,31 +126,41 @@ def resolve_model(model: str) -> Path:
 class NetworkPolicy:
     """A recurrent DS-RNN / RNN+Attn network driving one robot, hidden state kept across steps.
 
-    The hidden state of human slot i is row ``hidden["spatial"][0, i]``; :meth:`forget_slots`
-    zeroes the rows of slots whose human changed.
+    The action is the Gaussian's mean (the paper's test-time behaviour), from
+    ``Policy.forward`` as in ``Policy.act(deterministic=True)`` but without building the
+    distribution, which costs as much as the network at batch size one. The hidden state of human
+    slot i is row ``hidden["spatial"][0, i]``; :meth:`forget_slots` zeroes the rows of slots
+    whose human changed.
     """
 
     def __init__(self, network):
-        from crowdnav_dsrnn.rl.rollout import TorchPolicyAdapter
+        import torch
 
-        self.adapter = TorchPolicyAdapter(network, next(network.parameters()).device, deterministic=True)
+        self._torch = torch
+        self.network = network
+        self.device = next(network.parameters()).device
         self.reset()
 
     def reset(self) -> None:
         """Start a new episode: the next step begins from a zero hidden state."""
-        self.adapter.reset(1)
-        self._done = np.ones(1, bool)
+        self.hidden = None
+        self._done = self._torch.ones(1, device=self.device)
 
     def forget_slots(self, slots: list[int]) -> None:
-        hidden = self.adapter.hidden
-        if slots and hidden is not None and "spatial" in hidden:
-            hidden["spatial"][:, slots] = 0.0
+        if slots and self.hidden is not None and "spatial" in self.hidden:
+            self.hidden["spatial"][:, slots] = 0.0
 
     def act(self, obs: dict[str, np.ndarray]) -> np.ndarray:
         """(2,) action for a batch-of-one observation."""
-        action = self.adapter.act(obs, self._done)
-        self._done = np.zeros(1, bool)
-        return action[0]
+        torch = self._torch
+        with torch.no_grad():
+            obs_t = {k: torch.as_tensor(obs[k], dtype=torch.float32, device=self.device)
+                     for k in self.network.obs_keys}
+            if self.hidden is None:
+                self.hidden = self.network.initial_hidden(1, obs_t["spatial_edges"].shape[1], self.device)
+            _, mean, _, self.hidden = self.network(obs_t, self.hidden, self._done)
+        self._done = torch.zeros(1, device=self.device)
+        return mean[0].cpu().numpy().astype(np.float64)
 
 
 class BaselinePolicy:
@@ -283,7 +293,8 @@ class PolicyController:
     def set_goal(self, goal: Goal) -> bool:
         """Take a goal; returns False for a repeat of the current goal (same stamp and position).
 
-        A new goal resets the hidden state, the human memory and the slots.
+        A new goal resets the hidden state, the human memory and the slots; the robot waits for
+        the next humans message before it moves.
         """
         if goal.same_as(self.goal):
             return False
@@ -408,3 +419,5 @@ class PolicyController:
         self.slots.pop_freed()
         self.memory = HumanMemory.empty((1, self.slots.num_slots))
         self._memory_stamp = None
+        # The slots are empty until the next humans message: no step may take that for "nobody".
+        self.humans_stamp = None

@@ -12,11 +12,14 @@ nanoseconds. An episode goes
 1. publish the goal (stamped with the episode's first state) and wait until the policy node
    acknowledges it on its goal status (re-published every second; ``goal_ack_timeout``), so the
    policy has reset before it sees the episode's first state;
-2. publish a state (clock, odometry, humans); then
+2. publish a state (odometry, humans, scene markers, then the clock); then
    - lockstep: wait for the policy's one ``cmd_vel`` answer (``answer_timeout``: zero action and a
      warning), pace to ``real_time_factor`` (0 = no pacing), step, publish the next state;
    - real time: step every dt / real_time_factor with the latest ``cmd_vel`` (zero if none arrived
-     within ``answer_timeout``);
+     within ``answer_timeout``). The clock also ticks at mid-step and states are stamped half a
+     step off the dt grid, so a policy timer of period dt on sim time samples between two states,
+     with both the odometry and the humans of the last one in, as on an unsynchronised robot
+     (on the grid it would fire as the data goes out, and pair new humans with old odometry);
 3. the step that ends the episode publishes its outcome instead of a state (the policy never
    answers a terminal state, so no command is in flight when the next episode starts).
 
@@ -40,6 +43,7 @@ from crowdnav_dsrnn.sim.batch import BatchCrowdSim
 from crowdnav_dsrnn.sim.config import SimConfig
 
 GOAL_REPUBLISH_PERIOD = 1.0  # s (wall) between goal re-publications while waiting for the ack
+WATCHDOG_PERIOD = 0.05  # s (wall): timeouts and goal re-publication checks in lockstep
 
 
 @dataclass(frozen=True)
@@ -128,17 +132,19 @@ class EpisodeRunner:
     gif_path, gif_index : write a GIF of episode ``gif_index`` (0-based) to ``gif_path``.
     title : GIF title prefix.
     gamma : as in :func:`~crowdnav_dsrnn.rl.rollout.run_episodes`.
+    clock_offset_ns : added to every stamp (the real-time mode's half step).
     """
 
     def __init__(self, sim_config: SimConfig, seeds: list[int], cases: list[int] | None = None,
                  gif_path: str | Path | None = None, gif_index: int = 0, title: str = "",
-                 gamma: float = 0.99):
+                 gamma: float = 0.99, clock_offset_ns: int = 0):
         self.config = sim_config
         self.seeds = [int(s) for s in seeds]
         self.cases = list(cases) if cases is not None else list(range(len(self.seeds)))
         self.sim = BatchCrowdSim(sim_config, 1)
         self.dt = sim_config.time_step
         self.dt_ns = int(round(self.dt * 1e9))
+        self.clock_offset_ns = int(clock_offset_ns)
         self.index = -1
         self.clock_steps = 0
         self.gif_path = Path(gif_path) if gif_path else None
@@ -151,7 +157,7 @@ class EpisodeRunner:
     @property
     def stamp_ns(self) -> int:
         """Sim time of the current state (ns)."""
-        return self.clock_steps * self.dt_ns
+        return self.clock_steps * self.dt_ns + self.clock_offset_ns
 
     @property
     def finished(self) -> bool:
@@ -260,6 +266,8 @@ class Events:
     """Publish the current episode's goal (and the clock)."""
     publish_state: bool = False
     """Publish the current state: clock, odometry, humans, scene."""
+    clock_ns: int | None = None
+    """Publish only the clock, at this time (real time: the mid-step tick)."""
     warnings: list[tuple[str, str]] = field(default_factory=list)
     """(kind, message): kinds "ack timeout", "answer timeout"."""
     done: bool = False
@@ -282,6 +290,7 @@ class Stepper:
         self._state_time = -math.inf
         self._ack_start = self._goal_time = -math.inf
         self._goal_stamp_ns = -1
+        self._mid_step_pending = False
 
     @property
     def goal_stamp_ns(self) -> int:
@@ -294,6 +303,13 @@ class Stepper:
         rtf = self.config.real_time_factor
         return self.runner.dt / rtf if rtf > 0.0 else math.inf
 
+    @property
+    def timer_period(self) -> float:
+        """How often the node should call :meth:`on_timer` (wall s)."""
+        if not self.config.lockstep:
+            return self.period / 2.0  # step, mid-step clock tick, step, ...
+        return min(self.period, WATCHDOG_PERIOD)
+
     # -- events -------------------------------------------------------------------------
     def on_timer(self, now: float, graph_ready: bool = True) -> Events:
         events = Events()
@@ -302,8 +318,8 @@ class Stepper:
                 self._start_episode(now, events)
         elif self.phase == self.WAIT_ACK:
             if now - self._ack_start > self.config.goal_ack_timeout:
-                events.warnings.append(("ack timeout", f"no goal acknowledgement from the policy within "
-                                                       f"{self.config.goal_ack_timeout} s; starting the episode anyway"))
+                events.warnings.append(("ack timeout", "no goal acknowledgement from the policy within "
+                                        f"{self.config.goal_ack_timeout} s; starting the episode anyway"))
                 self._publish_state(now, events)
             elif now - self._goal_time >= GOAL_REPUBLISH_PERIOD:
                 self._goal_time = now
@@ -317,8 +333,12 @@ class Stepper:
                                                           "stepping with a zero action"))
                 self._advance(np.zeros(3), now, events)
         elif self.phase == self.RUNNING:
-            fresh = now - self._cmd_time <= self.config.answer_timeout
-            self._advance(self._cmd if fresh else np.zeros(3), now, events)
+            if self._mid_step_pending:
+                self._mid_step_pending = False
+                events.clock_ns = self.runner.stamp_ns + self.runner.dt_ns // 2
+            else:
+                fresh = now - self._cmd_time <= self.config.answer_timeout
+                self._advance(self._cmd if fresh else np.zeros(3), now, events)
         return events
 
     def on_goal_status(self, goal_stamp_ns: int | None, now: float) -> Events:
@@ -356,6 +376,7 @@ class Stepper:
         events.publish_state = True
         self._state_time = now
         self._answered = False
+        self._mid_step_pending = True
         self.phase = self.WAIT_ANSWER if self.config.lockstep else self.RUNNING
 
     def _advance(self, cmd: np.ndarray, now: float, events: Events) -> None:

@@ -160,8 +160,8 @@ class Localizer:
         self.last_input_time = received
         warnings = []
         if not math.isfinite(odom.position_variance) or odom.position_variance > self.config.max_position_variance:
-            warnings.append(("confidence", f"low tracking confidence: position variance "
-                                           f"{odom.position_variance:.3g} m^2 > {self.config.max_position_variance:.3g}"))
+            warnings.append(("confidence", f"low tracking confidence: position variance {odom.position_variance:.3g}"
+                                           f" m^2 > {self.config.max_position_variance:.3g}"))
 
         # Base pose and velocity in the odometry frame.
         r_odom_base = r_odom_cam @ self._r_base_cam.T

@@ -94,6 +94,7 @@ class TrackSlots:
         self.radius = np.zeros(n)
         self.last_seen = np.zeros(n)
         self.detected = np.zeros(n, bool)
+        self._slot_by_id: dict[int, int] = {}
         self._freed: set[int] = set()
 
     @property
@@ -103,8 +104,7 @@ class TrackSlots:
 
     def slot_of(self, track_id: int) -> int | None:
         """The slot of ``track_id``, or None."""
-        hits = np.flatnonzero(self.track_id == track_id)
-        return int(hits[0]) if len(hits) else None
+        return self._slot_by_id.get(int(track_id))
 
     def reset(self) -> None:
         """Forget every track (all slots become free)."""
@@ -118,6 +118,7 @@ class TrackSlots:
         return freed
 
     def _free(self, slot: int) -> None:
+        del self._slot_by_id[int(self.track_id[slot])]
         self.track_id[slot] = FREE
         self.position[slot] = 0.0
         self.velocity[slot] = 0.0
@@ -180,6 +181,7 @@ class TrackSlots:
         free = list(np.flatnonzero(~self.occupied))
         for row, slot in zip(new_rows, free):
             self.track_id[slot] = detections.ids[row]
+            self._slot_by_id[int(detections.ids[row])] = int(slot)
             self.velocity[slot] = 0.0
             self._measure(int(slot), detections, row)
 

@@ -122,6 +122,11 @@ class PolicyNode(Node):
 
 
 def main(args=None) -> int:
+    import torch
+
+    # A batch of one is fastest on one thread; more threads spin between the small ops and take
+    # CPU from perception and the simulator.
+    torch.set_num_threads(1)
     rclpy.init(args=args)
     try:
         node = PolicyNode()

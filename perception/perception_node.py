@@ -1,0 +1,180 @@
+"""``ros2 run crowdnav_dsrnn perception_node``: RGB-D images -> tracked humans in the navigation frame.
+
+Subscribes (realsense-ros default names, remappable):
+
+- ``camera/color/image_raw`` (sensor_msgs/Image, rgb8 / bgr8 / mono8),
+- ``camera/aligned_depth_to_color/image_raw`` (sensor_msgs/Image, 16UC1 mm or 32FC1 m),
+- ``camera/color/camera_info`` (sensor_msgs/CameraInfo),
+- the ``odom_topic`` parameter (nav_msgs/Odometry, default ``/crowdnav/odom``: the localization
+  node's robot pose in ``nav_frame``).
+
+Colour and depth are paired by stamp (``sync_slop``), the robot pose is interpolated at the
+pair's stamp, and :class:`~perception.pipeline.PerceptionPipeline` detects, tracks and fuses.
+Publishes ``crowdnav/humans`` (visualization_msgs/MarkerArray, marker id = track id, see
+:mod:`perception.messages`), ``crowdnav/perception/annotated`` (sensor_msgs/Image rgb8, only
+while subscribed) and ``crowdnav/perception/status`` (std_msgs/String, one JSON object per
+frame: counts and stage timings). Frames that cannot be used (no camera_info yet, an
+unsupported encoding, a size that differs from camera_info, no robot pose at the stamp, a
+stamp older than the previous frame) are skipped with a throttled warning and counted.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import sys
+
+import rclpy
+from nav_msgs.msg import Odometry
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from sensor_msgs.msg import CameraInfo, Image
+from std_msgs.msg import String
+from visualization_msgs.msg import MarkerArray
+
+from crowdnav_dsrnn.nodes.common import DataclassParameters, WarningThrottle, guarded
+from perception import messages
+from perception.annotate import annotate
+from perception.config import PerceptionConfig
+from perception.pipeline import PerceptionPipeline
+from perception.time_sync import PoseBuffer, StampPairer
+
+COLOUR_TOPIC = "camera/color/image_raw"
+DEPTH_TOPIC = "camera/aligned_depth_to_color/image_raw"
+CAMERA_INFO_TOPIC = "camera/color/camera_info"
+HUMANS_TOPIC = "crowdnav/humans"
+ANNOTATED_TOPIC = "crowdnav/perception/annotated"
+STATUS_TOPIC = "crowdnav/perception/status"
+
+IMAGE_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=2, reliability=ReliabilityPolicy.RELIABLE,
+                       durability=DurabilityPolicy.VOLATILE)
+"""Camera images: RELIABLE (best effort lost about half of the 640x480 frames across processes);
+the newest 2 only, so a slow frame never builds a backlog."""
+CAMERA_INFO_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                             durability=DurabilityPolicy.VOLATILE)
+"""Camera info: only the latest matters (realsense-ros publishes it with every frame)."""
+STREAM_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10, reliability=ReliabilityPolicy.RELIABLE,
+                        durability=DurabilityPolicy.VOLATILE)
+"""Robot pose input, humans and status outputs: every message counts."""
+
+# Fields that need the network or the subscriptions rebuilt.
+READ_ONLY = ("model", "weights", "person_class", "input_width", "input_height", "onnx_objectness", "num_threads",
+             "appearance", "cnn_feature_layer", "odom_topic")
+
+
+class PerceptionNode(Node):
+    """The detector/tracker node (see the module docstring)."""
+
+    def __init__(self, **kwargs):
+        super().__init__("perception_node", **kwargs)
+        self._throttle = WarningThrottle(self.get_logger())
+        self._params = DataclassParameters(self, PerceptionConfig, read_only=READ_ONLY, on_change=self._on_parameters)
+        config = self._params.config
+        self._pipeline = PerceptionPipeline.from_config(config)
+        self._pairer = StampPairer(config.sync_slop)
+        self._poses = PoseBuffer()
+        self._camera_info: CameraInfo | None = None
+        self._last_stamp = -float("inf")
+        self.skipped: dict[str, int] = {}
+        """Frames skipped, by reason."""
+
+        self._humans_pub = self.create_publisher(MarkerArray, HUMANS_TOPIC, STREAM_QOS)
+        self._annotated_pub = self.create_publisher(Image, ANNOTATED_TOPIC, IMAGE_QOS)
+        self._status_pub = self.create_publisher(String, STATUS_TOPIC, STREAM_QOS)
+        guard = self._throttle
+        self.create_subscription(Image, COLOUR_TOPIC, guarded(guard, self._on_colour), IMAGE_QOS)
+        self.create_subscription(Image, DEPTH_TOPIC, guarded(guard, self._on_depth), IMAGE_QOS)
+        self.create_subscription(CameraInfo, CAMERA_INFO_TOPIC, guarded(guard, self._on_camera_info), CAMERA_INFO_QOS)
+        self.create_subscription(Odometry, config.odom_topic, guarded(guard, self._on_odometry), STREAM_QOS)
+
+    @property
+    def pipeline(self) -> PerceptionPipeline:
+        return self._pipeline
+
+    def _on_parameters(self, config: PerceptionConfig) -> None:
+        self._pipeline.configure(config)
+        self._pairer.slop = config.sync_slop
+
+    def _skip(self, reason: str, message: str) -> None:
+        self.skipped[reason] = self.skipped.get(reason, 0) + 1
+        self._throttle.warn(reason, f"frame skipped: {message}")
+
+    def _on_camera_info(self, msg: CameraInfo) -> None:
+        self._camera_info = msg
+
+    def _on_odometry(self, msg: Odometry) -> None:
+        nav_frame = self._params.config.nav_frame
+        if msg.header.frame_id not in ("", nav_frame):
+            self._throttle.warn("odom frame", f"robot pose in frame {msg.header.frame_id!r} ignored: expected {nav_frame!r}")
+            return
+        self._poses.add(messages.stamp_to_seconds(msg.header.stamp), messages.odometry_to_pose(msg))
+
+    def _on_colour(self, msg: Image) -> None:
+        self._pair(0, msg)
+
+    def _on_depth(self, msg: Image) -> None:
+        self._pair(1, msg)
+
+    def _pair(self, stream: int, msg: Image) -> None:
+        pair = self._pairer.add(stream, messages.stamp_to_seconds(msg.header.stamp), msg)
+        if pair is not None:
+            self._process(*pair)
+
+    def _process(self, colour: Image, depth: Image, stamp: float) -> None:
+        config = self._params.config
+        if self._camera_info is None:
+            return self._skip("no camera_info", "no camera_info received yet")
+        info = self._camera_info
+        for name, image in (("colour", colour), ("depth", depth)):
+            if (image.width, image.height) != (info.width, info.height):
+                return self._skip("size mismatch", f"{name} image is {image.width}x{image.height}, camera_info "
+                                                   f"says {info.width}x{info.height}")
+        if stamp <= self._last_stamp:
+            return self._skip("old stamp", f"stamp {stamp:.3f} s is not newer than the last frame's")
+        try:
+            rgb = messages.image_to_rgb(colour)
+            depth_m = messages.image_to_depth_metres(depth)
+            intrinsics = messages.camera_info_to_intrinsics(info)
+        except ValueError as exc:
+            return self._skip("bad image", str(exc))
+        pose = self._poses.at(stamp, config.pose_tolerance)
+        if pose is None:
+            return self._skip("no pose", f"no robot pose on {config.odom_topic} near stamp {stamp:.3f} s")
+        self._last_stamp = stamp
+        result = self._pipeline.process(rgb, depth_m, intrinsics, stamp, pose)
+        self._humans_pub.publish(messages.humans_to_markers(result.humans, result.deleted_ids, colour.header.stamp,
+                                                            config.nav_frame, config.human_radius))
+        if config.publish_annotated and self._annotated_pub.get_subscription_count() > 0:
+            self._annotated_pub.publish(messages.numpy_to_image(annotate(rgb, result), "rgb8", colour.header.stamp,
+                                                                colour.header.frame_id))
+        self._status_pub.publish(String(data=json.dumps(self._status(result), sort_keys=True)))
+
+    def _status(self, result) -> dict:
+        return {"stamp": result.stamp, "detections": len(result.detections), "humans": len(result.humans),
+                "located": len(result.located), "deleted": result.deleted_ids,
+                "seconds": {k: round(v, 5) for k, v in result.seconds.items()},
+                "totals": dataclasses.asdict(self._pipeline.stats), "skipped": dict(self.skipped),
+                "unpaired_images": self._pairer.dropped}
+
+
+def main(args=None) -> int:
+    rclpy.init(args=args)
+    try:
+        node = PerceptionNode()
+    except (ValueError, FileNotFoundError) as exc:  # invalid parameters, missing or corrupt model files
+        rclpy.logging.get_logger("perception_node").fatal(str(exc))
+        rclpy.try_shutdown()
+        return 1
+    try:
+        rclpy.spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
