@@ -25,6 +25,7 @@
   <exec_depend>python3-yaml</exec_depend>
   <exec_depend>python3-opencv</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
+  <exec_depend>python3-skimage</exec_depend>
   <!-- torch, numba, filterpy and gymnasium have no reliable rosdep keys: pip installs them
        from requirements.txt (torch pinned to the CPU build). -->
 

@@ -41,6 +41,7 @@ EXECUTABLES: list[tuple[str, str, str]] = [
     ("crowdnav_dsrnn", "policy_node", "crowdnav_dsrnn.nodes.policy_node:main"),
     ("crowdnav_dsrnn", "localization_node", "crowdnav_dsrnn.nodes.localization_node:main"),
     ("sim_bridge", "crowdsim_node", "sim_bridge.crowdsim_node:main"),
+    ("crowdnav_dsrnn", "perception_node", "perception.perception_node:main"),
 ]
 
 ROS_PACKAGES = ("crowdnav_dsrnn", "sim_bridge")

@@ -103,7 +103,7 @@ def build_parser() -> argparse.ArgumentParser:
     sim.add_argument("--no-png", action="store_true", help="do not write the PNG of the final frame")
     sim.set_defaults(func=_sim)
 
-    train = subparsers.add_parser(
+    subparsers.add_parser(
         "train", help="train DS-RNN / RNN+Attn with PPO (crowdnav train --help for options)")
 
     evaluate = subparsers.add_parser("evaluate", help="run a method on an experiment's test cases, write a summary JSON")

@@ -85,8 +85,8 @@ class PerceptionConfig:
     """nav_msgs/Odometry with the robot pose in nav_frame (the localization node's output)."""
     sync_slop: float = 0.02
     """Colour and depth images whose stamps differ by at most this (s) are paired."""
-    pose_tolerance: float = 0.2
-    """Robot poses up to this long (s) before an image stamp are used when no later pose has arrived."""
+    pose_tolerance: float = 0.3
+    """A frame needs a robot pose within this time (s) of its stamp (interpolated between the poses around it)."""
     publish_annotated: bool = True
     """Publish the colour image with boxes and track ids (only while someone subscribes)."""
 

@@ -142,7 +142,9 @@ class PersonDetector:
             feature_map = np.asarray(outputs[-1][0], dtype=np.float32)
             outputs = outputs[:-1]
         boxes, scores = self._person_rows(outputs, width, height)
-        keep = scores >= config.confidence_threshold
+        # Non-finite or empty boxes come from broken weights; they must not reach the tracker.
+        keep = ((scores >= config.confidence_threshold) & np.all(np.isfinite(boxes), axis=1)
+                & np.all(boxes[:, 2:] > 0.0, axis=1))
         boxes, scores = boxes[keep], scores[keep]
         if len(scores):
             kept = cv2.dnn.NMSBoxes(boxes.tolist(), scores.tolist(), config.confidence_threshold,

@@ -8,7 +8,9 @@ Subscribes (realsense-ros default names, remappable):
 - the ``odom_topic`` parameter (nav_msgs/Odometry, default ``/crowdnav/odom``: the localization
   node's robot pose in ``nav_frame``).
 
-Colour and depth are paired by stamp (``sync_slop``), the robot pose is interpolated at the
+Colour and depth are paired by stamp (``sync_slop``); a pair newer than the newest robot pose
+waits for the next pose (the localization output usually arrives after the camera's frame of
+the same instant), and is given up for a newer pair. The robot pose is interpolated at the
 pair's stamp, and :class:`~perception.pipeline.PerceptionPipeline` detects, tracks and fuses.
 Publishes ``crowdnav/humans`` (visualization_msgs/MarkerArray, marker id = track id, see
 :mod:`perception.messages`), ``crowdnav/perception/annotated`` (sensor_msgs/Image rgb8, only
@@ -24,16 +26,14 @@ import dataclasses
 import json
 import sys
 
-import rclpy
 from nav_msgs.msg import Odometry
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import CameraInfo, Image
 from std_msgs.msg import String
 from visualization_msgs.msg import MarkerArray
 
-from crowdnav_dsrnn.nodes.common import DataclassParameters, WarningThrottle, guarded
+from crowdnav_dsrnn.nodes.common import DataclassParameters, WarningThrottle, guarded, run_node
 from perception import messages
 from perception.annotate import annotate
 from perception.config import PerceptionConfig
@@ -73,8 +73,11 @@ class PerceptionNode(Node):
         config = self._params.config
         self._pipeline = PerceptionPipeline.from_config(config)
         self._pairer = StampPairer(config.sync_slop)
-        self._poses = PoseBuffer()
-        self._camera_info: CameraInfo | None = None
+        self.poses = PoseBuffer()
+        """Recent robot poses."""
+        self._pending: tuple[Image, Image, float] | None = None
+        self.camera_info: CameraInfo | None = None
+        """The latest camera_info (None until one arrives)."""
         self._last_stamp = -float("inf")
         self.skipped: dict[str, int] = {}
         """Frames skipped, by reason."""
@@ -101,14 +104,17 @@ class PerceptionNode(Node):
         self._throttle.warn(reason, f"frame skipped: {message}")
 
     def _on_camera_info(self, msg: CameraInfo) -> None:
-        self._camera_info = msg
+        self.camera_info = msg
 
     def _on_odometry(self, msg: Odometry) -> None:
         nav_frame = self._params.config.nav_frame
         if msg.header.frame_id not in ("", nav_frame):
             self._throttle.warn("odom frame", f"robot pose in frame {msg.header.frame_id!r} ignored: expected {nav_frame!r}")
             return
-        self._poses.add(messages.stamp_to_seconds(msg.header.stamp), messages.odometry_to_pose(msg))
+        self.poses.add(messages.stamp_to_seconds(msg.header.stamp), messages.odometry_to_pose(msg))
+        if self._pending is not None and self.poses.newest >= self._pending[2]:
+            pending, self._pending = self._pending, None
+            self._process(*pending)
 
     def _on_colour(self, msg: Image) -> None:
         self._pair(0, msg)
@@ -118,14 +124,21 @@ class PerceptionNode(Node):
 
     def _pair(self, stream: int, msg: Image) -> None:
         pair = self._pairer.add(stream, messages.stamp_to_seconds(msg.header.stamp), msg)
-        if pair is not None:
+        if pair is None:
+            return
+        if self._pending is not None:  # superseded: use whatever pose there is for it
+            pending, self._pending = self._pending, None
+            self._process(*pending)
+        if self.poses.newest is None or self.poses.newest < pair[2]:
+            self._pending = pair
+        else:
             self._process(*pair)
 
     def _process(self, colour: Image, depth: Image, stamp: float) -> None:
         config = self._params.config
-        if self._camera_info is None:
+        if self.camera_info is None:
             return self._skip("no camera_info", "no camera_info received yet")
-        info = self._camera_info
+        info = self.camera_info
         for name, image in (("colour", colour), ("depth", depth)):
             if (image.width, image.height) != (info.width, info.height):
                 return self._skip("size mismatch", f"{name} image is {image.width}x{image.height}, camera_info "
@@ -138,7 +151,7 @@ class PerceptionNode(Node):
             intrinsics = messages.camera_info_to_intrinsics(info)
         except ValueError as exc:
             return self._skip("bad image", str(exc))
-        pose = self._poses.at(stamp, config.pose_tolerance)
+        pose = self.poses.at(stamp, config.pose_tolerance)
         if pose is None:
             return self._skip("no pose", f"no robot pose on {config.odom_topic} near stamp {stamp:.3f} s")
         self._last_stamp = stamp
@@ -159,21 +172,7 @@ class PerceptionNode(Node):
 
 
 def main(args=None) -> int:
-    rclpy.init(args=args)
-    try:
-        node = PerceptionNode()
-    except (ValueError, FileNotFoundError) as exc:  # invalid parameters, missing or corrupt model files
-        rclpy.logging.get_logger("perception_node").fatal(str(exc))
-        rclpy.try_shutdown()
-        return 1
-    try:
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
+    return run_node(PerceptionNode, "perception_node", (ValueError, FileNotFoundError), args)
 
 
 if __name__ == "__main__":

@@ -78,6 +78,10 @@ class PersonSprite:
         return cls(gray=gray, mask=mask, coat=coat, bottom=0.55, legs=float(bottom_rows.mean() + 0.5) / gray.shape[1])
 
 
+def _as_pose(pose) -> PlanarPose:
+    return pose if isinstance(pose, PlanarPose) else PlanarPose(*(float(v) for v in pose))
+
+
 @dataclass(frozen=True)
 class HumanView:
     """Where one human lands in the image."""
@@ -139,13 +143,13 @@ class SyntheticCamera:
         return image, depth
 
     # -- humans ---------------------------------------------------------------------------------------
-    def views(self, robot_pose: PlanarPose, human_pos: np.ndarray, human_radius) -> list[HumanView]:
-        """The humans in the image, nearest last (drawing order)."""
+    def views(self, robot_pose: PlanarPose | tuple[float, float, float], human_pos: np.ndarray) -> list[HumanView]:
+        """Where the humans (arguments as for :meth:`render`) land in the image, farthest first."""
+        robot_pose = _as_pose(robot_pose)
         positions = np.asarray(human_pos, dtype=np.float64).reshape(-1, 2)
-        radii = np.broadcast_to(np.asarray(human_radius, dtype=np.float64), (len(positions),))
         views = []
-        for i, (position, radius) in enumerate(zip(positions, radii)):
-            placement = self._placement(robot_pose, position, radius)
+        for i, position in enumerate(positions):
+            placement = self._placement(robot_pose, position)
             if placement is not None:
                 views.append(HumanView(i, placement[0], placement[1]))
         return sorted(views, key=lambda view: -view.depth)
@@ -167,7 +171,7 @@ class SyntheticCamera:
         width = photo_height * sprite.gray.shape[1] / sprite.gray.shape[0]
         return np.array([u - 0.5 * width, v_top, width, v_bottom - v_top])
 
-    def _placement(self, robot_pose: PlanarPose, position: np.ndarray, radius: float):
+    def _placement(self, robot_pose: PlanarPose, position: np.ndarray):
         """(tlwh of the body clipped to the image, depth) or None when not in view."""
         geometry = self._geometry(robot_pose, position)
         if geometry is None:
@@ -179,12 +183,14 @@ class SyntheticCamera:
             return None
         return np.array([clipped[0], clipped[1], clipped[2] - clipped[0], clipped[3] - clipped[1]]), geometry[3]
 
-    def render(self, robot_pose: PlanarPose, human_pos: np.ndarray, human_radius) -> tuple[np.ndarray, np.ndarray]:
+    def render(self, robot_pose: PlanarPose | tuple[float, float, float], human_pos: np.ndarray,
+               human_radius) -> tuple[np.ndarray, np.ndarray]:
         """Colour and aligned depth of the scene.
 
         Parameters
         ----------
-        robot_pose : the robot base's pose in the navigation frame.
+        robot_pose : the robot base's pose in the navigation frame, a :class:`PlanarPose` or
+            (x m, y m, yaw rad).
         human_pos : (N, 2) human positions (m) in the navigation frame.
         human_radius : (N,) or scalar body radii (m).
 
@@ -193,11 +199,12 @@ class SyntheticCamera:
         rgb : (H, W, 3) uint8.
         depth : (H, W) uint16 millimetres, 0 where nothing is within ``far``.
         """
+        robot_pose = _as_pose(robot_pose)
         image = self._background.copy()
         zbuffer = self._floor_depth.copy()
         positions = np.asarray(human_pos, dtype=np.float64).reshape(-1, 2)
         radii = np.broadcast_to(np.asarray(human_radius, dtype=np.float64), (len(positions),))
-        for view in self.views(robot_pose, positions, radii):
+        for view in self.views(robot_pose, positions):
             self._draw(image, zbuffer, robot_pose, positions[view.index], float(radii[view.index]), view.index)
         depth = np.where(zbuffer <= self.far, np.round(zbuffer * 1000.0), 0.0)
         return image, np.clip(depth, 0, 65535).astype(np.uint16)

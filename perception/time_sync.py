@@ -87,17 +87,23 @@ class PoseBuffer:
             del self._stamps[:cut], self._poses[:cut]
         return True
 
+    @property
+    def newest(self) -> float | None:
+        """Stamp (s) of the newest pose, None when empty."""
+        return self._stamps[-1] if self._stamps else None
+
     def at(self, stamp: float, tolerance: float) -> PlanarPose | None:
-        """The pose at ``stamp``: interpolated between the poses around it, or the nearest pose when
-        ``stamp`` lies at most ``tolerance`` seconds outside the kept span; else None."""
+        """The pose at ``stamp``, interpolated between the poses around it (or the first / last
+        pose outside the kept span); None when no pose lies within ``tolerance`` seconds of it."""
         if not self._stamps:
             return None
-        if stamp >= self._stamps[-1]:
-            return self._poses[-1] if stamp - self._stamps[-1] <= tolerance else None
-        if stamp <= self._stamps[0]:
-            return self._poses[0] if self._stamps[0] - stamp <= tolerance else None
         j = bisect.bisect_right(self._stamps, stamp)
+        if j == 0 or j == len(self._stamps):
+            k = 0 if j == 0 else -1
+            return self._poses[k] if abs(self._stamps[k] - stamp) <= tolerance else None
         s0, s1 = self._stamps[j - 1], self._stamps[j]
+        if min(stamp - s0, s1 - stamp) > tolerance:
+            return None
         p0, p1 = self._poses[j - 1], self._poses[j]
         t = (stamp - s0) / (s1 - s0)
         return PlanarPose(p0.x + t * (p1.x - p0.x), p0.y + t * (p1.y - p0.y), _lerp_angle(p0.yaw, p1.yaw, t))

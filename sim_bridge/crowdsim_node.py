@@ -19,10 +19,8 @@ import dataclasses
 import sys
 import time
 
-import rclpy
 from geometry_msgs.msg import PoseStamped, Twist
 from nav_msgs.msg import Odometry
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 from std_msgs.msg import String
@@ -31,7 +29,7 @@ from visualization_msgs.msg import MarkerArray
 from crowdnav_dsrnn import ros_interface as ri
 from crowdnav_dsrnn.control.episodes import CrowdSimNodeConfig, EpisodeRunner, Events, Stepper
 from crowdnav_dsrnn.eval.evaluate import case_seeds
-from crowdnav_dsrnn.nodes.common import DataclassParameters, WarningThrottle, guarded
+from crowdnav_dsrnn.nodes.common import DataclassParameters, WarningThrottle, guarded, run_node
 from crowdnav_dsrnn.sim.config import load_sim_config
 
 class CrowdSimNode(Node):
@@ -117,21 +115,7 @@ class CrowdSimNode(Node):
 
 
 def main(args=None) -> int:
-    rclpy.init(args=args)
-    try:
-        node = CrowdSimNode()
-    except (OSError, ValueError) as exc:  # unknown experiment, invalid parameters
-        rclpy.logging.get_logger("crowdsim_node").fatal(str(exc))
-        rclpy.try_shutdown()
-        return 1
-    try:
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
+    return run_node(CrowdSimNode, "crowdsim_node", (OSError, ValueError), args)
 
 
 if __name__ == "__main__":

@@ -139,7 +139,7 @@ def test_simulator_observation_matches_the_true_state_and_the_memory():
     rng = np.random.default_rng(0)
     dt = cfg.time_step
     fov = math.radians(cfg.robot.fov_deg)
-    prev_reported = prev_vel = None
+    prev_reported = prev_vel = prev_known = None
     counts = {"visible": 0, "extrapolated": 0, "never_seen": 0}
     for step in range(40):
         s = sim.state

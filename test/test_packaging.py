@@ -57,6 +57,7 @@ NODE_START_FAILURES = {
     "crowdnav_dsrnn/policy_node": ("model:=/nonexistent/model.pt", "model file not found: /nonexistent/model.pt"),
     "crowdnav_dsrnn/localization_node": ("input_timeout:=-1.0", "input_timeout must be a positive number"),
     "sim_bridge/crowdsim_node": ("num_episodes:=0", "test cases must lie in 0..999"),
+    "crowdnav_dsrnn/perception_node": ("model:=/nonexistent.cfg", "detector model not found: /nonexistent.cfg"),
 }
 
 

@@ -112,10 +112,12 @@ def test_pose_buffer_interpolates_and_holds():
     buffer = PoseBuffer(history=1.0)
     buffer.add(0.0, PlanarPose(0.0, 0.0, math.pi - 0.1))
     buffer.add(1.0, PlanarPose(2.0, 0.0, -math.pi + 0.1))
-    mid = buffer.at(0.5, tolerance=0.1)
+    mid = buffer.at(0.5, tolerance=0.6)
     assert (mid.x, abs(mid.yaw)) == pytest.approx((1.0, math.pi))  # the short way round
-    assert buffer.at(1.05, tolerance=0.1).x == 2.0
+    assert buffer.at(1.05, tolerance=0.1).x == 2.0 and buffer.at(0.9, tolerance=0.1).x == pytest.approx(1.8)
     assert buffer.at(1.5, tolerance=0.1) is None
+    assert buffer.at(0.5, tolerance=0.4) is None  # both neighbours too far
+    assert buffer.newest == 1.0
     assert buffer.add(0.5, PlanarPose(9.0, 9.0, 0.0)) is False  # out of order: ignored
     buffer.add(3.0, PlanarPose(5.0, 0.0, 0.0))
     assert len(buffer) == 1  # older than history

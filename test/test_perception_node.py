@@ -39,8 +39,9 @@ ROBOT = PlanarPose(1.0, 0.5, 0.3)
 
 
 def humans_at(t: float) -> np.ndarray:
-    """Two humans walking in front of the robot (world frame)."""
-    local = np.array([[3.0, 0.8 - 0.3 * t], [4.0, -0.8 + 0.2 * t]])
+    """Two humans walking in front of the robot (world frame), restarting every 5 s of stamp time."""
+    s = t % 5.0
+    local = np.array([[3.0, 0.8 - 0.3 * s], [4.0, -0.8 + 0.2 * s]])
     return ROBOT.base_to_world(local)
 
 
@@ -106,6 +107,11 @@ class Feeder:
         spin_until(self.executor, lambda: all(p.get_subscription_count() > 0
                                               for p in (self.colour, self.depth, self.info, self.odom)))
 
+    def send_camera_info(self) -> None:
+        """Publish camera_info and wait until the node has it (topics are not ordered between each other)."""
+        self.info.publish(messages.intrinsics_to_camera_info(self.camera.intrinsics))
+        spin_until(self.executor, lambda: self.perception.camera_info is not None)
+
     def publish_pose(self, t: float, pose: PlanarPose = ROBOT) -> None:
         msg = Odometry()
         msg.header.stamp, msg.header.frame_id = messages.seconds_to_stamp(t), "odom"
@@ -131,14 +137,17 @@ class Feeder:
         self.colour.publish(colour)
         self.depth.publish(depth)
 
-    def frame(self, t: float, **kwargs) -> dict:
-        """Publish a pose and a frame at t; wait for the node's status about that frame (or its skip)."""
-        done = len(self.status)
-        skipped = sum(self.skipped().values())
+    def frame(self, t: float, skipped: bool = False, **kwargs) -> dict:
+        """Publish a pose and a frame at t; wait for the node's status about that frame, or for
+        one more skipped frame when ``skipped``."""
+        before = sum(self.skipped().values())
         self.publish_pose(t)
         self.publish_frame(t, **kwargs)
-        spin_until(self.executor, lambda: len(self.status) > done or sum(self.skipped().values()) > skipped)
-        return self.status[-1] if len(self.status) > done else {}
+        if skipped:
+            spin_until(self.executor, lambda: sum(self.skipped().values()) > before)
+            return {}
+        spin_until(self.executor, lambda: self.status and self.status[-1]["stamp"] == pytest.approx(t))
+        return self.status[-1]
 
     def skipped(self) -> dict:
         return dict(self.perception.skipped)
@@ -156,7 +165,8 @@ def start(make, executor, camera, **parameters):
 def test_frames_give_humans_with_stable_ids(ros, camera):
     make, executor = ros
     node, feeder = start(make, executor, camera)
-    spin_until(executor, lambda: feeder.node.count_publishers(pn.ANNOTATED_TOPIC) > 0)
+    feeder.send_camera_info()
+    spin_until(executor, lambda: node.count_subscribers(pn.ANNOTATED_TOPIC) > 0)
     ids_per_frame = []
     for i in range(12):
         t = 100.0 + i / FPS
@@ -182,17 +192,16 @@ def test_frames_give_humans_with_stable_ids(ros, camera):
 def test_bad_frames_are_skipped_and_the_node_goes_on(ros, camera):
     make, executor = ros
     node, feeder = start(make, executor, camera)
-    feeder.frame(10.0, info=False)
+    feeder.frame(10.0, skipped=True, info=False)
     assert feeder.skipped() == {"no camera_info": 1}
-    feeder.frame(10.1, colour_encoding="rgba8")
-    feeder.frame(10.2, depth_size=(320, 240))
-    feeder.publish_frame(20.0)  # no robot pose near t = 20 s (the last one is at 10.2 s)
-    spin_until(executor, lambda: "no pose" in feeder.skipped())
+    feeder.send_camera_info()
+    feeder.frame(10.1, skipped=True, colour_encoding="rgba8")
+    feeder.frame(10.2, skipped=True, depth_size=(320, 240))
+    feeder.publish_frame(20.0)  # waits for a robot pose near t = 20 s; the next one is at 30 s
+    status = feeder.frame(30.0)  # a good frame after all that
     assert feeder.skipped() == {"no camera_info": 1, "bad image": 1, "size mismatch": 1, "no pose": 1}
-    assert feeder.humans == []
-    status = feeder.frame(20.1)  # a good frame after all that
     assert status["totals"]["frames"] == 1 and len(feeder.humans) == 1
-    feeder.frame(20.05)  # older than the last processed frame
+    feeder.frame(29.9, skipped=True)  # older than the last processed frame
     assert feeder.skipped()["old stamp"] == 1
 
 
@@ -214,3 +223,23 @@ def test_missing_model_fails_at_start(ros, tmp_path):
     make, _ = ros
     with pytest.raises(FileNotFoundError, match="not found"):
         make(pn.PerceptionNode, parameter_overrides=[Parameter("model", value=str(tmp_path / "none.cfg"))])
+
+
+def test_params_file_lists_every_parameter_with_its_default():
+    import dataclasses
+    from pathlib import Path
+
+    import yaml
+
+    from perception.config import PerceptionConfig
+
+    path = Path(__file__).resolve().parent.parent / "config" / "perception_node.yaml"
+    values = yaml.safe_load(path.read_text())["perception_node"]["ros__parameters"]
+    defaults = PerceptionConfig()
+    assert set(values) == {f.name for f in dataclasses.fields(PerceptionConfig)}
+    for name, value in values.items():
+        default = getattr(defaults, name)
+        if isinstance(default, tuple):  # ROS types a list by its items: floats need a decimal point
+            assert value == list(default) and all(type(v) is float for v in value), name
+        else:
+            assert value == default and type(value) is type(default), name

@@ -138,3 +138,16 @@ def test_config_validation_and_model_resolution(yolo_files, tmp_path, monkeypatc
     monkeypatch.setenv("CROWDNAV_YOLO_DIR", str(tmp_path))
     with pytest.raises(FileNotFoundError, match="fetch_weights"):
         PerceptionConfig().detector_config()
+
+
+def test_library_does_not_import_rclpy():
+    """Only perception_node imports rclpy (messages uses the message types alone)."""
+    import subprocess
+    import sys
+
+    modules = ("annotate", "appearance", "camera", "config", "darknet", "depth_fusion", "detection", "detector",
+               "fetch_weights", "kalman_filter", "matching", "messages", "pipeline", "synthetic_camera", "time_sync", "track",
+               "tracker")
+    code = "import sys\n" + "".join(f"import perception.{m}\n" for m in modules) + "print('rclpy' in sys.modules)"
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "False"

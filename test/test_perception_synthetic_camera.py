@@ -34,7 +34,7 @@ def test_projection_and_depth_by_hand(camera):
     assert rgb.shape == (480, 640, 3) and rgb.dtype == np.uint8
     assert depth.shape == (480, 640) and depth.dtype == np.uint16
     f = camera.intrinsics.fx
-    (view,) = camera.views(ORIGIN, np.array([[3.0, 0.0]]), 0.3)
+    (view,) = camera.views(ORIGIN, np.array([[3.0, 0.0]]))
     # Head top 0.75 m above the camera, feet 1 m below it, 3 m ahead.
     assert view.tlwh[1] == pytest.approx(240.0 - f * 0.75 / 3.0)
     assert view.tlwh[1] + view.tlwh[3] == pytest.approx(240.0 + f * 1.0 / 3.0)
@@ -47,7 +47,7 @@ def test_projection_and_depth_by_hand(camera):
 def test_lateral_position_and_robot_pose(camera):
     # Robot at (1, 1) facing +y; the human 2 m ahead and 0.5 m to its left.
     pose = PlanarPose(1.0, 1.0, math.pi / 2)
-    (view,) = camera.views(pose, np.array([[0.5, 3.0]]), 0.3)
+    (view,) = camera.views(pose, np.array([[0.5, 3.0]]))
     u = view.tlwh[0] + view.tlwh[2] / 2
     assert u == pytest.approx(320.0 - camera.intrinsics.fx * 0.5 / 2.0)
 
@@ -77,7 +77,7 @@ def test_humans_out_of_view_are_not_drawn(camera):
 
 
 def test_partly_visible_human_is_clipped(camera):
-    (view,) = camera.views(ORIGIN, np.array([[2.0, 1.35]]), 0.3)  # near the left edge
+    (view,) = camera.views(ORIGIN, np.array([[2.0, 1.35]]))  # near the left edge
     assert view.tlwh[0] == 0.0 and 0.0 < view.tlwh[2] < 200.0
     camera.render(ORIGIN, np.array([[1.0, 0.0]]), 0.3)  # larger than the image: no error
 
@@ -93,7 +93,7 @@ def test_pitched_camera_and_custom_intrinsics():
     camera = SyntheticCamera(d435_intrinsics(320, 240), CameraMount((0.0, 0.0, 0.5), (0.0, -0.2, 0.0)))
     rgb, depth = camera.render(ORIGIN, np.array([[3.0, 0.0]]), 0.25)
     assert rgb.shape == (240, 320, 3) and depth.shape == (240, 320)
-    (view,) = camera.views(ORIGIN, np.array([[3.0, 0.0]]), 0.25)
+    (view,) = camera.views(ORIGIN, np.array([[3.0, 0.0]]))
     assert view.tlwh[1] + view.tlwh[3] > 120  # looking up a little: the feet are still below the centre
     assert HUMAN_HEIGHT == 1.75
 
@@ -109,7 +109,7 @@ def test_real_detector_finds_rendered_humans(camera, yolo_files):
             human = np.array([[distance, lateral * distance * math.tan(camera.intrinsics.hfov / 2)]])
             camera.colors = np.roll(PALETTE, k, axis=0)
             rgb, _ = camera.render(ORIGIN, human, 0.3)
-            (view,) = camera.views(ORIGIN, human, 0.3)
+            (view,) = camera.views(ORIGIN, human)
             result = detector.detect(rgb)
             found += bool(len(result) and iou(view.tlwh, result.tlwh).max() > 0.3)
         rates[distance] = found / len(laterals)

@@ -132,3 +132,30 @@ def guarded(throttle: WarningThrottle, callback: Callable) -> Callable:
             return None
 
     return wrapper
+
+
+def run_node(make_node: Callable[[], Any], name: str, startup_errors: tuple[type[BaseException], ...],
+             args=None) -> int:
+    """The Jazzy ``main()`` idiom shared by every node: init, build, spin, clean shutdown.
+
+    A node that cannot start (``startup_errors``: invalid parameters, missing files) logs one
+    fatal line and returns 1 instead of a traceback.
+    """
+    import rclpy
+    from rclpy.executors import ExternalShutdownException
+
+    rclpy.init(args=args)
+    try:
+        node = make_node()
+    except startup_errors as exc:
+        rclpy.logging.get_logger(name).fatal(str(exc))
+        rclpy.try_shutdown()
+        return 1
+    try:
+        rclpy.spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown()
+    return 0

@@ -12,15 +12,13 @@ from __future__ import annotations
 
 import sys
 
-import rclpy
 from nav_msgs.msg import Odometry
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from std_srvs.srv import Trigger
 
 from crowdnav_dsrnn import ros_interface as ri
 from crowdnav_dsrnn.control.localization import LocalizationConfig, Localizer
-from crowdnav_dsrnn.nodes.common import DataclassParameters, WarningThrottle, guarded
+from crowdnav_dsrnn.nodes.common import DataclassParameters, WarningThrottle, guarded, run_node
 
 
 class LocalizationNode(Node):
@@ -68,21 +66,7 @@ class LocalizationNode(Node):
 
 
 def main(args=None) -> int:
-    rclpy.init(args=args)
-    try:
-        node = LocalizationNode()
-    except ValueError as exc:  # invalid parameters
-        rclpy.logging.get_logger("localization_node").fatal(str(exc))
-        rclpy.try_shutdown()
-        return 1
-    try:
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
+    return run_node(LocalizationNode, "localization_node", (ValueError,), args)
 
 
 if __name__ == "__main__":

@@ -16,17 +16,15 @@ from __future__ import annotations
 
 import sys
 
-import rclpy
 from geometry_msgs.msg import PoseStamped, Twist
 from nav_msgs.msg import Odometry
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from std_msgs.msg import String
 from visualization_msgs.msg import MarkerArray
 
 from crowdnav_dsrnn import ros_interface as ri
 from crowdnav_dsrnn.control.controller import PolicyController, PolicyNodeConfig, load_policy_for_node
-from crowdnav_dsrnn.nodes.common import DataclassParameters, WarningThrottle, guarded
+from crowdnav_dsrnn.nodes.common import DataclassParameters, WarningThrottle, guarded, run_node
 
 
 class PolicyNode(Node):
@@ -122,26 +120,7 @@ class PolicyNode(Node):
 
 
 def main(args=None) -> int:
-    import torch
-
-    # A batch of one is fastest on one thread; more threads spin between the small ops and take
-    # CPU from perception and the simulator.
-    torch.set_num_threads(1)
-    rclpy.init(args=args)
-    try:
-        node = PolicyNode()
-    except (OSError, ValueError) as exc:  # missing or invalid model, invalid parameters
-        rclpy.logging.get_logger("policy_node").fatal(str(exc))
-        rclpy.try_shutdown()
-        return 1
-    try:
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
+    return run_node(PolicyNode, "policy_node", (OSError, ValueError), args)
 
 
 if __name__ == "__main__":
