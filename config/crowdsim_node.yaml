@@ -17,3 +17,8 @@ crowdsim_node:
     nav_frame: odom
     gif_path: ""
     gif_episode: 0
+    # Publish a synthetic D435 RGB-D camera (realsense-ros topics) for a perception node in the loop;
+    # its camera_link in base_link, as a URDF joint: xyz (m), rpy (rad).
+    camera: false
+    camera_xyz: [0.0, 0.0, 1.0]
+    camera_rpy: [0.0, 0.0, 0.0]

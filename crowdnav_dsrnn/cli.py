@@ -4,6 +4,7 @@
 ``sim``        run and render simulator episodes with a baseline or a trained model
 ``train``      PPO training of DS-RNN / RNN+Attn with resumable checkpoints
 ``evaluate``   the paper's protocol: a method on an experiment's test cases, summary JSON
+``graph``      the whole ROS graph (three node processes) on simulator test cases
 ``report``     the paper's figures and Table I from committed evaluation files
 ``curve``      plot a training curve (progress.csv) as a PNG
 ``demo``       the main job of the README (see :mod:`crowdnav_dsrnn.demo`)
@@ -111,6 +112,12 @@ def build_parser() -> argparse.ArgumentParser:
 
     add_evaluate_arguments(evaluate)
     evaluate.set_defaults(func=main_evaluate)
+
+    graph = subparsers.add_parser("graph", help="the whole ROS graph (three node processes) on simulator test cases")
+    from crowdnav_dsrnn.graph import add_graph_arguments, main_graph
+
+    add_graph_arguments(graph)
+    graph.set_defaults(func=main_graph)
 
     report = subparsers.add_parser("report", help="Fig. 5/6/7 and Table I from results/<experiment>/<method>.json")
     from crowdnav_dsrnn.eval.report import add_report_arguments, main_report

@@ -4,7 +4,8 @@
    three processes over DDS on loopback (isolated domain), the shipped FoV 360° DS-RNN model
    driving the robot through test cases 0..N-1; prints the outcome table, compares it with the
    batched simulator on the same cases, writes ``outputs/demo/results.json`` and a GIF.
-2. The batched simulator on all six paper experiments with the ORCA baseline (a quick table).
+2. The batched simulator on all six paper experiments with the ORCA baseline (a quick table),
+   and a PNG of one Group-environment episode (paper Fig. 4 style).
 
 Until a trained model is shipped in ``models/``, step 1 says so and drives the graph with the
 ORCA baseline instead.
@@ -12,6 +13,7 @@ ORCA baseline instead.
 
 from __future__ import annotations
 
+import argparse
 import json
 from pathlib import Path
 
@@ -31,6 +33,9 @@ def _shipped_model() -> Path | None:
 
 def main(args) -> int:
     from crowdnav_dsrnn.eval.evaluate import evaluate, format_summary
+    from crowdnav_dsrnn.eval.record import record_episode
+    from crowdnav_dsrnn.sim import render
+    from crowdnav_dsrnn.sim.env import CrowdSimEnv
     from crowdnav_dsrnn.graph import add_graph_arguments, main_graph
     from crowdnav_dsrnn.policies import make_baseline
     from crowdnav_dsrnn.sim.config import load_sim_config
@@ -41,8 +46,6 @@ def main(args) -> int:
     model = _shipped_model()
     if model is None:
         print("NOTE: no trained model is shipped in models/ yet; the ROS graph runs the ORCA baseline.")
-    import argparse
-
     graph_parser = argparse.ArgumentParser()
     add_graph_arguments(graph_parser)
     graph_args = graph_parser.parse_args([
@@ -62,4 +65,9 @@ def main(args) -> int:
         print(format_summary(summary))
     (out / "orca_experiments.json").write_text(json.dumps(table, indent=1) + "\n")
     print(f"wrote {out / 'orca_experiments.json'}")
+
+    env = CrowdSimEnv("group20")
+    episode = record_episode(env, make_baseline("orca", env.config), seed=1000)
+    title = f"group20 / ORCA / test case 0: {episode.outcome}"
+    print(f"wrote {render.save_png(episode.frames, out / 'group20_orca_case0.png', title)}")
     return 0

@@ -1,22 +1,36 @@
-"""The whole ROS graph on the simulator: crowdsim_node, localization_node and policy_node as three
-processes over DDS on loopback, in an isolated ROS domain.
+"""The whole ROS graph on the simulator: crowdsim_node, localization_node and policy_node (and
+with ``perception``, perception_node) as processes over DDS on loopback, in an isolated ROS domain.
 
-:func:`run_graph` writes one params file for the three nodes (the defaults of ``config/*.yaml``
-with the run's settings: lockstep at real-time factor 0, sim time, the simulator's world frame
-as the navigation frame, perception bypassed by remapping the policy's ``crowdnav/humans`` to
-``crowdsim/humans``), starts the nodes with ``python -m`` (no ``ros2 launch`` on PyPI), collects
+:func:`run_graph` writes one params file for the nodes (the defaults of ``config/*.yaml`` with
+the run's settings: lockstep at real-time factor 0, sim time, the simulator's world frame as the
+navigation frame), starts the nodes with ``python -m`` (no ``ros2 launch`` on PyPI), collects
 one outcome per episode from ``crowdsim/episode`` with a monitor node of its own, stops the
 processes (SIGINT, then SIGKILL after a grace period) and returns the evaluation summary of
 :mod:`crowdnav_dsrnn.eval.evaluate` (``episodes``, ``success_rate``, ``collision_rate``,
 ``timeout_rate``, ``nav_time_s``, ... and the per-episode ``records``).
 
-In lockstep the graph plays exactly the episodes :func:`crowdnav_dsrnn.rl.rollout.run_episodes`
-plays with the same policy and seeds; :func:`simulator_summary` runs those for comparison.
+Where the policy's humans come from:
+
+- ground truth (default): the policy's ``crowdnav/humans`` is remapped to ``crowdsim/humans``.
+  In lockstep the graph then plays exactly the episodes
+  :func:`crowdnav_dsrnn.rl.rollout.run_episodes` plays with the same policy and seeds;
+  :func:`simulator_summary` runs those for comparison.
+- perception: crowdsim_node publishes its synthetic RGB-D camera (``camera: true``),
+  perception_node detects and tracks the humans in it (``depth_offset`` 0.3 for the renders'
+  0.3 m cylinders, the camera mount of the simulator, the robot pose from the localization
+  node) and publishes ``crowdnav/humans``, stamped with the image's stamp, which the policy
+  reads. Lockstep still holds: perception waits for the localization pose of its frame's stamp,
+  the policy for perception's humans of its state's stamp. Ground truth stays on
+  ``crowdsim/humans``: the monitor compares the two (:func:`perception_accuracy`) and the summary
+  gets ``perception`` (the node's frame counts and the accuracy). The nodes get a Fast DDS
+  profile with a shared-memory segment large enough for the images
+  (:func:`write_fastdds_profile`).
 """
 
 from __future__ import annotations
 
 import json
+import math
 import os
 import signal
 import subprocess
@@ -27,16 +41,54 @@ from contextlib import contextmanager
 from pathlib import Path
 from typing import Any, Callable
 
+import numpy as np
 import yaml
 
 from crowdnav_dsrnn.control.controller import BASELINE_NAMES, DEFAULT_MODEL, resolve_model
+from perception.camera import D435_HFOV_DEG
 
 NODES = {
     "localization_node": "crowdnav_dsrnn.nodes.localization_node",
     "policy_node": "crowdnav_dsrnn.nodes.policy_node",
     "crowdsim_node": "sim_bridge.crowdsim_node",
+    "perception_node": "perception.perception_node",
 }
 STOP_GRACE_S = 10.0
+DRAIN_S = 3.0
+"""Wall seconds to wait, after the last outcome, for perception messages still on their way."""
+RENDER_DEPTH_OFFSET = 0.3
+"""Perception's depth_offset for the synthetic camera: its humans are 0.3 m radius cylinders."""
+MATCH_RADIUS = 0.5
+"""A perceived human within this distance (m) of a ground-truth human counts as a correct one."""
+FASTDDS_PROFILES_ENV = "FASTRTPS_DEFAULT_PROFILES_FILE"
+"""Where Fast DDS 2.x (ROS 2 Jazzy's) reads its default XML profiles; a value already set is kept."""
+FASTDDS_PROFILE = """<?xml version="1.0" encoding="UTF-8" ?>
+<dds>
+  <profiles xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">
+    <transport_descriptors>
+      <transport_descriptor>
+        <transport_id>large_shm</transport_id>
+        <type>SHM</type>
+        <segment_size>8388608</segment_size>
+      </transport_descriptor>
+      <transport_descriptor>
+        <transport_id>udp</transport_id>
+        <type>UDPv4</type>
+      </transport_descriptor>
+    </transport_descriptors>
+    <participant profile_name="crowdnav_graph" is_default_profile="true">
+      <rtps>
+        <userTransports>
+          <transport_id>large_shm</transport_id>
+          <transport_id>udp</transport_id>
+        </userTransports>
+        <useBuiltinTransports>false</useBuiltinTransports>
+      </rtps>
+    </participant>
+  </profiles>
+</dds>
+"""
+"""Written by :func:`write_fastdds_profile`."""
 
 
 class GraphError(RuntimeError):
@@ -69,10 +121,13 @@ def _node_parameters(name: str) -> dict[str, Any]:
 
 
 def write_params(path: Path, *, model: str, experiment: str, first_case: int, episodes: int,
-                 real_time_factor: float, gif_path: str | None,
+                 real_time_factor: float, gif_path: str | None, perception: bool = False,
                  overrides: dict[str, dict[str, Any]] | None = None) -> Path:
-    """The params file of the three nodes for one run (see the module docstring)."""
-    params = {name: _node_parameters(name) for name in NODES}
+    """The params file of the nodes for one run (see the module docstring). With ``perception``,
+    perception_node gets the simulator's camera mount unless ``overrides`` give it one."""
+    from crowdnav_dsrnn import ros_interface as ri
+
+    params = {name: _node_parameters(name) for name in NODES if perception or name != "perception_node"}
     params["policy_node"].update(model=model, lockstep=True, use_sim_time=True)
     if model in BASELINE_NAMES:
         params["policy_node"]["experiment"] = experiment
@@ -80,21 +135,57 @@ def write_params(path: Path, *, model: str, experiment: str, first_case: int, ep
     params["localization_node"].update(zero_on_start=False, use_sim_time=True)
     params["crowdsim_node"].update(experiment=experiment, first_case=first_case, num_episodes=episodes,
                                    real_time_factor=float(real_time_factor), lockstep=True,
-                                   gif_path=gif_path or "", gif_episode=0)
+                                   gif_path=gif_path or "", gif_episode=0, camera=perception)
+    if perception:
+        params["perception_node"].update(depth_offset=RENDER_DEPTH_OFFSET, odom_topic="/" + ri.ROBOT_STATE,
+                                         nav_frame=params["localization_node"]["nav_frame"], use_sim_time=True)
     for name, values in (overrides or {}).items():
         params[name].update(values)
+    if perception:
+        for key in ("camera_xyz", "camera_rpy"):
+            if key not in (overrides or {}).get("perception_node", {}):
+                params["perception_node"][key] = list(params["crowdsim_node"][key])
     path.write_text(yaml.safe_dump({name: {"ros__parameters": p} for name, p in params.items()}, sort_keys=False))
     return path
 
 
-@contextmanager
-def _monitor(domain_id: int):
-    """A node in its own context on ``domain_id`` that records episode outcomes and the policy's status."""
-    import rclpy
-    from rclpy.executors import SingleThreadedExecutor
-    from std_msgs.msg import String
+def write_fastdds_profile(path: Path) -> Path:
+    """A Fast DDS profile whose shared-memory segment holds camera images.
+
+    Fast DDS's default segment (512 KB) is smaller than one 640x480 rgb8 image (900 KB); with it,
+    about one lockstep step in five stalled for 2 to 3 s here (a heartbeat period: the image
+    waited for a retransmission). With an 8 MB segment (sparse in /dev/shm) every frame arrived
+    at once. UDP stays for discovery.
+    """
+    path.write_text(FASTDDS_PROFILE)
+    return path
+
+
+def _marker_positions(msg) -> tuple[int, np.ndarray]:
+    """(stamp ns, (K, 2) positions) of a humans MarkerArray (its DELETEALL carries the stamp)."""
+    from visualization_msgs.msg import Marker
 
     from crowdnav_dsrnn import ros_interface as ri
+
+    stamp = ri.stamp_to_ns(msg.markers[0].header.stamp) if msg.markers else -1
+    xy = [(m.pose.position.x, m.pose.position.y) for m in msg.markers
+          if m.action == Marker.ADD and m.type != Marker.TEXT_VIEW_FACING]
+    return stamp, np.reshape(np.asarray(xy, dtype=np.float64), (-1, 2))
+
+
+@contextmanager
+def _monitor(domain_id: int, perception: bool = False):
+    """A node in its own context on ``domain_id`` that records episode outcomes and the policy's
+    status; with ``perception`` also the ground-truth and the perceived humans, the robot pose
+    (by stamp, ns) and perception's status messages."""
+    import rclpy
+    from nav_msgs.msg import Odometry
+    from rclpy.executors import SingleThreadedExecutor
+    from std_msgs.msg import String
+    from visualization_msgs.msg import MarkerArray
+
+    from crowdnav_dsrnn import ros_interface as ri
+    from crowdnav_dsrnn.control.frames import quaternion_to_yaw
 
     context = rclpy.Context()
     saved = os.environ.get("ROS_AUTOMATIC_DISCOVERY_RANGE")
@@ -114,12 +205,117 @@ def _monitor(domain_id: int):
                              ri.EPISODE_QOS)
     node.create_subscription(String, ri.GOAL_STATUS, lambda m: seen["status"].append(json.loads(m.data)),
                              ri.LATCHED_QOS)
+    if perception:
+        from perception.perception_node import STATUS_TOPIC
+
+        seen.update(ground_truth={}, perceived={}, poses={}, perception_status=[])
+
+        def store(key):
+            def callback(msg):
+                stamp, positions = _marker_positions(msg)
+                seen[key][stamp] = positions
+            return callback
+
+        def pose(msg):
+            q = msg.pose.pose.orientation
+            seen["poses"][ri.stamp_to_ns(msg.header.stamp)] = (
+                msg.pose.pose.position.x, msg.pose.pose.position.y, quaternion_to_yaw((q.x, q.y, q.z, q.w)))
+
+        node.create_subscription(MarkerArray, ri.SIM_HUMANS, store("ground_truth"), ri.SENSOR_QOS)
+        node.create_subscription(MarkerArray, ri.HUMANS, store("perceived"), ri.SENSOR_QOS)
+        # The robot pose from the localization node: a subscription to the simulator's odometry
+        # would let crowdsim_node start before the localization node is connected.
+        node.create_subscription(Odometry, ri.ROBOT_STATE, pose, ri.SENSOR_QOS)
+        node.create_subscription(String, STATUS_TOPIC,
+                                 lambda m: seen["perception_status"].append(json.loads(m.data)), ri.SENSOR_QOS)
     try:
         yield node, executor, seen
     finally:
         executor.shutdown()
         node.destroy_node()
         rclpy.try_shutdown(context=context)
+
+
+def perception_accuracy(ground_truth: dict[int, np.ndarray], perceived: dict[int, np.ndarray],
+                        poses: dict[int, tuple[float, float, float]] | None = None, *,
+                        hfov: float = math.radians(D435_HFOV_DEG), camera_yaw: float = 0.0,
+                        max_range: float = 10.0, match_radius: float = MATCH_RADIUS) -> dict[str, Any]:
+    """How well the perceived humans match the ground truth, over the stamps that have both.
+
+    Parameters
+    ----------
+    ground_truth, perceived : stamp (ns) -> (K, 2) positions (m, navigation frame).
+    poses : stamp (ns) -> robot (x m, y m, yaw rad); with it, ``recall_in_view`` counts only the
+        ground-truth humans inside the camera's horizontal FoV ``hfov`` (rad, centred on
+        ``camera_yaw`` from the robot's heading) within ``max_range`` (m) of the robot.
+    match_radius : a perceived human this close (m) to a ground-truth one is a match.
+
+    Returns
+    -------
+    dict with ``frames``, ``ground_truth_per_frame``, ``perceived_per_frame``, ``precision``
+    (perceived humans near a ground-truth one), ``recall`` (ground-truth humans near a perceived
+    one), ``recall_in_view``, ``error_median_m`` and ``error_p90_m`` (distance of each matched
+    perceived human to the nearest ground-truth one); None where nothing was counted.
+    """
+    stamps = sorted(set(ground_truth) & set(perceived))
+    n_truth = n_perceived = n_precise = n_found = n_view = n_found_view = 0
+    errors = []
+    for stamp in stamps:
+        truth, seen = ground_truth[stamp], perceived[stamp]
+        n_truth, n_perceived = n_truth + len(truth), n_perceived + len(seen)
+        if len(truth) == 0:
+            continue
+        distance = np.linalg.norm(seen[:, None, :] - truth[None, :, :], axis=-1)  # (perceived, truth)
+        if len(seen):
+            nearest = distance.min(axis=1)
+            n_precise += int(np.sum(nearest <= match_radius))
+            errors.extend(nearest[nearest <= match_radius].tolist())
+        found = (distance <= match_radius).any(axis=0) if len(seen) else np.zeros(len(truth), bool)
+        n_found += int(found.sum())
+        if poses is not None and stamp in poses:
+            x, y, yaw = poses[stamp]
+            offset = truth - np.array([x, y])
+            bearing = np.arctan2(offset[:, 1], offset[:, 0]) - yaw - camera_yaw
+            bearing = (bearing + math.pi) % (2.0 * math.pi) - math.pi
+            in_view = (np.abs(bearing) <= 0.5 * hfov) & (np.linalg.norm(offset, axis=1) <= max_range)
+            n_view += int(in_view.sum())
+            n_found_view += int((found & in_view).sum())
+
+    def ratio(a: int, b: int) -> float | None:
+        return round(a / b, 4) if b else None
+
+    return {
+        "frames": len(stamps),
+        "ground_truth_per_frame": ratio(n_truth, len(stamps)),
+        "perceived_per_frame": ratio(n_perceived, len(stamps)),
+        "precision": ratio(n_precise, n_perceived),
+        "recall": ratio(n_found, n_truth),
+        "recall_in_view": ratio(n_found_view, n_view),
+        "error_median_m": round(float(np.median(errors)), 4) if errors else None,
+        "error_p90_m": round(float(np.percentile(errors, 90)), 4) if errors else None,
+    }
+
+
+def _perception_complete(seen: dict[str, Any], states: int) -> bool:
+    """The monitor has every state's ground truth, pose, perceived humans and perception status."""
+    statuses = seen["perception_status"]
+    return (min(len(seen["ground_truth"]), len(seen["poses"]), len(seen["perceived"])) >= states
+            and bool(statuses) and statuses[-1].get("totals", {}).get("frames", 0) >= states)
+
+
+def _perception_summary(seen: dict[str, Any], camera_yaw: float) -> dict[str, Any]:
+    """The perception node's counts (its last status message) and the accuracy of its humans."""
+    statuses = seen["perception_status"]
+    last = statuses[-1] if statuses else {}
+    per_frame = [sum(s["seconds"].values()) for s in statuses]
+    return {
+        "node": {"frames": last.get("totals", {}).get("frames", 0), "totals": last.get("totals", {}),
+                 "skipped": last.get("skipped", {}), "unpaired_images": last.get("unpaired_images", 0),
+                 "seconds_per_frame_mean": round(float(np.mean(per_frame)), 4) if per_frame else None,
+                 "seconds_per_frame_p90": round(float(np.percentile(per_frame, 90)), 4) if per_frame else None},
+        "accuracy": perception_accuracy(seen["ground_truth"], seen["perceived"], seen["poses"],
+                                        camera_yaw=camera_yaw),
+    }
 
 
 def _tail(path: Path, lines: int = 25) -> str:
@@ -154,7 +350,7 @@ class _Processes:
 
     def stop(self) -> None:
         """SIGINT to every node (their main() shuts down cleanly), SIGKILL after a grace period."""
-        for name in ("crowdsim_node", "policy_node", "localization_node"):
+        for name in ("crowdsim_node", "policy_node", "perception_node", "localization_node"):
             proc = self.procs.get(name)
             if proc is not None and proc.poll() is None:
                 proc.send_signal(signal.SIGINT)
@@ -170,9 +366,9 @@ class _Processes:
 def run_graph(model: str = DEFAULT_MODEL, *, experiment: str | None = None, episodes: int = 20, first_case: int = 0,
               gif_path: str | os.PathLike | None = None, domain_id: int | None = None,
               real_time_factor: float = 0.0, timeout: float = 900.0, log_dir: str | os.PathLike | None = None,
-              overrides: dict[str, dict[str, Any]] | None = None,
+              overrides: dict[str, dict[str, Any]] | None = None, perception: bool = False,
               on_outcome: Callable[[dict[str, Any]], None] | None = None) -> dict[str, Any]:
-    """Play test cases ``first_case .. first_case + episodes - 1`` through the three-process graph.
+    """Play test cases ``first_case .. first_case + episodes - 1`` through the graph.
 
     Parameters
     ----------
@@ -185,6 +381,8 @@ def run_graph(model: str = DEFAULT_MODEL, *, experiment: str | None = None, epis
     timeout : wall seconds for the whole run.
     log_dir : keep the nodes' logs (and the params file) here; default a temporary directory.
     overrides : extra parameters per node name, e.g. ``{"policy_node": {"max_linear_accel": 1.0}}``.
+    perception : the policy gets its humans from perception_node on the simulator's synthetic
+        camera instead of the ground truth (see the module docstring).
     on_outcome : called with each episode's record as it arrives.
 
     Raises
@@ -206,21 +404,31 @@ def run_graph(model: str = DEFAULT_MODEL, *, experiment: str | None = None, epis
         experiment = experiment or "fov360"
         params = write_params(logs / "params.yaml", model=policy_param, experiment=experiment,
                               first_case=first_case, episodes=episodes, real_time_factor=real_time_factor,
-                              gif_path=str(Path(gif_path).resolve()) if gif_path else None, overrides=overrides)
+                              gif_path=str(Path(gif_path).resolve()) if gif_path else None, perception=perception,
+                              overrides=overrides)
+        camera_yaw = float(yaml.safe_load(params.read_text())["crowdsim_node"]["ros__parameters"]["camera_rpy"][2])
         domain = default_domain_id() if domain_id is None else int(domain_id)
         env = dict(os.environ, ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST",
                    PYTHONUNBUFFERED="1")
+        if perception and FASTDDS_PROFILES_ENV not in env:
+            env[FASTDDS_PROFILES_ENV] = str(write_fastdds_profile(logs / "fastdds_profile.xml"))
         processes = _Processes(params, logs, env)
         t0 = time.monotonic()
         try:
-            with _monitor(domain) as (node, executor, seen):
-                processes.start("localization_node")
-                processes.start("policy_node", "crowdnav/humans:=crowdsim/humans")
-                # The simulator starts once the policy is up (it has loaded its model and published
-                # its status) and the localization node offers the robot state.
+            with _monitor(domain, perception) as (node, executor, seen):
                 from crowdnav_dsrnn import ros_interface as ri
 
-                while not (seen["status"] and node.count_publishers("/" + ri.ROBOT_STATE) > 0):
+                processes.start("localization_node")
+                if perception:
+                    processes.start("perception_node")
+                    processes.start("policy_node")
+                else:
+                    processes.start("policy_node", f"{ri.HUMANS}:={ri.SIM_HUMANS}")
+                # The simulator starts once the policy is up (it has loaded its model and published
+                # its status), the localization node offers the robot state and perception (its
+                # network loaded) offers the humans.
+                while not (seen["status"] and node.count_publishers("/" + ri.ROBOT_STATE) > 0
+                           and (not perception or node.count_publishers("/" + ri.HUMANS) > 0)):
                     _spin(executor, processes, t0, timeout)
                 processes.start("crowdsim_node")
                 reported = 0
@@ -230,6 +438,14 @@ def run_graph(model: str = DEFAULT_MODEL, *, experiment: str | None = None, epis
                         on_outcome(seen["outcomes"][reported])
                         reported += 1
                 records = sorted(seen["outcomes"], key=lambda r: r["episode"])
+                if perception:
+                    # The last frame's humans and status can come in after the last outcome (other
+                    # topics): wait for one of each per state (one per step; the terminal state is
+                    # not published).
+                    states = sum(r["steps"] for r in records)
+                    deadline = time.monotonic() + DRAIN_S
+                    while time.monotonic() < deadline and not _perception_complete(seen, states):
+                        _spin(executor, processes, t0, timeout)
         finally:
             processes.stop()
         wall = time.monotonic() - t0
@@ -237,12 +453,15 @@ def run_graph(model: str = DEFAULT_MODEL, *, experiment: str | None = None, epis
         "method": Path(str(model)).stem,
         "experiment": label,
         "runner": "ros_graph",
+        "humans": "perception" if perception else "ground_truth",
         "episodes": episodes,
         "first_case": first_case,
         **summarize(records),
         "wall_time_s": round(wall, 2),
-        "records": records,
     }
+    if perception:
+        summary["perception"] = _perception_summary(seen, camera_yaw)
+    summary["records"] = records
     if gif_path:
         summary["gif"] = records[0].get("gif")
     return summary
@@ -285,6 +504,21 @@ def format_record(record: dict[str, Any]) -> str:
     return f"{record['case']:6d} {record['seed']:6d} {record['outcome']:>10s} {time_s:9.2f} {record['steps']:6d}"
 
 
+def format_perception(perception: dict[str, Any]) -> str:
+    """One line on the perceived humans against the ground truth."""
+    node, acc = perception["node"], perception["accuracy"]
+
+    def number(value, scale: float = 1.0, unit: str = "", digits: int = 0) -> str:
+        return "n/a" if value is None else f"{scale * value:.{digits}f}{unit}"
+
+    return (f"perception: {node['frames']} frames ({number(node['seconds_per_frame_mean'], 1000, ' ms')} each), "
+            f"{number(acc['perceived_per_frame'], digits=2)} humans per frame "
+            f"(ground truth {number(acc['ground_truth_per_frame'], digits=2)}), "
+            f"precision {number(acc['precision'], 100, '%')}, recall {number(acc['recall'], 100, '%')} "
+            f"(in the camera's view {number(acc['recall_in_view'], 100, '%')}), "
+            f"median error {number(acc['error_median_m'], unit=' m', digits=2)}")
+
+
 TABLE_HEADER = f"{'case':>6s} {'seed':>6s} {'outcome':>10s} {'time (s)':>9s} {'steps':>6s}"
 
 
@@ -297,6 +531,9 @@ def add_graph_arguments(parser) -> None:
     parser.add_argument("--first-case", type=int, default=0, help="first test case K (seed 1000 + K)")
     parser.add_argument("--gif", type=Path, help="write a GIF of the first episode here")
     parser.add_argument("--out", type=Path, help="write the summary JSON here")
+    parser.add_argument("--perception", action="store_true",
+                        help="humans from perception_node on the simulator's synthetic RGB-D camera instead of "
+                             "the ground truth")
     parser.add_argument("--compare", action="store_true",
                         help="also run the same cases in the batched simulator and print both")
     parser.add_argument("--domain-id", type=int, help="ROS domain of the run (default: derived from the pid)")
@@ -307,20 +544,24 @@ def add_graph_arguments(parser) -> None:
 
 
 def main_graph(args) -> int:
-    """``crowdnav graph``: run the three-node graph, print the outcome table, write the summary."""
+    """``crowdnav graph``: run the graph, print the outcome table, write the summary."""
     from crowdnav_dsrnn.eval.evaluate import format_summary, write_summary
 
-    print(f"ROS graph: crowdsim_node + localization_node + policy_node ({args.model}), {args.episodes} test cases")
+    nodes = "crowdsim_node (camera) + localization_node + perception_node" if args.perception else \
+        "crowdsim_node + localization_node"
+    print(f"ROS graph: {nodes} + policy_node ({args.model}), {args.episodes} test cases")
     print(TABLE_HEADER)
     try:
         summary = run_graph(args.model, experiment=args.experiment, episodes=args.episodes,
                             first_case=args.first_case, gif_path=args.gif, domain_id=args.domain_id,
                             real_time_factor=args.real_time_factor, timeout=args.timeout, log_dir=args.log_dir,
-                            on_outcome=lambda r: print(format_record(r), flush=True))
+                            perception=args.perception, on_outcome=lambda r: print(format_record(r), flush=True))
     except (GraphError, OSError, ValueError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 1
     print(format_summary(summary) + f"  ({summary['wall_time_s']:.0f} s)")
+    if args.perception:
+        print(format_perception(summary["perception"]))
     if args.compare:
         reference = simulator_summary(args.model, experiment=args.experiment, episodes=args.episodes,
                                       first_case=args.first_case)

@@ -80,3 +80,12 @@ def test_report_marks_missing_methods_as_not_yet_and_fills_readme(tmp_path):
     assert "old" not in text and "0.75 / 0.20 / 0.05" in text and text.endswith("rest\n")
     png = report.plot_outcome_bars(loaded, report.FOV_EXPERIMENTS, tmp_path / "fig5.png", "t")
     assert png.stat().st_size > 1000
+
+
+def test_every_documented_subcommand_is_registered():
+    from crowdnav_dsrnn.cli import build_parser
+
+    parser = build_parser()
+    choices = parser._subparsers._group_actions[0].choices
+    for name in ("sim", "train", "evaluate", "graph", "report", "curve", "demo", "version"):
+        assert name in choices, name

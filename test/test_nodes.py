@@ -361,6 +361,64 @@ def test_crowdsim_node_plays_episodes_in_lockstep(ros, tmp_path):
         pytest.approx(0.0, abs=1e-12)  # body frame
 
 
+def test_crowdsim_node_publishes_its_camera_with_each_state(ros, tmp_path):
+    """camera: true adds realsense-ros colour, aligned depth and camera_info, stamped like the
+    odometry of each state, showing what SyntheticCamera renders for that state."""
+    from sensor_msgs.msg import CameraInfo, Image
+
+    from perception import messages
+    from perception.camera import CameraMount, d435_intrinsics
+    from perception.synthetic_camera import SyntheticCamera
+    from sim_bridge.crowdsim_node import CAMERA_INFO_TOPIC, CAMERA_QOS, COLOUR_TOPIC, DEPTH_TOPIC
+
+    make, executor = ros
+    short = dataclasses.replace(SHORT_FOV360, time_limit=1.0)
+    experiment = tmp_path / "fov360_1s.yaml"
+    experiment.write_text(yaml.safe_dump(to_dict(short)))
+    mount = CameraMount((0.1, 0.0, 1.2), (0.0, 0.1, 0.0))
+    make(CrowdSimNode, parameter_overrides=[
+        Parameter("experiment", value=str(experiment)), Parameter("first_case", value=1),
+        Parameter("num_episodes", value=1), Parameter("real_time_factor", value=0.0),
+        Parameter("camera", value=True), Parameter("camera_xyz", value=list(mount.xyz)),
+        Parameter("camera_rpy", value=list(mount.rpy))])
+    probe = Probe(make, "fake_policy")
+    status_pub = probe.publisher(String, ri.GOAL_STATUS, ri.LATCHED_QOS)
+    cmd_pub = probe.publisher(Twist, ri.CMD_VEL, ri.COMMAND_QOS)
+    probe.record(PoseStamped, ri.GOAL, ri.COMMAND_QOS,
+                 lambda g: status_pub.publish(ri.json_message({"goal_stamp_ns": ri.stamp_to_ns(g.header.stamp)})))
+    # The fake policy answers once the state's depth image (the last of the camera) is in.
+    probe.record(Image, DEPTH_TOPIC, CAMERA_QOS, callback=lambda _: cmd_pub.publish(Twist()))
+    probe.record(Image, COLOUR_TOPIC, CAMERA_QOS)
+    probe.record(CameraInfo, CAMERA_INFO_TOPIC, CAMERA_QOS)
+    probe.record(Odometry, ri.CAMERA_ODOM)
+    probe.record(MarkerArray, ri.SIM_HUMANS)
+    probe.record(String, ri.SIM_EPISODE, ri.EPISODE_QOS)
+    spin_until(executor, lambda: probe.received[ri.SIM_EPISODE], timeout=60.0)
+
+    odometry, colour, depth = (probe.received[t] for t in (ri.CAMERA_ODOM, COLOUR_TOPIC, DEPTH_TOPIC))
+    stamps = [ri.stamp_to_ns(m.header.stamp) for m in odometry]
+    assert len(stamps) == 4
+    assert [ri.stamp_to_ns(m.header.stamp) for m in colour] == stamps
+    assert [ri.stamp_to_ns(m.header.stamp) for m in depth] == stamps
+    infos = probe.received[CAMERA_INFO_TOPIC]
+    assert {ri.stamp_to_ns(m.header.stamp) for m in infos} == set(stamps)  # with the goal and each state
+    assert messages.camera_info_to_intrinsics(infos[-1]) == d435_intrinsics()
+    assert {m.header.frame_id for m in (*colour, *depth, *infos)} == {"camera_color_optical_frame"}
+    assert (colour[0].encoding, depth[0].encoding, colour[0].width, colour[0].height) == ("rgb8", "16UC1", 640, 480)
+
+    camera = SyntheticCamera(mount=mount)
+    for odom, markers, rgb_msg, depth_msg in zip(odometry, probe.received[ri.SIM_HUMANS], colour, depth):
+        q = odom.pose.pose.orientation
+        pose = (odom.pose.pose.position.x, odom.pose.pose.position.y, 2.0 * math.atan2(q.z, q.w))
+        people = [m for m in markers.markers if m.action == Marker.ADD]
+        positions = [(m.pose.position.x, m.pose.position.y) for m in people]
+        assert len(camera.views(pose, positions)) >= 2  # case 1 starts with humans in front of the robot
+        rgb, depth_mm = camera.render(pose, positions, [0.5 * m.scale.x for m in people])
+        # Equal up to the odometry's quaternion round trip of the heading.
+        assert np.mean(messages.image_to_rgb(rgb_msg) != rgb) < 1e-3
+        assert np.mean(messages.image_to_numpy(depth_msg) != depth_mm) < 1e-3
+
+
 # -- the three nodes together -----------------------------------------------------------------------------------
 def test_an_episode_through_the_nodes_matches_the_simulator_rollout(ros, model_path, short_experiment):
     """crowdsim_node -> localization_node -> policy_node -> crowdsim_node in lockstep gives the

@@ -21,7 +21,9 @@ nanoseconds. An episode goes
      with both the odometry and the humans of the last one in, as on an unsynchronised robot
      (on the grid it would fire as the data goes out, and pair new humans with old odometry);
 3. the step that ends the episode publishes its outcome instead of a state (the policy never
-   answers a terminal state, so no command is in flight when the next episode starts).
+   answers a terminal state, so no command is in flight when the next episode starts); in
+   lockstep the record also counts the states that went unanswered (``answer_timeouts``: 0 in a
+   run whose every step the policy decided).
 
 Before the first episode, lockstep also waits for the graph (the node reports when its
 publishers and the cmd_vel subscription are matched). In lockstep without timeouts the
@@ -41,6 +43,7 @@ from crowdnav_dsrnn.control.frames import base_to_world, wrap_angle
 from crowdnav_dsrnn.sim import kernels as K
 from crowdnav_dsrnn.sim.batch import BatchCrowdSim
 from crowdnav_dsrnn.sim.config import SimConfig
+from perception.camera import CameraMount
 
 GOAL_REPUBLISH_PERIOD = 1.0  # s (wall) between goal re-publications while waiting for the ack
 WATCHDOG_PERIOD = 0.05  # s (wall): timeouts and goal re-publication checks in lockstep
@@ -75,6 +78,13 @@ class CrowdSimNodeConfig:
     """Write a GIF of one episode here ("" = none)."""
     gif_episode: int = 0
     """Which episode of the run (0-based) the GIF shows."""
+    camera: bool = False
+    """Publish a synthetic RGB-D camera on the robot with each state (realsense-ros topics: D435
+    colour rgb8, aligned depth 16UC1 mm, camera_info) so a perception node can be in the loop."""
+    camera_xyz: tuple[float, float, float] = (0.0, 0.0, 1.0)
+    """Position (m) of the synthetic camera's camera_link (x forward, z up) in the robot base frame."""
+    camera_rpy: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    """Orientation (roll, pitch, yaw; rad) of the synthetic camera's camera_link in the robot base frame."""
 
     def __post_init__(self) -> None:
         if not self.experiment or not self.nav_frame:
@@ -92,6 +102,7 @@ class CrowdSimNodeConfig:
                 raise ValueError(f"{name} must be a positive number, got {value}")
         if not 0 <= self.gif_episode < self.num_episodes:
             raise ValueError(f"gif_episode must be in 0..{self.num_episodes - 1}, got {self.gif_episode}")
+        CameraMount(tuple(self.camera_xyz), tuple(self.camera_rpy))  # validates the mount
 
 
 @dataclass
@@ -291,6 +302,7 @@ class Stepper:
         self._ack_start = self._goal_time = -math.inf
         self._goal_stamp_ns = -1
         self._mid_step_pending = False
+        self._timeouts = 0
 
     @property
     def goal_stamp_ns(self) -> int:
@@ -331,6 +343,7 @@ class Stepper:
             elif now - self._state_time > self.config.answer_timeout:
                 events.warnings.append(("answer timeout", f"no cmd_vel within {self.config.answer_timeout} s; "
                                                           "stepping with a zero action"))
+                self._timeouts += 1
                 self._advance(np.zeros(3), now, events)
         elif self.phase == self.RUNNING:
             if self._mid_step_pending:
@@ -368,6 +381,7 @@ class Stepper:
             events.done = True
             return
         self._goal_stamp_ns = self.runner.stamp_ns
+        self._timeouts = 0
         self.phase = self.WAIT_ACK
         self._ack_start = self._goal_time = now
         events.publish_goal = True
@@ -384,5 +398,7 @@ class Stepper:
         if record is None:
             self._publish_state(now, events)
             return
+        if self.config.lockstep:
+            record["answer_timeouts"] = self._timeouts
         events.outcomes.append(record)
         self._start_episode(now, events)
