@@ -56,6 +56,8 @@ NODES = {
 STOP_GRACE_S = 10.0
 DRAIN_S = 3.0
 """Wall seconds to wait, after the last outcome, for perception messages still on their way."""
+PERCEPTION_ANSWER_TIMEOUT = 30.0
+"""crowdsim_node's lockstep answer timeout (s) when perception is in the loop."""
 RENDER_DEPTH_OFFSET = 0.3
 """Perception's depth_offset for the synthetic camera: its humans are 0.3 m radius cylinders."""
 MATCH_RADIUS = 0.5
@@ -137,6 +139,9 @@ def write_params(path: Path, *, model: str, experiment: str, first_case: int, ep
                                    real_time_factor=float(real_time_factor), lockstep=True,
                                    gif_path=gif_path or "", gif_episode=0, camera=perception)
     if perception:
+        # A lost answer is replaced by a zero action, which changes the episode: with a detector in
+        # the loop (and its first, slower inference) on two loaded cores, wait generously.
+        params["crowdsim_node"]["answer_timeout"] = PERCEPTION_ANSWER_TIMEOUT
         params["perception_node"].update(depth_offset=RENDER_DEPTH_OFFSET, odom_topic="/" + ri.ROBOT_STATE,
                                          nav_frame=params["localization_node"]["nav_frame"], use_sim_time=True)
     for name, values in (overrides or {}).items():
