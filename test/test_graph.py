@@ -90,8 +90,9 @@ def test_graph_with_perception_in_the_loop(tmp_path):
     node, accuracy = summary["perception"]["node"], summary["perception"]["accuracy"]
     states = sum(r["steps"] for r in records)  # every step but an episode's last publishes a state
     assert node["frames"] == states and not node["skipped"]
-    # The monitor compares the frames it received: it may miss the first few while it connects.
-    assert states - 10 <= accuracy["frames"] <= states
+    # The monitor (a separate observer) compares the frames it received: it may miss some while it
+    # connects, more on loaded cores; the node's own count above is the exact check.
+    assert states // 2 <= accuracy["frames"] <= states
     assert node["totals"]["published"] > 0 and accuracy["perceived_per_frame"] > 0.0
     assert accuracy["precision"] > 0.8 and accuracy["error_median_m"] < 0.3
 
