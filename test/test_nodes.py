@@ -58,15 +58,8 @@ def tiny_network(seed: int = 0, action_gain: float = 100.0):
 
 
 @pytest.fixture(scope="module", autouse=True)
-def one_torch_thread():
-    """Batch-of-one inference as the policy node runs it (its main() sets one thread); more
-    threads only contend on a loaded machine."""
-    import torch
-
-    threads = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(threads)
+def _one_torch_thread(one_torch_thread):
+    """Every test here runs with one torch thread (see conftest.one_torch_thread)."""
 
 
 @pytest.fixture(scope="module")
