@@ -7,6 +7,7 @@
 ``graph``      the whole ROS graph (three node processes) on simulator test cases
 ``report``     the paper's figures and Table I from committed evaluation files
 ``curve``      plot a training curve (progress.csv) as a PNG
+``export``     ship a run's best checkpoint as models/<name>.pt with its config and curve
 ``demo``       the main job of the README (see :mod:`crowdnav_dsrnn.demo`)
 ``version``    print the package version
 =============  ==================================================================
@@ -130,6 +131,12 @@ def build_parser() -> argparse.ArgumentParser:
     curve.add_argument("--out", help="PNG path (default: next to the CSV)")
     curve.add_argument("--title", help="figure title")
     curve.set_defaults(func=_curve)
+
+    export = subparsers.add_parser("export", help="ship a run's best checkpoint with its config and curve")
+    from crowdnav_dsrnn.eval.shipping import add_export_arguments, main_export
+
+    add_export_arguments(export)
+    export.set_defaults(func=main_export)
 
     demo = subparsers.add_parser("demo", help="the README's main job")
     demo.add_argument("--episodes", type=int, default=20, help="test cases run through the ROS graph")

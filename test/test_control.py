@@ -7,7 +7,6 @@ import math
 
 import numpy as np
 import pytest
-import torch
 
 from crowdnav_dsrnn.control.controller import (
     BaselinePolicy, Goal, ModelNotFoundError, NetworkPolicy, PolicyController, PolicyNodeConfig, RobotState,
@@ -19,24 +18,9 @@ from crowdnav_dsrnn.control.frames import (
 )
 from crowdnav_dsrnn.control.localization import CameraOdometry, LocalizationConfig, Localizer
 from crowdnav_dsrnn.control.tracks import HumanDetections, TrackSlots
-from crowdnav_dsrnn.rl.networks import NetworkConfig, build_network
 from crowdnav_dsrnn.rl.rollout import TorchPolicyAdapter, run_episodes
 from crowdnav_dsrnn.sim.batch import BatchCrowdSim
 from crowdnav_dsrnn.sim.config import load_sim_config
-
-TINY = NetworkConfig(edge_rnn_size=16, node_rnn_size=16, output_size=16, head_hidden_size=16, attention_size=8,
-                     edge_input_embedding_size=8, edge_embedding_size=8, robot_embedding_size=8)
-
-
-def tiny_network(seed: int = 0, action_gain: float = 100.0):
-    """An untrained tiny DS-RNN whose actions are O(1) (the initial actor is scaled up), so the
-    robot moves, turns and meets humans."""
-    torch.manual_seed(seed)
-    network = build_network(TINY)
-    with torch.no_grad():
-        network.actor_mean[-1].weight.mul_(action_gain)
-    return network.eval()
-
 
 def detections(stamp, ids, positions, radius=0.3, ended=()):
     positions = np.asarray(positions, dtype=float).reshape(-1, 2)
@@ -151,7 +135,7 @@ def _executed(sim_config, action, speed):
 
 
 @pytest.mark.parametrize("experiment", ["fov360", "fov90", "fov360_unicycle"])
-def test_controller_reproduces_the_simulator_rollout(experiment):
+def test_controller_reproduces_the_simulator_rollout(experiment, tiny_network):
     """Fed the simulator's states the way the ROS inputs carry them (positions only, velocities
     estimated), the controller commands what the in-simulator rollout does, step by step."""
     cfg = dataclasses.replace(load_sim_config(experiment), time_limit=12.0)
@@ -195,7 +179,7 @@ def test_controller_reproduces_the_simulator_rollout(experiment):
     assert not ctl.lockstep_ready()
 
 
-def test_a_new_goal_resets_hidden_state_memory_and_slots():
+def test_a_new_goal_resets_hidden_state_memory_and_slots(tiny_network):
     network = tiny_network()
     ctl = PolicyController(NetworkPolicy(network), load_sim_config("fov360"), PolicyNodeConfig())
     ctl.set_goal(Goal(0.0, (4.0, 4.0)))
@@ -215,7 +199,7 @@ def test_a_new_goal_resets_hidden_state_memory_and_slots():
     np.testing.assert_array_equal(after_reset, fresh.step(2.0).action)
 
 
-def test_a_reassigned_slot_starts_from_a_zero_hidden_state():
+def test_a_reassigned_slot_starts_from_a_zero_hidden_state(tiny_network):
     network = tiny_network()
     ctl = PolicyController(NetworkPolicy(network), load_sim_config("fov360"), PolicyNodeConfig())
     ctl.set_goal(Goal(0.0, (4.0, 4.0)))

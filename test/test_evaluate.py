@@ -87,5 +87,5 @@ def test_every_documented_subcommand_is_registered():
 
     parser = build_parser()
     choices = parser._subparsers._group_actions[0].choices
-    for name in ("sim", "train", "evaluate", "graph", "report", "curve", "demo", "version"):
+    for name in ("sim", "train", "evaluate", "graph", "report", "curve", "export", "demo", "version"):
         assert name in choices, name

@@ -191,6 +191,26 @@ def test_done_resets_hidden(kind):
 
 
 @pytest.mark.parametrize("kind", KINDS)
+def test_act_mean_is_the_deterministic_act(kind):
+    """The evaluation / policy node fast path gives act(deterministic=True)'s action and hidden
+    state, step after step and across episode resets, with padded humans."""
+    batch, num_humans = 3, 4
+    policy = net(kind)
+    g = torch.Generator().manual_seed(0)
+    dones = [torch.ones(batch), zeros(batch), torch.tensor([0.0, 1.0, 0.0]), zeros(batch)]
+    full = fast = policy.initial_hidden(batch, num_humans)
+    with torch.no_grad():
+        for done in dones:
+            obs = make_obs(batch, num_humans, num_valid=torch.tensor([4, 2, 0]), generator=g)
+            action, _, _, full = policy.act(obs, full, done, deterministic=True)
+            mean, fast = policy.act_mean(obs, fast, done)
+            torch.testing.assert_close(mean, action, rtol=0, atol=1e-6)
+            assert fast.keys() == full.keys()
+            for key in full:
+                torch.testing.assert_close(fast[key], full[key], rtol=0, atol=1e-6)
+
+
+@pytest.mark.parametrize("kind", KINDS)
 def test_all_masked_is_finite(kind):
     batch, num_humans = 3, 4
     policy = net(kind)

@@ -19,7 +19,6 @@ rclpy = pytest.importorskip("rclpy")
 
 from geometry_msgs.msg import PoseStamped, Twist  # noqa: E402
 from nav_msgs.msg import Odometry  # noqa: E402
-from rclpy.executors import SingleThreadedExecutor  # noqa: E402
 from rclpy.parameter import Parameter  # noqa: E402
 from std_msgs.msg import String  # noqa: E402
 from std_srvs.srv import Trigger  # noqa: E402
@@ -32,7 +31,6 @@ from crowdnav_dsrnn.nodes.localization_node import LocalizationNode  # noqa: E40
 from crowdnav_dsrnn.nodes.policy_node import PolicyNode  # noqa: E402
 from crowdnav_dsrnn.nodes.policy_node import main as policy_main  # noqa: E402
 from crowdnav_dsrnn.rl.checkpoint import save_checkpoint  # noqa: E402
-from crowdnav_dsrnn.rl.networks import NetworkConfig, build_network  # noqa: E402
 from crowdnav_dsrnn.rl.rollout import TorchPolicyAdapter  # noqa: E402
 from crowdnav_dsrnn.sim.batch import BatchCrowdSim  # noqa: E402
 from crowdnav_dsrnn.sim.config import load_sim_config, to_dict  # noqa: E402
@@ -40,21 +38,8 @@ from sim_bridge.crowdsim_node import CrowdSimNode  # noqa: E402
 
 pytestmark = pytest.mark.ros
 
-TINY = NetworkConfig(edge_rnn_size=16, node_rnn_size=16, output_size=16, head_hidden_size=16, attention_size=8,
-                     edge_input_embedding_size=8, edge_embedding_size=8, robot_embedding_size=8)
 PARITY_CASE = 3
 SHORT_FOV360 = dataclasses.replace(load_sim_config("fov360"), time_limit=15.0)
-
-
-def tiny_network(seed: int = 0, action_gain: float = 100.0):
-    """An untrained tiny DS-RNN with O(1) actions (the initial actor is scaled up)."""
-    import torch
-
-    torch.manual_seed(seed)
-    network = build_network(TINY)
-    with torch.no_grad():
-        network.actor_mean[-1].weight.mul_(action_gain)
-    return network.eval()
 
 
 @pytest.fixture(scope="module", autouse=True)
@@ -63,7 +48,7 @@ def _one_torch_thread(one_torch_thread):
 
 
 @pytest.fixture(scope="module")
-def model_path(tmp_path_factory):
+def model_path(tmp_path_factory, tiny_network):
     """A tiny model file trained (not really) on fov360 with a 15 s time limit."""
     return save_checkpoint(tmp_path_factory.mktemp("model") / "tiny.pt", tiny_network(), SHORT_FOV360, kind="model")
 
@@ -73,27 +58,6 @@ def short_experiment(tmp_path_factory):
     path = tmp_path_factory.mktemp("experiment") / "fov360_short.yaml"
     path.write_text(yaml.safe_dump(to_dict(SHORT_FOV360)))
     return path
-
-
-@pytest.fixture
-def ros():
-    """A fresh ROS context and executor; every node made with ``make`` is destroyed afterwards."""
-    context = rclpy.Context()
-    rclpy.init(context=context)
-    executor = SingleThreadedExecutor(context=context)
-    nodes = []
-
-    def make(factory, **kwargs):
-        node = factory(context=context, **kwargs)
-        nodes.append(node)
-        executor.add_node(node)
-        return node
-
-    yield make, executor
-    executor.shutdown()
-    for node in nodes:
-        node.destroy_node()
-    rclpy.try_shutdown(context=context)
 
 
 def spin_until(executor, predicate, timeout: float = 20.0) -> None:
@@ -413,7 +377,8 @@ def test_crowdsim_node_publishes_its_camera_with_each_state(ros, tmp_path):
 
 
 # -- the three nodes together -----------------------------------------------------------------------------------
-def test_an_episode_through_the_nodes_matches_the_simulator_rollout(ros, model_path, short_experiment):
+def test_an_episode_through_the_nodes_matches_the_simulator_rollout(ros, model_path, short_experiment,
+                                                                     tiny_network):
     """crowdsim_node -> localization_node -> policy_node -> crowdsim_node in lockstep gives the
     in-simulator rollout's actions (within 1e-5) and outcome for the same model and seed."""
     make, executor = ros

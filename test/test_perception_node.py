@@ -20,7 +20,6 @@ import pytest
 rclpy = pytest.importorskip("rclpy")
 
 from nav_msgs.msg import Odometry  # noqa: E402
-from rclpy.executors import SingleThreadedExecutor  # noqa: E402
 from rclpy.parameter import Parameter  # noqa: E402
 from sensor_msgs.msg import CameraInfo, Image  # noqa: E402
 from std_msgs.msg import String  # noqa: E402
@@ -50,23 +49,9 @@ def camera():
 
 
 @pytest.fixture
-def ros(yolo_files):
-    context = rclpy.Context()
-    rclpy.init(context=context)
-    executor = SingleThreadedExecutor(context=context)
-    nodes = []
-
-    def make(factory, **kwargs):
-        node = factory(context=context, **kwargs)
-        nodes.append(node)
-        executor.add_node(node)
-        return node
-
-    yield make, executor
-    executor.shutdown()
-    for node in nodes:
-        node.destroy_node()
-    rclpy.try_shutdown(context=context)
+def ros(ros, yolo_files):
+    """conftest's ros, skipped without the real yolov3-tiny that every perception node loads."""
+    return ros
 
 
 def spin_until(executor, predicate, timeout: float = 30.0) -> None:

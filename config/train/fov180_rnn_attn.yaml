@@ -11,9 +11,11 @@
 #   env): 12 envs ~190 env-steps/s, 64 envs ~590, i.e. 10M steps in ~5 h instead of ~15 h.
 # - num_minibatches stays 2 (32 whole envs x 30 steps each): smaller minibatches cost more per
 #   env step on this CPU (4 minibatches measured ~1.6x slower per update).
-# - lr 1e-4 instead of 4e-5: 64 envs x 30 steps = 1,920 steps per update, 5.3x the paper's 360,
+# - lr 4e-4 instead of 4e-5: 64 envs x 30 steps = 1,920 steps per update, 5.3x the paper's 360,
 #   so there are 5.3x fewer gradient steps per env step; each gradient averages more samples
-#   (less noise), which allows the larger step.
+#   (less noise), which allows the larger step. Measured on FoV 360 (runs/dsrnn_fov360): lr 2e-4
+#   reached val success 0.03 at 0.19M steps (approx KL 0.001-0.005), lr 4e-4 reached 0.16 there
+#   (KL 0.015-0.03, clip fraction ~0.2) and 0.97 at 2.78M. Every shipped model uses 4e-4.
 # - checkpoint every 10 updates (~20k steps, under a minute), validation (100 episodes, seeds
 #   0..99) every 50 updates (~96k steps).
 # torch_threads stays 2 (best on idle cores). When other jobs share the cores, use --set
@@ -27,7 +29,7 @@ total_steps: 10000000
 # --- tuned for this CPU ---
 num_envs: 64
 num_minibatches: 2
-lr: 1.0e-4
+lr: 4.0e-4
 checkpoint_every: 10
 validate_every: 50
 val_episodes: 100

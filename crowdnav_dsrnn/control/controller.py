@@ -127,10 +127,9 @@ class NetworkPolicy:
     """A recurrent DS-RNN / RNN+Attn network driving one robot, hidden state kept across steps.
 
     The action is the Gaussian's mean (the paper's test-time behaviour), from
-    ``Policy.forward`` as in ``Policy.act(deterministic=True)`` but without building the
-    distribution, which costs as much as the network at batch size one. The hidden state of human
-    slot i is row ``hidden["spatial"][0, i]``; :meth:`forget_slots` zeroes the rows of slots
-    whose human changed.
+    ``Policy.act_mean``: ``Policy.act(deterministic=True)``'s action without the critic and the
+    distribution, which the node never uses. The hidden state of human slot i is row
+    ``hidden["spatial"][0, i]``; :meth:`forget_slots` zeroes the rows of slots whose human changed.
     """
 
     def __init__(self, network):
@@ -158,7 +157,7 @@ class NetworkPolicy:
                      for k in self.network.obs_keys}
             if self.hidden is None:
                 self.hidden = self.network.initial_hidden(1, obs_t["spatial_edges"].shape[1], self.device)
-            _, mean, _, self.hidden = self.network(obs_t, self.hidden, self._done)
+            mean, self.hidden = self.network.act_mean(obs_t, self.hidden, self._done)
         self._done = torch.zeros(1, device=self.device)
         return mean[0].cpu().numpy().astype(np.float64)
 

@@ -181,6 +181,151 @@ def plot_fig7(experiment: str, cases: list[int], out_png: Path, models_dir: Path
     return out_png
 
 
+def shipped_models(models_dir: Path | None) -> list[dict[str, Any]]:
+    """One dict per model file of MODEL_FILES found in ``models_dir``: what it is and how it was trained.
+
+    Everything comes from the model file itself (stored configs, step count) and the training curve
+    shipped beside it (``<name>_progress.csv``: validation at the selected step, wall time).
+    """
+    from crowdnav_dsrnn.eval.shipping import validation_at
+    from crowdnav_dsrnn.rl.checkpoint import load_policy
+
+    if models_dir is None:
+        return []
+    out = []
+    for name in dict.fromkeys(MODEL_FILES.values()):
+        path = models_dir / name
+        if not path.is_file():
+            continue
+        network, meta = load_policy(path)
+        cfg = meta["config"] or {}
+        progress = path.with_name(f"{path.stem}_progress.csv")
+        out.append({
+            "file": name, "path": path, "kind": meta["network_config"].kind,
+            "parameters": sum(p.numel() for p in network.parameters()),
+            "train_experiment": cfg.get("experiment", "?"), "global_step": int(meta["global_step"]),
+            "lr": cfg.get("lr"), "num_envs": cfg.get("num_envs"),
+            "progress": progress if progress.is_file() else None,
+            "validation": validation_at(progress, meta["global_step"]) if progress.is_file() else {},
+            "experiments": sorted((e for (m, e), f in MODEL_FILES.items() if f == name),
+                                  key=(FOV_EXPERIMENTS + GROUP_EXPERIMENTS).index),
+        })
+    return out
+
+
+def models_markdown(models: list[dict[str, Any]], results, link_prefix: str = "../") -> str:
+    """The shipped models: network, training, the checkpoint picked, and its test results."""
+    if not models:
+        return "No trained model shipped yet."
+    lines = ["| model | network | trained on | checkpoint (by validation success) | test cases: success / collision / "
+             "timeout, nav time |", "|---|---|---|---|---|"]
+    for m in models:
+        val = m["validation"]
+        picked = f"{m['global_step'] / 1e6:.2f}M env steps"
+        if val:
+            picked += (f", validation {val['success_rate']:.2f} / {val['collision_rate']:.2f} / "
+                       f"{val['timeout_rate']:.2f}, after {val['wall_time_s'] / 3600:.1f} h")
+        if m["progress"] is not None:
+            stem = Path(m["file"]).stem
+            picked += (f"; [curve]({link_prefix}models/{stem}_curve.png), "
+                       f"[CSV]({link_prefix}models/{stem}_progress.csv)")
+        tests = []
+        for e in m["experiments"]:
+            r = results.get((m["kind"], e))
+            tests.append(f"{EXPERIMENT_LABELS[e]}: " + (
+                f"{r['success_rate']:.3f} / {r['collision_rate']:.3f} / {r['timeout_rate']:.3f}, "
+                f"{_fmt(r['nav_time_s'])} s" if r else "not evaluated yet"))
+        training = f"{m['train_experiment']}, PPO, {m['num_envs']} envs, lr {m['lr']:g}" if m["lr"] else m["train_experiment"]
+        lines.append(f"| `models/{m['file']}` | {METHOD_LABELS[m['kind']]} ({m['parameters']:,} parameters) | "
+                     f"{training} | {picked} | {'<br>'.join(tests)} |")
+    return "\n".join(lines)
+
+
+def plot_training_curves(models: list[dict[str, Any]], out_png: Path) -> Path | None:
+    """Validation success and collision rate vs env steps of every shipped model; the picked step marked."""
+    from crowdnav_dsrnn.eval.curves import read_progress
+
+    runs = [m for m in models if m["progress"] is not None]
+    if not runs:
+        return None
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, 2, figsize=(11, 4))
+    for m in runs:
+        c = read_progress(m["progress"])
+        pts = [(s / 1e6, v, col) for s, v, col in zip(c["global_step"], c["val_success_rate"], c["val_collision_rate"])
+               if not math.isnan(v)]
+        if not pts:
+            continue
+        steps, succ, coll = zip(*pts)
+        style = "-" if m["kind"] == "dsrnn" else "--"
+        label = f"{METHOD_LABELS[m['kind']]} {m['train_experiment']}"
+        line, = axes[0].plot(steps, succ, style, lw=1.3, label=label)
+        axes[1].plot(steps, coll, style, lw=1.3, color=line.get_color(), label=label)
+        val = m["validation"]
+        if val:
+            axes[0].plot(m["global_step"] / 1e6, val["success_rate"], "*", ms=11, color=line.get_color())
+            axes[1].plot(m["global_step"] / 1e6, val["collision_rate"], "*", ms=11, color=line.get_color())
+    for ax, name in zip(axes, ("validation success rate", "validation collision rate")):
+        ax.set_xlabel("environment steps (millions)")
+        ax.set_ylabel(name)
+        ax.set_ylim(0, 1)
+        ax.grid(alpha=0.3)
+    axes[0].legend(fontsize=8, loc="lower right")
+    fig.suptitle("Training: validation (100 episodes, seeds 0..99) of every shipped model; * = shipped checkpoint",
+                 fontsize=10)
+    fig.tight_layout()
+    out_png.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(out_png, dpi=110)
+    plt.close(fig)
+    return out_png
+
+
+# The issue's goal for DS-RNN in every experiment (success, collision bounds; nav time vs the paper).
+GOAL_SUCCESS, GOAL_COLLISION = 0.95, 0.03
+
+
+def findings_markdown(results) -> str:
+    """The goal and the paper's qualitative findings, checked on the committed results."""
+    experiments = FOV_EXPERIMENTS + GROUP_EXPERIMENTS
+    lines = [f"DS-RNN goal: success >= {GOAL_SUCCESS:.2f}, collision <= {GOAL_COLLISION:.2f}, navigation time "
+             "at or below the paper's.", "",
+             "| experiment | success | collision | nav time (paper) | goal met |", "|---|---|---|---|---|"]
+    for k, e in enumerate(experiments):
+        r = results.get(("dsrnn", e))
+        if r is None:
+            lines.append(f"| {EXPERIMENT_LABELS[e]} | not yet | | | |")
+            continue
+        paper = PAPER_NAV_TIME["dsrnn"][k]
+        checks = {"success": r["success_rate"] >= GOAL_SUCCESS, "collision": r["collision_rate"] <= GOAL_COLLISION,
+                  "nav time": r["nav_time_s"] is not None and not math.isnan(r["nav_time_s"])
+                  and r["nav_time_s"] <= paper}
+        met = "yes" if all(checks.values()) else "no (" + ", ".join(k2 for k2, ok in checks.items() if not ok) + ")"
+        lines.append(f"| {EXPERIMENT_LABELS[e]} | {r['success_rate']:.3f} | {r['collision_rate']:.3f} | "
+                     f"{_fmt(r['nav_time_s'])} ({paper:.2f}) | {met} |")
+    lines += ["", "The paper's qualitative findings:", ""]
+    for method in ("orca", "sf"):
+        rates = [results.get((method, e)) for e in GROUP_EXPERIMENTS]
+        if all(rates):
+            t = [r["timeout_rate"] for r in rates]
+            verdict = "holds" if t[0] < t[1] < t[2] else "does not hold"
+            lines.append(f"- {METHOD_LABELS[method]} times out (freezes) more as the Group env gets denser: "
+                         f"{verdict} (timeout {t[0]:.2f} / {t[1]:.2f} / {t[2]:.2f} at 10 / 15 / 20 humans).")
+    pairs = [(e, results[("rnn_attn", e)], results[("dsrnn", e)]) for e in experiments
+             if ("rnn_attn", e) in results and ("dsrnn", e) in results]
+    if pairs:
+        below = [e for e, a, d in pairs if a["success_rate"] < d["success_rate"]]
+        detail = ", ".join(f"{EXPERIMENT_LABELS[e]} {a['success_rate']:.2f} vs {d['success_rate']:.2f}"
+                           for e, a, d in pairs)
+        lines.append(f"- RNN+Attn below DS-RNN (success): {len(below)} of {len(pairs)} experiments ({detail}).")
+    else:
+        lines.append("- RNN+Attn below DS-RNN: not yet (needs both models on the same experiment).")
+    return "\n".join(lines)
+
+
 def build_report(results_dir: Path, models_dir: Path | None, fig7_cases: list[int]) -> Path:
     """Write every figure, the tables and ``results/README.md``; returns the README path."""
     results = load_results(results_dir)
@@ -189,6 +334,8 @@ def build_report(results_dir: Path, models_dir: Path | None, fig7_cases: list[in
     fig6 = plot_outcome_bars(results, GROUP_EXPERIMENTS, results_dir / "fig6_group.png",
                              "Success, timeout and collision rates w.r.t. the number of humans (Group env)")
     fig7 = [plot_fig7(e, fig7_cases, results_dir / f"fig7_{e}.png", models_dir) for e in ("group20", "fov90")]
+    models = shipped_models(models_dir)
+    curves = plot_training_curves(models, results_dir / "training_curves.png")
     table = table1_markdown(results)
     (results_dir / "table1.md").write_text(table + "\n")
     missing = [f"{METHOD_LABELS[m]} / {e}" for m in METHODS for e in FOV_EXPERIMENTS + GROUP_EXPERIMENTS
@@ -225,6 +372,15 @@ def build_report(results_dir: Path, models_dir: Path | None, fig7_cases: list[in
         "",
         "Humans ignore the robot, so they move identically for every method on a given test case.",
         "",
+        "## Goal and findings",
+        "",
+        findings_markdown(results),
+        "",
+        "## Trained models",
+        "",
+        models_markdown(models, results),
+        "",
+        *([f"![Training curves]({curves.name})", ""] if curves else []),
         "## Not yet evaluated",
         "",
         ", ".join(missing) if missing else "nothing: every method has every experiment.",
@@ -239,22 +395,32 @@ README_START = "<!-- results-table:start (generated by crowdnav report; do not e
 README_END = "<!-- results-table:end -->"
 
 
-def update_readme_table(readme: Path, results) -> bool:
-    """Replace the block between the README markers with the generated tables; False if no markers."""
+MODELS_START = "<!-- models-table:start (generated by crowdnav report; do not edit) -->"
+MODELS_END = "<!-- models-table:end -->"
+
+
+def _replace_block(text: str, start: str, end: str, body: str) -> str | None:
+    if start not in text or end not in text:
+        return None
+    head, rest = text.split(start, 1)
+    _, tail = rest.split(end, 1)
+    return head + "\n".join([start, "", body, "", end]) + tail
+
+
+def update_readme_table(readme: Path, results, models: list[dict[str, Any]] | None = None) -> bool:
+    """Replace the results block (and the models block, if ``models`` is given and the README has
+    its markers) between the README markers with the generated tables; False if no results markers."""
     if not readme.is_file():
         return False
-    text = readme.read_text()
-    if README_START not in text or README_END not in text:
-        return False
-    head, rest = text.split(README_START, 1)
-    _, tail = rest.split(README_END, 1)
-    block = "\n".join([
-        README_START, "",
+    text = _replace_block(readme.read_text(), README_START, README_END, "\n".join([
         "Success / collision / timeout rates on 500 test cases:", "", outcomes_markdown(results), "",
-        "Navigation time (s) of successful episodes, ours (paper Table I):", "", table1_markdown(results), "",
-        README_END,
-    ])
-    readme.write_text(head + block + tail)
+        "Navigation time (s) of successful episodes, ours (paper Table I):", "", table1_markdown(results),
+    ]))
+    if text is None:
+        return False
+    if models is not None:
+        text = _replace_block(text, MODELS_START, MODELS_END, models_markdown(models, results, link_prefix="")) or text
+    readme.write_text(text)
     return True
 
 
@@ -269,7 +435,7 @@ def main_report(args) -> int:
     readme = build_report(results_dir, mdir, [int(c) for c in args.fig7_cases.split(",")])
     print(f"wrote {readme} and the figures beside it")
     top = Path(args.readme)
-    if update_readme_table(top, load_results(results_dir)):
+    if update_readme_table(top, load_results(results_dir), shipped_models(mdir)):
         print(f"updated the results table in {top}")
     return 0
 

@@ -486,12 +486,25 @@ class Policy(nn.Module):
         Call under ``torch.no_grad()`` during rollouts.
 
         Returns action (B, action_dim), log_prob (B,) summed over action dims, value (B,),
-        new_hidden.
+        new_hidden. Inference that needs only the mean action: :meth:`act_mean`.
         """
         value, mean, log_std, new_hidden = self(obs, hidden, done)
         dist = Normal(mean, log_std.exp().expand_as(mean))
         action = mean if deterministic else dist.sample()
         return action, dist.log_prob(action).sum(-1), value, new_hidden
+
+    def act_mean(
+        self, obs: dict[str, torch.Tensor], hidden: Hidden, done: torch.Tensor
+    ) -> tuple[torch.Tensor, Hidden]:
+        """The mean action (B, action_dim) and new_hidden of one step: ``act(deterministic=True)``'s
+        action and hidden state, without the critic and the distribution.
+
+        Deterministic inference (evaluation, the policy node) uses neither the value nor the
+        log-probability; at batch size one the critic and the Normal are about a quarter of
+        ``act``'s time (paper-size DS-RNN, one thread). Call under ``torch.no_grad()``.
+        """
+        features, new_hidden, _ = self.encoder(obs, reset_hidden(hidden, done))
+        return self.actor_mean(features), new_hidden
 
     def evaluate_actions(
         self,

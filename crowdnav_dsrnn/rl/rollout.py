@@ -72,7 +72,10 @@ class TorchPolicyAdapter:
         if self.hidden is None:
             self.hidden = self.policy.initial_hidden(batch, num_humans, self.device)
         done = torch.as_tensor(np.asarray(done_mask, dtype=np.float32), device=self.device)
-        action, _, _, self.hidden = self.policy.act(obs_t, self.hidden, done, deterministic=self.deterministic)
+        if self.deterministic:
+            action, self.hidden = self.policy.act_mean(obs_t, self.hidden, done)
+        else:
+            action, _, _, self.hidden = self.policy.act(obs_t, self.hidden, done)
         return action.cpu().numpy().astype(np.float64)
 
 
