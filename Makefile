@@ -10,13 +10,18 @@ PYTEST_ARGS ?= -q
 BENCHES := $(wildcard bench/*.py)
 
 .DEFAULT_GOAL := test
-.PHONY: demo test bench venv clean distclean
+.PHONY: demo test bench report venv clean distclean
 
 demo: $(STAMP)
 	$(VENV)/bin/crowdnav demo
 
 test: $(STAMP)
 	$(VENV_PYTHON) -m pytest $(PYTEST_ARGS) test/
+
+# The paper's evaluation: every shipped model on the 500 test cases of its experiments (only where
+# results/ is missing or from another checkpoint), then Fig. 5/6/7, Table I, results/README.md.
+report: $(STAMP)
+	$(VENV)/bin/crowdnav report --evaluate --fig7-cases 0,1
 
 # Each benchmark script runs on its own; the first failure stops the target.
 bench: $(STAMP)

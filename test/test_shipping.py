@@ -119,3 +119,19 @@ def test_report_on_committed_results_is_consistent():
     for (method, experiment), r in loaded.items():
         assert json.loads((root / "results" / experiment / f"{method}.json").read_text())["episodes"] == 500
         assert f"{r['success_rate']:.2f} / {r['collision_rate']:.2f} / {r['timeout_rate']:.2f}" in text
+
+
+def test_evaluate_shipped_runs_missing_or_stale_results_only(run_dir, tmp_path):
+    models, results = tmp_path / "models", tmp_path / "results"
+    export_run(run_dir, models / "dsrnn_fov90.pt")
+    shipped = report.shipped_models(models)
+    [written] = report.evaluate_shipped(shipped, results, episodes=3, progress=False)
+    data = json.loads(written.read_text())
+    assert written == results / "fov90" / "dsrnn.json"
+    assert data["episodes"] == 3 and data["model_global_step"] == shipped[0]["global_step"]
+    assert [r["seed"] for r in data["records"]] == [1000, 1001, 1002]
+    assert report.evaluate_shipped(shipped, results, episodes=3, progress=False) == []   # up to date
+    assert len(report.evaluate_shipped(shipped, results, episodes=4, progress=False)) == 1  # other protocol
+    data["model_global_step"] = -1                                                        # another checkpoint
+    written.write_text(json.dumps(data))
+    assert len(report.evaluate_shipped(shipped, results, episodes=4, progress=False)) == 1

@@ -139,6 +139,7 @@ def main_evaluate(args) -> int:
         policy = network
         method = args.label or meta["network_config"].kind
         extra["model"] = str(args.model)
+        extra["model_global_step"] = int(meta["global_step"])
     else:
         experiment = args.experiment or "fov360"
         sim_config = load_sim_config(experiment)

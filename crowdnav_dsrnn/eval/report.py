@@ -284,6 +284,36 @@ def plot_training_curves(models: list[dict[str, Any]], out_png: Path) -> Path | 
     return out_png
 
 
+def evaluate_shipped(models: list[dict[str, Any]], results_dir: Path, episodes: int = 500,
+                     force: bool = False, progress: bool = True) -> list[Path]:
+    """Evaluate every shipped model on each experiment it serves whose result file is missing or
+    stale (written from a different checkpoint: its ``model_global_step`` differs); returns the
+    files written. Same protocol as ``crowdnav evaluate --model M --experiment E --episodes N``."""
+    from crowdnav_dsrnn.eval.evaluate import check_model_fits, evaluate, format_summary, write_summary
+    from crowdnav_dsrnn.rl.checkpoint import load_policy
+    from crowdnav_dsrnn.sim.config import load_sim_config
+
+    written = []
+    for m in models:
+        network = None
+        for experiment in m["experiments"]:
+            out = results_dir / experiment / f"{m['kind']}.json"
+            if out.is_file() and not force:
+                old = json.loads(out.read_text())
+                if old.get("model_global_step") == m["global_step"] and old.get("episodes") == episodes:
+                    continue
+            if network is None:
+                network, meta = load_policy(m["path"])
+            sim_config = load_sim_config(experiment)
+            check_model_fits(m["path"], meta["sim_config"], sim_config)
+            summary = evaluate(network, sim_config, method=m["kind"], experiment=experiment, episodes=episodes,
+                               progress=progress, extra={"model": f"models/{m['file']}",
+                                                         "model_global_step": m["global_step"]})
+            print(format_summary(summary))
+            written.append(write_summary(summary, out))
+    return written
+
+
 # The issue's goal for DS-RNN in every experiment (success, collision bounds; nav time vs the paper).
 GOAL_SUCCESS, GOAL_COLLISION = 0.95, 0.03
 
@@ -432,6 +462,9 @@ def main_report(args) -> int:
     except FileNotFoundError:
         mdir = None
     results_dir = Path(args.results)
+    if args.evaluate:
+        for path in evaluate_shipped(shipped_models(mdir), results_dir, episodes=args.episodes):
+            print(f"wrote {path}")
     readme = build_report(results_dir, mdir, [int(c) for c in args.fig7_cases.split(",")])
     print(f"wrote {readme} and the figures beside it")
     top = Path(args.readme)
@@ -444,4 +477,7 @@ def add_report_arguments(parser) -> None:
     parser.add_argument("--results", default="results", help="directory of <experiment>/<method>.json files")
     parser.add_argument("--models", help="directory of trained models (default: the package's models/)")
     parser.add_argument("--readme", default="README.md", help="README whose marked results block is regenerated")
+    parser.add_argument("--evaluate", action="store_true",
+                        help="first evaluate every shipped model whose results are missing or from another checkpoint")
+    parser.add_argument("--episodes", type=int, default=500, help="test cases per evaluation with --evaluate")
     parser.add_argument("--fig7-cases", default="0,1,2", help="test cases shown in Fig. 7 (comma-separated)")
