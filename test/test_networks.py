@@ -5,11 +5,14 @@ import io
 import pytest
 import torch
 
+from torch.distributions import Normal
+
 from crowdnav_dsrnn.rl.networks import (
     NetworkConfig,
     Policy,
     build_network,
     count_parameters,
+    gru_sequence,
     masked_softmax,
 )
 
@@ -275,6 +278,113 @@ def test_forward_sequence_matches_single_steps(kind):
         torch.testing.assert_close(means[t], m, rtol=0, atol=1e-5)
     for key in last:
         torch.testing.assert_close(last[key], hidden[key], rtol=0, atol=1e-5)
+
+
+def reference_gru_sequence(cell, x, h0, keep, mask):
+    """The plain loop ``gru_sequence`` must equal: one ``GRUCell`` call per step, then masking."""
+    h, out = h0, []
+    for t in range(x.shape[0]):
+        h = cell(x[t], h * keep[t].unsqueeze(-1))
+        if mask is not None:
+            h = torch.where(mask[t].unsqueeze(-1), h, torch.zeros_like(h))
+        out.append(h)
+    return torch.stack(out)
+
+
+def gru_case(steps=6, rows=5, in_size=3, size=4, seed=0):
+    """A double-precision GRU, inputs, done resets and a mask with an all-masked and an all-valid
+    step, so every path of ``gru_sequence`` runs."""
+    torch.manual_seed(seed)
+    cell = torch.nn.GRUCell(in_size, size).double()
+    x = torch.randn(steps, rows, in_size, dtype=torch.double, requires_grad=True)
+    h0 = torch.randn(rows, size, dtype=torch.double, requires_grad=True)
+    keep = (torch.rand(steps, rows) > 0.25).double()
+    mask = torch.rand(steps, rows) > 0.3
+    mask[1], mask[2] = False, True
+    return cell, x, h0, keep, mask
+
+
+@pytest.mark.parametrize("masked", [True, False])
+def test_gru_sequence_matches_grucell_loop(masked):
+    """Outputs and every gradient (input, initial state, weights) of the hand-written backward
+    equal autograd through a step-by-step GRUCell loop."""
+    cell, x, h0, keep, mask = gru_case()
+    mask = mask if masked else None
+    weights = torch.randn(x.shape[0], x.shape[1], cell.hidden_size, dtype=torch.double)
+    results = []
+    for fn in (gru_sequence, reference_gru_sequence):
+        h = fn(cell, x, h0, keep, mask)
+        grads = torch.autograd.grad((h * weights).sum(), (x, h0, *cell.parameters()))
+        results.append((h, grads))
+    (h, grads), (h_ref, grads_ref) = results
+    torch.testing.assert_close(h, h_ref, rtol=1e-12, atol=1e-12)
+    if masked:
+        assert (h[~mask] == 0).all()
+    for g, g_ref in zip(grads, grads_ref):
+        torch.testing.assert_close(g, g_ref, rtol=1e-10, atol=1e-12)
+
+
+def test_gru_sequence_gradcheck():
+    cell, x, h0, keep, mask = gru_case(steps=4, rows=3, in_size=2, size=3)
+    for m in (mask, None):
+        assert torch.autograd.gradcheck(
+            lambda x, h0, *params: gru_sequence(cell, x, h0, keep, m), (x, h0, *cell.parameters()))
+
+
+def make_masked_seq(steps, batch, num_humans, seed=0):
+    """A (T, B, ...) observation sequence whose humans appear over time (mask 0 -> 1 at a random
+    step per slot, some slots never), as the FoV env's "seen at least once" mask, in double."""
+    g = torch.Generator().manual_seed(seed)
+    appear = torch.randint(0, steps + 2, (batch, num_humans), generator=g)
+    mask = (torch.arange(steps).view(steps, 1, 1) >= appear).double()
+    spatial = torch.randn(steps, batch, num_humans, 2, generator=g, dtype=torch.double) * 3.0
+    spatial = torch.where(mask.unsqueeze(-1) > 0, spatial, torch.full_like(spatial, FAR))
+    return {
+        "robot_node": torch.randn(steps, batch, 7, generator=g, dtype=torch.double),
+        "temporal_edges": torch.randn(steps, batch, 2, generator=g, dtype=torch.double),
+        "spatial_edges": spatial,
+        "spatial_mask": mask,
+    }
+
+
+@pytest.mark.parametrize("kind", KINDS)
+@pytest.mark.parametrize("human_mask", [True, False])
+def test_evaluate_actions_equals_single_steps_with_gradients(kind, human_mask):
+    """PPO's batched update path (``evaluate_actions``) gives the log-probabilities, values and
+    parameter gradients of the rollout's path: ``forward`` step by step, with done resets and
+    humans appearing mid-sequence (double precision, so only rounding may differ)."""
+    steps, batch, num_humans = 7, 3, 4
+    policy = net(kind, human_mask=human_mask).double()
+    seq = make_masked_seq(steps, batch, num_humans)
+    dones = torch.zeros(steps, batch, dtype=torch.double)
+    dones[3, 0] = dones[5, 2] = 1.0
+    actions = torch.randn(steps, batch, 2, dtype=torch.double)
+    g = torch.Generator().manual_seed(3)
+    hidden0 = {k: torch.randn(v.shape, generator=g, dtype=torch.double)
+               for k, v in policy.initial_hidden(batch, num_humans).items()}
+    if kind == "dsrnn" and human_mask:
+        hidden0["spatial"] = hidden0["spatial"] * seq["spatial_mask"][0].unsqueeze(-1)
+    w_lp, w_v = torch.randn(steps, batch, generator=g), torch.randn(steps, batch, generator=g)
+
+    def loss_and_grads(log_probs, values):
+        loss = (log_probs * w_lp).sum() + (values * w_v).sum()
+        return torch.autograd.grad(loss, list(policy.parameters()), allow_unused=True)
+
+    log_probs, _, values = policy.evaluate_actions(seq, hidden0, dones, actions)
+    grads = loss_and_grads(log_probs, values)
+    hidden, ref_lp, ref_v = hidden0, [], []
+    for t in range(steps):
+        value, mean, log_std, hidden = policy({k: v[t] for k, v in seq.items()}, hidden, dones[t])
+        ref_lp.append(Normal(mean, log_std.exp().expand_as(mean)).log_prob(actions[t]).sum(-1))
+        ref_v.append(value)
+    ref_lp, ref_v = torch.stack(ref_lp), torch.stack(ref_v)
+    ref_grads = loss_and_grads(ref_lp, ref_v)
+    torch.testing.assert_close(log_probs, ref_lp, rtol=1e-10, atol=1e-10)
+    torch.testing.assert_close(values, ref_v, rtol=1e-10, atol=1e-10)
+    for (name, _), g_new, g_ref in zip(policy.named_parameters(), grads, ref_grads):
+        assert (g_new is None) == (g_ref is None), name
+        if g_ref is not None:
+            torch.testing.assert_close(g_new, g_ref, rtol=1e-8, atol=1e-10, msg=lambda m: f"{name}: {m}")
 
 
 @pytest.mark.parametrize("kind", KINDS)

@@ -18,7 +18,8 @@ key          shape              meaning
 
 ``done[b] = 1`` means "obs[b] starts a new episode": every hidden tensor of row ``b`` is multiplied
 by ``1 - done`` *before* the step. The network never knows a rollout length; ``forward_sequence``
-just loops over time calling the single step, so rollout and update share the same math.
+computes what ``T`` single steps compute (the rollout's math), batched over time wherever no
+recurrence is involved, with the GRU loops of ``gru_sequence``.
 
 Observation keys read (world frame, B = batch, N = human slots):
 
@@ -43,6 +44,7 @@ from typing import Literal
 
 import torch
 import torch.nn as nn
+from torch.autograd.function import once_differentiable
 from torch.distributions import Normal
 
 Hidden = dict[str, torch.Tensor]
@@ -120,6 +122,159 @@ def gru_init(cell: nn.GRUCell) -> nn.GRUCell:
     nn.init.zeros_(cell.bias_ih)
     nn.init.zeros_(cell.bias_hh)
     return cell
+
+
+def _gru_step(
+    x: torch.Tensor, hx: torch.Tensor, w_ih_t: torch.Tensor, w_hrz_t: torch.Tensor, w_hn_t: torch.Tensor,
+    bias_i: torch.Tensor, bias_hn: torch.Tensor, out: torch.Tensor,
+) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """One GRU step on ``x`` (c, I) and ``hx`` (c, H), the new state written into ``out``.
+
+    r and z need ``W_i x + b_i + W_h hx + b_h`` only as a sum, so both biases sit in ``bias_i``
+    and ``W_hrz hx`` accumulates onto the input gates inside the matmul, which saves a pass over
+    the gates; n needs ``hn = W_hn hx + b_hn`` on its own. Returns h (= ``out``), the gates
+    [r, z, n] (c, 3H) and hn (c, H), which are what the backward needs.
+    """
+    size = hx.shape[1]
+    gates = torch.addmm(bias_i, x, w_ih_t)  # becomes [r, z, n] in place
+    rz = gates[:, : 2 * size].addmm_(hx, w_hrz_t).sigmoid_()
+    hn = torch.addmm(bias_hn, hx, w_hn_t)
+    n = gates[:, 2 * size:].addcmul_(hn, rz[:, :size]).tanh_()
+    h = torch.sub(hx, n, out=out).mul_(rz[:, size:]).add_(n)
+    return h, gates, hn
+
+
+def _gru_step_grads(
+    dh: torch.Tensor, hx: torch.Tensor, gates: torch.Tensor, hn: torch.Tensor
+) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """Gradients of one GRU step (``_gru_step``) at its pre-activations, from ``dh`` = d loss / d h.
+
+    Returns d gi (c, 3H) = [d r_pre, d z_pre, d n_pre] (also d gh for r and z), d hn (c, H) and
+    ``dh * z``, the direct part of d loss / d hx.
+    """
+    size = hx.shape[1]
+    r, z, n = gates[:, :size], gates[:, size: 2 * size], gates[:, 2 * size:]
+    dgi = torch.empty_like(gates)
+    dhz = dh * z
+    d1 = dh - dhz  # dh * (1 - z)
+    torch.sub(hx, n, out=dgi[:, size: 2 * size]).mul_(z).mul_(d1)  # d z_pre = dh (hx - n) z (1 - z)
+    dn = torch.addcmul(d1, d1 * n, n, value=-1.0, out=dgi[:, 2 * size:])  # d n_pre = d1 (1 - n^2)
+    dhn = dn * r
+    dr = torch.mul(dhn, hn, out=dgi[:, :size])
+    dr.addcmul_(dr, r, value=-1.0)  # d r_pre = d n_pre hn r (1 - r)
+    return dgi, dhn, dhz
+
+
+class _GRUSequence(torch.autograd.Function):
+    """``T`` steps of a GRU cell with a hand-written backward.
+
+    Why: PPO's update re-runs the GRUs over whole rollouts, and autograd through ``nn.GRUCell``
+    called ``T`` times records a dozen nodes per step, chunks and re-concatenates the gate
+    gradients, adds each step's weight gradients into the accumulators in separate passes and
+    computes padded human slots only to zero them. Here a step computes only its ``rows``, the
+    weight and bias gradients accumulate inside the matmuls (``addmm_``), and the gate arithmetic
+    of one step runs in place on that step's tensors. Everything is per step on purpose:
+    one-step tensors stay in cache, while (T * rows, 3H) buffers (tens of MB) cost more in page
+    faults and memory traffic on a CPU than they save in matmul calls.
+
+    The math is ``GRUCell``'s (PyTorch's gate order r, z, n); per step, on the step's rows::
+
+        hx = keep * h_prev[rows]
+        r, z = sigmoid(W_irz x + b_irz + W_hrz hx + b_hrz)
+        n = tanh(W_in x + b_in + r * (W_hn hx + b_hn));  h = (hx - n) * z + n
+
+    and rows not computed at a step hold zero there. Inputs: x (M, I), the computed rows of all
+    steps, step after step; h0 (R, H); the cell's weights and biases; keep (M, 1), 0 = the done
+    reset; rows, one entry per step: the row ids (into R) computed at that step, or None for all
+    R rows in order. Output: h (M, H), laid out as x.
+    """
+
+    @staticmethod
+    def forward(  # type: ignore[override]
+        ctx, x: torch.Tensor, h0: torch.Tensor, weight_ih: torch.Tensor, weight_hh: torch.Tensor,
+        bias_ih: torch.Tensor, bias_hh: torch.Tensor, keep: torch.Tensor, rows: tuple[torch.Tensor | None, ...],
+    ) -> torch.Tensor:
+        num_rows, size = h0.shape
+        out = x.new_empty(x.shape[0], size)
+        transposed = (weight_ih.t(), weight_hh[: 2 * size].t(), weight_hh[2 * size:].t())
+        biases = (torch.cat([bias_ih[: 2 * size] + bias_hh[: 2 * size], bias_ih[2 * size:]]), bias_hh[2 * size:])
+        saved: list[tuple[torch.Tensor, torch.Tensor, torch.Tensor]] = []
+        h_full, start = h0, 0
+        for idx in rows:
+            s = slice(start, start + (num_rows if idx is None else idx.numel()))
+            start = s.stop
+            hx = (h_full if idx is None else h_full.index_select(0, idx)) * keep[s]
+            h, gates, hn = _gru_step(x[s], hx, *transposed, *biases, out=out[s])
+            h_full = h if idx is None else h0.new_zeros(num_rows, size).index_copy_(0, idx, h)
+            saved.append((hx, gates, hn))
+        ctx.rows, ctx.num_rows, ctx.steps = rows, num_rows, saved
+        ctx.save_for_backward(x, weight_ih, weight_hh, keep)
+        return out
+
+    @staticmethod
+    @once_differentiable
+    def backward(ctx, grad_out: torch.Tensor) -> tuple[torch.Tensor | None, ...]:  # type: ignore[override]
+        x, weight_ih, weight_hh, keep = ctx.saved_tensors
+        rows, num_rows, saved = ctx.rows, ctx.num_rows, ctx.steps
+        size = weight_hh.shape[1]
+        need_x, need_h0 = ctx.needs_input_grad[:2]
+        grad_x = torch.empty_like(x) if need_x else None
+        grad_w_ih, grad_w_hh = torch.zeros_like(weight_ih), torch.zeros_like(weight_hh)
+        grad_b_ih, grad_b_hn = weight_ih.new_zeros(3 * size), weight_hh.new_zeros(size)
+        w_hrz, w_hn = weight_hh[: 2 * size], weight_hh[2 * size:]
+        carry, end = None, x.shape[0]  # carry: d loss / d h_prev (R, H) from the later steps
+        for step in reversed(range(len(rows))):
+            idx = rows[step]
+            s = slice(end - (num_rows if idx is None else idx.numel()), end)
+            end = s.start
+            hx, gates, hn = saved[step]
+            dh = grad_out[s]
+            if carry is not None:
+                dh = dh + (carry if idx is None else carry.index_select(0, idx))
+            dgi, dhn, dhz = _gru_step_grads(dh, hx, gates, hn)
+            drz = dgi[:, : 2 * size]
+            grad_w_hh[: 2 * size].addmm_(drz.t(), hx)
+            grad_w_hh[2 * size:].addmm_(dhn.t(), hx)
+            grad_b_hn.add_(dhn.sum(dim=0))
+            grad_w_ih.addmm_(dgi.t(), x[s])
+            grad_b_ih.add_(dgi.sum(dim=0))
+            if grad_x is not None:
+                torch.mm(dgi, weight_ih, out=grad_x[s])
+            if step == 0 and not need_h0:
+                break
+            carry_rows = torch.addmm(dhz, drz, w_hrz).addmm_(dhn, w_hn).mul_(keep[s])
+            carry = carry_rows if idx is None else (
+                carry_rows.new_zeros(num_rows, size).index_copy_(0, idx, carry_rows))
+        # b_ih and b_hh enter r and z only through their sum: the same gradient.
+        grad_b_hh = torch.cat([grad_b_ih[: 2 * size], grad_b_hn])
+        return grad_x, carry if need_h0 else None, grad_w_ih, grad_w_hh, grad_b_ih, grad_b_hh, None, None
+
+
+def gru_sequence(
+    cell: nn.GRUCell,
+    x: torch.Tensor,
+    h0: torch.Tensor,
+    keep: torch.Tensor,
+    mask: torch.Tensor | None = None,
+) -> torch.Tensor:
+    """Hidden states (T, R, H) of ``cell`` run over ``x`` (T, R, I) from ``h0`` (R, H).
+
+    Step t is ``h_t = where(mask_t, cell(x_t, keep_t * h_{t-1}), 0)`` (keep: (T, R) float, 0 =
+    done reset; mask: (T, R) bool or None), the same math as a loop of ``cell`` calls, faster
+    for PPO's update: a hand-written backward (``_GRUSequence``) and masked rows never computed
+    (padded human slots are a quarter of the spatial edgeRNN's rows with 10..20 humans in 20
+    slots).
+    """
+    steps, num_rows = keep.shape
+    flat_x, flat_keep = x.reshape(steps * num_rows, -1), keep.reshape(steps * num_rows, 1)
+    params = (cell.weight_ih, cell.weight_hh, cell.bias_ih, cell.bias_hh)
+    if mask is None or bool(mask.all()):
+        rows: tuple[torch.Tensor | None, ...] = (None,) * steps
+        return _GRUSequence.apply(flat_x, h0, *params, flat_keep, rows).view(steps, num_rows, -1)
+    flat = mask.reshape(-1).nonzero().squeeze(1)  # valid (t, r), step-major
+    rows = tuple(flat.remainder(num_rows).split(mask.sum(dim=1).tolist()))
+    h = _GRUSequence.apply(flat_x.index_select(0, flat), h0, *params, flat_keep.index_select(0, flat), rows)
+    return h.new_zeros(steps * num_rows, h.shape[1]).index_copy(0, flat, h).view(steps, num_rows, -1)
 
 
 def mlp(in_size: int, sizes: tuple[int, ...], last_relu: bool) -> nn.Sequential:
@@ -247,55 +402,54 @@ class DSRNNEncoder(nn.Module):
         new_hidden = {"spatial": h_spatial, "temporal": h_temporal, "node": h_node}
         return self.output(h_node), new_hidden, alpha
 
+    def _scores_of_sequence(self, hs: torch.Tensor, k: torch.Tensor) -> torch.Tensor:
+        """Unscaled attention logits Q(hs) . k (T, B, N) of hs (T, B, N, 256), k (T, B, d_k).
+
+        Computed as hs . (W_q^T k) + b_q . k, which is Q(hs) . k regrouped: projecting the one
+        key per step back to 256 instead of every human's hidden state down to d_k is N times
+        fewer multiply-adds, forward and backward (the same sum up to float rounding).
+        """
+        key_in_hidden = torch.matmul(k, self.query.weight)  # (T, B, 256)
+        return (hs * key_in_hidden.unsqueeze(-2)).sum(-1) + torch.matmul(k, self.query.bias).unsqueeze(-1)
+
     def forward_sequence(
         self, obs_seq: dict[str, torch.Tensor], hidden0: Hidden, dones: torch.Tensor
     ) -> tuple[torch.Tensor, Hidden]:
         """The same math as ``T`` calls of :meth:`forward` (with the ``done`` resets), faster.
 
-        Only the three GRU recurrences loop over time; every layer that does not feed a
-        recurrence (embeddings, attention, f_edge, the output layer) runs once over all T x B
-        rows, which cuts the number of small ops of PPO's update several-fold. Returns features
-        (T, B, 256) and the hidden state after the last step.
+        Only the three GRU recurrences loop over time (``gru_sequence``: hand-written backward,
+        padded human slots skipped); every layer that does not feed a recurrence (embeddings,
+        attention, f_edge, the output layer) runs once over all T x B rows, which cuts the number
+        of small ops of PPO's update several-fold. Returns features (T, B, 256) and the hidden
+        state after the last step.
         """
         spatial_edges = obs_seq["spatial_edges"]
         steps, batch, num_humans = spatial_edges.shape[:3]
         mask = _human_mask(obs_seq, self.cfg.human_mask)  # (T, B, N) or None
         keep = 1.0 - dones.to(spatial_edges.dtype)  # (T, B)
-        x_spatial = self.spatial_embed(spatial_edges)  # (T, B, N, 64)
-        x_temporal = self.temporal_embed(obs_seq["temporal_edges"])  # (T, B, 64)
-        h_spatial = hidden0["spatial"]
-        h_temporal = hidden0["temporal"]
-        spatial_seq, temporal_seq = [], []
-        for t in range(steps):
-            k = keep[t]
-            h_spatial = self.spatial_rnn(
-                x_spatial[t].reshape(batch * num_humans, -1),
-                (h_spatial * k.view(-1, 1, 1)).reshape(batch * num_humans, -1),
-            ).view(batch, num_humans, -1)
-            if mask is not None:
-                h_spatial = torch.where(mask[t].unsqueeze(-1), h_spatial, torch.zeros_like(h_spatial))
-            h_temporal = self.temporal_rnn(x_temporal[t], h_temporal * k.view(-1, 1))
-            spatial_seq.append(h_spatial)
-            temporal_seq.append(h_temporal)
-        hs = torch.stack(spatial_seq)  # (T, B, N, 256)
-        ht = torch.stack(temporal_seq)  # (T, B, 256)
+        # All B * N spatial edges share one GRU: rows b * N + i, as in ``forward``.
+        rows = batch * num_humans
+        hs = gru_sequence(
+            self.spatial_rnn,
+            self.spatial_embed(spatial_edges).reshape(steps, rows, -1),
+            hidden0["spatial"].reshape(rows, -1),
+            keep.unsqueeze(-1).expand(steps, batch, num_humans).reshape(steps, rows),
+            None if mask is None else mask.reshape(steps, rows),
+        ).view(steps, batch, num_humans, -1)  # (T, B, N, 256)
+        ht = gru_sequence(self.temporal_rnn, self.temporal_embed(obs_seq["temporal_edges"]),
+                          hidden0["temporal"], keep)  # (T, B, 256)
         if mask is None:
             n = torch.full((steps, batch, 1), float(num_humans), device=hs.device, dtype=hs.dtype)
         else:
             n = mask.sum(dim=-1, keepdim=True).clamp(min=1).to(hs.dtype)
-        scores = torch.einsum("tbnd,tbd->tbn", self.query(hs), self.key(ht)) * (
-            n / math.sqrt(self.cfg.attention_size))
+        scores = self._scores_of_sequence(hs, self.key(ht)) * (n / math.sqrt(self.cfg.attention_size))
         alpha = masked_softmax(scores, mask)
         v_att = torch.einsum("tbn,tbnh->tbh", alpha, hs)
         node_in = torch.cat([self.edge_embed(torch.cat([v_att, ht], dim=-1)),
                              self.robot_embed(obs_seq["robot_node"])], dim=-1)  # (T, B, 128)
-        h_node = hidden0["node"]
-        node_seq = []
-        for t in range(steps):
-            h_node = self.node_rnn(node_in[t], h_node * keep[t].view(-1, 1))
-            node_seq.append(h_node)
-        features = self.output(torch.stack(node_seq))
-        return features, {"spatial": h_spatial, "temporal": h_temporal, "node": h_node}
+        h_node = gru_sequence(self.node_rnn, node_in, hidden0["node"], keep)  # (T, B, 128)
+        features = self.output(h_node)
+        return features, {"spatial": hs[-1], "temporal": ht[-1], "node": h_node[-1]}
 
 
 class RNNAttnEncoder(nn.Module):
@@ -385,13 +539,8 @@ class RNNAttnEncoder(nn.Module):
         flat = {k: v.reshape(steps * batch, *v.shape[2:]) for k, v in obs_seq.items() if k in self.obs_keys}
         # Everything before the GRU is per step and stateless: run it once over T x B rows.
         node_in = self._gru_input(flat).view(steps, batch, -1)
-        keep = 1.0 - dones.to(node_in.dtype)
-        h_node = hidden0["node"]
-        node_seq = []
-        for t in range(steps):
-            h_node = self.node_rnn(node_in[t], h_node * keep[t].view(-1, 1))
-            node_seq.append(h_node)
-        return self.output(torch.stack(node_seq)), {"node": h_node}
+        h_node = gru_sequence(self.node_rnn, node_in, hidden0["node"], 1.0 - dones.to(node_in.dtype))
+        return self.output(h_node), {"node": h_node[-1]}
 
 
 def reset_hidden(hidden: Hidden, done: torch.Tensor) -> Hidden:
