@@ -260,23 +260,27 @@ def test_sigterm_saves_the_last_completed_update(tmp_path):
     import time
 
     run_dir = tmp_path / "killed"
-    script = (
-        "from crowdnav_dsrnn.rl.ppo import TrainConfig, train\n"
-        "from crowdnav_dsrnn.rl.networks import NetworkConfig\n"
-        f"train(TrainConfig(network=NetworkConfig(**{TINY!r}), num_envs=4, num_steps=8, total_steps=32 * 10_000,\n"
-        f"      validate_every=0, checkpoint_every=10_000, torch_threads=1, run_dir={str(run_dir)!r}), progress=False)\n"
-    )
-    proc = subprocess.Popen([sys.executable, "-c", script])
+    # The command line (`crowdnav train`), so its exit code and message are checked too.
+    args = [f"network.{k}={v}" for k, v in TINY.items()] + [
+        "num_envs=4", "num_steps=8", f"total_steps={32 * 10_000}", "validate_every=0", "checkpoint_every=10000",
+        "torch_threads=1"]
+    script = ("import sys\nfrom crowdnav_dsrnn.rl.ppo import main_train\n"
+              f"sys.exit(main_train({['--run-dir', str(run_dir), '--no-progress'] + [a for x in args for a in ('--set', x)]!r}))\n")
+    proc = subprocess.Popen([sys.executable, "-c", script], stderr=subprocess.PIPE, text=True)
     try:
         # Generous: on 2 loaded cores the child's imports and numba cache loads alone can take a while.
         deadline = time.monotonic() + 300
-        while time.monotonic() < deadline and (not (run_dir / "progress.csv").is_file() or len(read_csv(run_dir)) < 2):
+        # 3 CSV rows: update 3's row is written after update 2's state became the boundary to
+        # save, so the saved update is >= 2 whenever the signal lands (after 2 rows it could be 1).
+        while time.monotonic() < deadline and (not (run_dir / "progress.csv").is_file() or len(read_csv(run_dir)) < 3):
             time.sleep(0.2)
-        assert len(read_csv(run_dir)) >= 2, "the training child did not complete 2 updates in time"
+        assert len(read_csv(run_dir)) >= 3, "the training child did not complete 3 updates in time"
         proc.terminate()
-        proc.wait(timeout=30)
+        _, err = proc.communicate(timeout=60)
     finally:
         proc.kill()
+    assert proc.returncode == 130, err
+    assert f"crowdnav train --resume {run_dir}" in err and "Traceback" not in err
     saved_update = load_checkpoint(run_dir / "checkpoints" / "last.pt")["update"]
     assert saved_update >= 2
     cfg = tiny_config(run_dir, updates=saved_update + 1, checkpoint_every=10_000)

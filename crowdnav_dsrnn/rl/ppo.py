@@ -39,6 +39,7 @@ import os
 import random
 import re
 import signal
+import sys
 import threading
 import time
 import warnings
@@ -792,7 +793,14 @@ def main_train(argv: Sequence[str] | None = None) -> int:
         cfg = dataclasses.replace(cfg, run_dir=args.run_dir)
     elif not args.resume and cfg.run_dir is None:
         cfg = dataclasses.replace(cfg, run_dir=str(default_run_dir(args.config or cfg.experiment)))
-    run_dir = train(cfg, resume=args.resume, progress=not args.no_progress)
+    try:
+        run_dir = train(cfg, resume=args.resume, progress=not args.no_progress)
+    except KeyboardInterrupt as exc:
+        # Ctrl-C / SIGTERM: train() has saved the last completed update; say how to go on.
+        target = args.resume or cfg.run_dir
+        print(f"\ninterrupted ({exc or 'Ctrl-C'}): the last completed update is saved in {target}/checkpoints/"
+              f"last.pt; continue with: crowdnav train --resume {target}", file=sys.stderr)
+        return 130
     print(f"run directory: {run_dir}")
     return 0
 
