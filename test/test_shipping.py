@@ -4,15 +4,16 @@ import json
 import math
 
 import pytest
+import torch
 import yaml
 
 from crowdnav_dsrnn.cli import main
 from crowdnav_dsrnn.eval import report
 from crowdnav_dsrnn.eval.curves import read_progress
-from crowdnav_dsrnn.eval.shipping import export_run, validation_at
-from crowdnav_dsrnn.rl.checkpoint import load_policy
+from crowdnav_dsrnn.eval.shipping import REVALIDATION_SEED0, export_run, revalidate, validation_at
+from crowdnav_dsrnn.rl.checkpoint import load_checkpoint, load_policy
 from crowdnav_dsrnn.rl.networks import NetworkConfig
-from crowdnav_dsrnn.rl.ppo import TrainConfig, train
+from crowdnav_dsrnn.rl.ppo import TrainConfig, _trim_top, keep_top, read_top_index, train
 
 SMALL = dict(edge_rnn_size=8, node_rnn_size=8, output_size=8, head_hidden_size=8, edge_input_embedding_size=8,
              edge_embedding_size=8, attention_size=4, robot_embedding_size=8)
@@ -58,6 +59,76 @@ def test_export_last_and_clear_errors(run_dir, tmp_path):
         export_run(tmp_path / "no_run", tmp_path / "x.pt")
     assert main(["export", str(tmp_path / "no_run"), "--out", str(tmp_path / "x.pt")]) == 2
     assert validation_at(tmp_path / "m_progress.csv", 47) == {}
+
+
+def _val(success, collision, nav=12.0):
+    return {"success_rate": success, "collision_rate": collision, "timeout_rate": 1 - success - collision,
+            "nav_time": nav}
+
+
+def test_keep_top_keeps_the_k_best_validations_and_trims_on_resume(tmp_path):
+    top = tmp_path / "top"
+    payload = lambda step: {"global_step": step, "update": step // 10, "model": {"w": step}, "state": {"big": 1},
+                            "kind": "training"}
+    assert keep_top(top, payload(10), _val(0.5, 0.3), k=2)
+    assert keep_top(top, payload(20), _val(0.7, 0.2, nav=float("nan")), k=2)
+    assert keep_top(top, payload(30), _val(0.7, 0.1), k=2)          # same success, fewer collisions: ranks first
+    assert not keep_top(top, payload(40), _val(0.5, 0.1), k=2)      # below both kept ones: nothing written
+    assert not keep_top(top, payload(50), _val(0.9, 0.0), k=0)      # k = 0 keeps nothing
+    index = read_top_index(top)
+    assert [e["global_step"] for e in index] == [30, 20]
+    assert index[1]["nav_time"] is None
+    assert sorted(p.name for p in top.glob("*.pt")) == ["step_000000020.pt", "step_000000030.pt"]
+    saved = torch.load(top / "step_000000030.pt")
+    assert saved["kind"] == "model" and "state" not in saved and saved["model"] == {"w": 30}
+    _trim_top(top, 25)                                                # resumed at step 25: step 30 is gone
+    assert [e["global_step"] for e in read_top_index(top)] == [20]
+    assert sorted(p.name for p in top.glob("*.pt")) == ["step_000000020.pt"]
+
+
+def test_training_keeps_its_top_validations(run_dir):
+    cols = read_progress(run_dir / "progress.csv")
+    val = {int(s): (v, c) for s, v, c in zip(cols["global_step"], cols["val_success_rate"],
+                                             cols["val_collision_rate"]) if not math.isnan(v)}
+    index = read_top_index(run_dir / "checkpoints" / "top")
+    assert sorted(e["global_step"] for e in index) == sorted(val)   # 3 validations, keep_top_k 5: all kept
+    for e in index:
+        assert (e["success_rate"], e["collision_rate"]) == val[e["global_step"]]
+        policy, meta = load_policy(run_dir / "checkpoints" / "top" / e["file"])
+        assert meta["global_step"] == e["global_step"]
+    best = load_checkpoint(run_dir / "checkpoints" / "best.pt")
+    top_best = load_checkpoint(run_dir / "checkpoints" / "top" / index[0]["file"])
+    assert top_best["global_step"] == best["global_step"]
+    for k, v in best["model"].items():
+        assert (top_best["model"][k] == v).all()
+
+
+def test_export_revalidates_the_candidates_on_fresh_seeds(run_dir, tmp_path):
+    w = export_run(run_dir, tmp_path / "dsrnn_fov90.pt", revalidate_episodes=3, num_envs=3)
+    sel = json.loads((tmp_path / "dsrnn_fov90_selection.json").read_text())
+    assert sel["episodes"] == 3 and sel["seeds"] == [REVALIDATION_SEED0, REVALIDATION_SEED0 + 2]
+    steps = [c["global_step"] for c in sel["candidates"]]
+    assert sorted(steps) == [16, 32, 48]                 # best.pt, top/ and last.pt, each step once
+    # Ranked best first by re-validation, and the first one is what was shipped.
+    keys = [(-c["revalidation"]["success_rate"], c["revalidation"]["collision_rate"], c["global_step"])
+            for c in sel["candidates"]]
+    assert keys == sorted(keys)
+    assert sel["picked_global_step"] == steps[0] == w["global_step"]
+    assert load_policy(tmp_path / "dsrnn_fov90.pt")[1]["global_step"] == steps[0]
+    # Re-validation is a deterministic measurement on the seeds it names.
+    again = revalidate([{"path": w["candidates"][0]["path"], "global_step": steps[0]}], 3, num_envs=1,
+                       progress=False)
+    assert again[0]["revalidation"] == pytest.approx(w["revalidation"], nan_ok=True)
+    table = report.models_markdown(report.shipped_models(tmp_path), {})
+    assert "re-validation" in table and "best of 3 checkpoints" in table
+    with pytest.raises(ValueError, match="1..900"):
+        export_run(run_dir, tmp_path / "x.pt", revalidate_episodes=901)
+    # last / a path: measured only, nothing to choose.
+    w = export_run(run_dir, tmp_path / "last.pt", checkpoint="last", revalidate_episodes=2, num_envs=2)
+    assert [c["global_step"] for c in w["candidates"]] == [48]
+    assert main(["export", str(run_dir), "--out", str(tmp_path / "cli.pt"), "--revalidate", "2",
+                 "--no-progress"]) == 0
+    assert (tmp_path / "cli_selection.json").is_file()
 
 
 def test_models_table_and_training_figure_come_from_the_files(run_dir, tmp_path):

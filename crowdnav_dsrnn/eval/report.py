@@ -200,6 +200,7 @@ def shipped_models(models_dir: Path | None) -> list[dict[str, Any]]:
         network, meta = load_policy(path)
         cfg = meta["config"] or {}
         progress = path.with_name(f"{path.stem}_progress.csv")
+        selection = path.with_name(f"{path.stem}_selection.json")
         out.append({
             "file": name, "path": path, "kind": meta["network_config"].kind,
             "parameters": sum(p.numel() for p in network.parameters()),
@@ -207,6 +208,7 @@ def shipped_models(models_dir: Path | None) -> list[dict[str, Any]]:
             "lr": cfg.get("lr"), "num_envs": cfg.get("num_envs"),
             "progress": progress if progress.is_file() else None,
             "validation": validation_at(progress, meta["global_step"]) if progress.is_file() else {},
+            "selection": json.loads(selection.read_text(encoding="utf-8")) if selection.is_file() else None,
             "experiments": sorted((e for (m, e), f in MODEL_FILES.items() if f == name),
                                   key=(FOV_EXPERIMENTS + GROUP_EXPERIMENTS).index),
         })
@@ -225,6 +227,13 @@ def models_markdown(models: list[dict[str, Any]], results, link_prefix: str = ".
         if val:
             picked += (f", validation {val['success_rate']:.2f} / {val['collision_rate']:.2f} / "
                        f"{val['timeout_rate']:.2f}, after {val['wall_time_s'] / 3600:.1f} h")
+        sel = m.get("selection")
+        if sel:
+            r = next(c["revalidation"] for c in sel["candidates"] if c["global_step"] == sel["picked_global_step"])
+            picked += (f"; re-validation {r['success_rate']:.3f} / {r['collision_rate']:.3f} / "
+                       f"{r['timeout_rate']:.3f} ({sel['episodes']} episodes, seeds {sel['seeds'][0]}.."
+                       f"{sel['seeds'][1]}, best of {len(sel['candidates'])} checkpoints, "
+                       f"[selection]({link_prefix}models/{Path(m['file']).stem}_selection.json))")
         if m["progress"] is not None:
             stem = Path(m["file"]).stem
             picked += (f"; [curve]({link_prefix}models/{stem}_curve.png), "

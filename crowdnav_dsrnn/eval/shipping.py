@@ -9,16 +9,31 @@ A shipped model is four files side by side under ``models/``::
 
 The checkpoint picked is the run's ``best.pt`` by default: the one with the best validation
 success (100 episodes on seeds 0..99, disjoint from the test cases), never chosen by test results.
+
+With ``--revalidate N`` the pick is made on more episodes: every candidate (``best.pt``, the run's
+kept top checkpoints ``checkpoints/top/`` and ``last.pt``) plays N fresh validation episodes on seeds
+100..100+N-1 (still disjoint from the test cases 1000.. and the training seeds 2000..), and the
+best by success, then collision, then the earlier step is shipped. A maximum over many noisy
+100-episode validations is biased upwards; the fresh episodes measure the candidates without that
+bias. The comparison is written to ``<name>_selection.json``::
+
+    <name>_selection.json the candidates, their validation and re-validation results, the pick
 """
 
 from __future__ import annotations
 
+import json
 import math
 import shutil
 from pathlib import Path
 from typing import Any
 
 import yaml
+
+REVALIDATION_SEED0 = 100
+"""First seed of the re-validation episodes (seeds 0..99 are training-time validation)."""
+MAX_REVALIDATION = 1000 - REVALIDATION_SEED0
+"""Re-validation seeds stay below the first test seed (1000)."""
 
 
 def selected_checkpoint(run_dir: Path, which: str) -> Path:
@@ -43,8 +58,59 @@ def validation_at(progress_csv: Path, global_step: int) -> dict[str, float]:
     return {}
 
 
-def export_run(run_dir: str | Path, out: str | Path, checkpoint: str = "best") -> dict[str, Any]:
-    """Write ``out`` (.pt) and its config / curve files from ``run_dir``; returns what was written."""
+def revalidation_candidates(run_dir: Path, checkpoint: str) -> list[dict[str, Any]]:
+    """What ``--revalidate`` compares: with ``best``, ``best.pt``, the kept top checkpoints of the
+    run and ``last.pt`` (one entry per step); otherwise the one selected checkpoint."""
+    from crowdnav_dsrnn.rl.checkpoint import load_checkpoint
+    from crowdnav_dsrnn.rl.ppo import read_top_index
+
+    chosen = selected_checkpoint(run_dir, checkpoint)
+    candidates = [{"path": chosen, "global_step": int(load_checkpoint(chosen)["global_step"])}]
+    if checkpoint != "best":
+        return candidates
+    top_dir = run_dir / "checkpoints" / "top"
+    others = [(top_dir / e["file"], int(e["global_step"])) for e in read_top_index(top_dir)]
+    last = run_dir / "checkpoints" / "last.pt"
+    if last.is_file():
+        others.append((last, int(load_checkpoint(last)["global_step"])))
+    for path, step in others:
+        if path.is_file() and all(c["global_step"] != step for c in candidates):
+            candidates.append({"path": path, "global_step": step})
+    return sorted(candidates, key=lambda c: c["global_step"])
+
+
+def revalidate(candidates: list[dict[str, Any]], episodes: int, num_envs: int = 50,
+               progress: bool = True) -> list[dict[str, Any]]:
+    """Play ``episodes`` deterministic episodes (seeds 100..) with every candidate; adds
+    "revalidation" (success / collision / timeout rates, nav time) to each and returns them
+    best first (success, then collision, then the earlier step)."""
+    from tqdm import tqdm
+
+    from crowdnav_dsrnn.rl.checkpoint import load_policy
+    from crowdnav_dsrnn.rl.rollout import run_episodes, summarize_episodes
+
+    if not 1 <= episodes <= MAX_REVALIDATION:
+        raise ValueError(f"--revalidate takes 1..{MAX_REVALIDATION} episodes (seeds {REVALIDATION_SEED0}.."
+                         f"{REVALIDATION_SEED0 + MAX_REVALIDATION - 1}, below the test seeds), got {episodes}")
+    seeds = range(REVALIDATION_SEED0, REVALIDATION_SEED0 + episodes)
+    for cand in tqdm(candidates, desc=f"re-validating on {episodes} episodes", unit="checkpoint", disable=not progress):
+        policy, meta = load_policy(cand["path"])
+        cand["revalidation"] = summarize_episodes(run_episodes(policy, meta["sim_config"], seeds,
+                                                               num_envs=num_envs, deterministic=True))
+    return sorted(candidates, key=lambda c: (-c["revalidation"]["success_rate"],
+                                             c["revalidation"]["collision_rate"], c["global_step"]))
+
+
+def _json_number(x: float) -> float | None:
+    return None if isinstance(x, float) and math.isnan(x) else x
+
+
+def export_run(run_dir: str | Path, out: str | Path, checkpoint: str = "best", revalidate_episodes: int = 0,
+               num_envs: int = 50, progress: bool = False) -> dict[str, Any]:
+    """Write ``out`` (.pt) and its config / curve files from ``run_dir``; returns what was written.
+
+    ``revalidate_episodes`` > 0 picks among the run's candidates on that many fresh validation
+    episodes (see the module docstring) and writes ``<name>_selection.json``."""
     from crowdnav_dsrnn.eval.curves import plot_training_curve
     from crowdnav_dsrnn.rl.checkpoint import export_model, load_policy
 
@@ -52,6 +118,10 @@ def export_run(run_dir: str | Path, out: str | Path, checkpoint: str = "best") -
     if out.suffix != ".pt":
         raise ValueError(f"{out}: the model file must end in .pt")
     ckpt = selected_checkpoint(run_dir, checkpoint)
+    ranked = None
+    if revalidate_episodes:
+        ranked = revalidate(revalidation_candidates(run_dir, checkpoint), revalidate_episodes, num_envs, progress)
+        ckpt = ranked[0]["path"]
     out.parent.mkdir(parents=True, exist_ok=True)
     export_model(ckpt, out)
     _, meta = load_policy(out)
@@ -70,20 +140,48 @@ def export_run(run_dir: str | Path, out: str | Path, checkpoint: str = "best") -
         written["curve"] = plot_training_curve(csv_path, out.with_name(f"{out.stem}_curve.png"),
                                                title=f"{out.stem} (shipped: {meta['global_step'] / 1e6:.2f}M steps)")
         written["validation"] = validation_at(csv_path, meta["global_step"])
+    if ranked is not None:
+        val_rows = {}
+        if progress_path := written.get("progress"):
+            val_rows = {c["global_step"]: validation_at(progress_path, c["global_step"]) for c in ranked}
+        selection = {
+            "episodes": revalidate_episodes,
+            "seeds": [REVALIDATION_SEED0, REVALIDATION_SEED0 + revalidate_episodes - 1],
+            "picked_global_step": int(meta["global_step"]),
+            "rule": "highest re-validation success, then lowest collision, then the earlier step",
+            "candidates": [{"global_step": c["global_step"], "checkpoint": str(c["path"]),
+                            "validation": {k: _json_number(v) for k, v in val_rows.get(c["global_step"], {}).items()},
+                            "revalidation": {k: _json_number(v) for k, v in c["revalidation"].items()}}
+                           for c in ranked],
+        }
+        sel_path = out.with_name(f"{out.stem}_selection.json")
+        sel_path.write_text(json.dumps(selection, indent=1) + "\n", encoding="utf-8")
+        written["selection"] = sel_path
+        written["revalidation"] = ranked[0]["revalidation"]
+        written["candidates"] = ranked
     return written
 
 
 def main_export(args) -> int:
     try:
-        w = export_run(args.run, args.out, args.checkpoint)
+        w = export_run(args.run, args.out, args.checkpoint, revalidate_episodes=args.revalidate,
+                       num_envs=args.num_envs, progress=not args.no_progress)
     except (FileNotFoundError, ValueError) as exc:
         print(f"crowdnav export: {exc}")
         return 2
+    for c in w.get("candidates", []):
+        r = c["revalidation"]
+        print(f"  {c['global_step']:>10,} steps: re-validation success {r['success_rate']:.3f} collision "
+              f"{r['collision_rate']:.3f} timeout {r['timeout_rate']:.3f}  ({c['path']})")
     val = w.get("validation") or {}
     print(f"wrote {w['model']} from {w['checkpoint']} ({w['global_step']:,} env steps"
           + (f", validation success {val['success_rate']:.2f} collision {val['collision_rate']:.2f}" if val else "")
           + ")")
-    for key in ("config", "progress", "curve"):
+    if "revalidation" in w:
+        r = w["revalidation"]
+        print(f"picked by re-validation on {args.revalidate} episodes: success {r['success_rate']:.3f} "
+              f"collision {r['collision_rate']:.3f}")
+    for key in ("config", "progress", "curve", "selection"):
         if key in w:
             print(f"wrote {w[key]}")
     return 0
@@ -94,3 +192,9 @@ def add_export_arguments(parser) -> None:
     parser.add_argument("--out", required=True, help="model file to write, e.g. models/dsrnn_fov90.pt")
     parser.add_argument("--checkpoint", default="best",
                         help="best (best validation success, default), last, or a checkpoint path")
+    parser.add_argument("--revalidate", type=int, default=0, metavar="N",
+                        help="with best: pick among the run's top checkpoints (checkpoints/top/) and best.pt by N "
+                        f"fresh validation episodes (seeds {REVALIDATION_SEED0}..; e.g. 500); with last or a path: "
+                        "only measure it. Writes <name>_selection.json. 0 = off (default)")
+    parser.add_argument("--num-envs", type=int, default=50, help="environments stepped together while re-validating")
+    parser.add_argument("--no-progress", action="store_true", help="no progress bar")

@@ -34,6 +34,7 @@ import argparse
 import copy
 import csv
 import dataclasses
+import json
 import math
 import os
 import random
@@ -128,6 +129,10 @@ class TrainConfig:
     """Validation episodes, seeds 0..val_episodes-1, deterministic (mean) actions."""
     val_num_envs: int = 50
     """Environments stepped together during validation (speed only; results do not depend on it)."""
+    keep_top_k: int = 5
+    """Keep the weights of the ``keep_top_k`` best validated updates (by validation success, then
+    collision) in ``checkpoints/top/``, so ``crowdnav export --revalidate N`` can pick among them
+    on more episodes than one validation plays (0 = keep none; training is unaffected)."""
     log_every: int = 1
     """Write TensorBoard scalars and the progress-bar postfix every this many updates
     (progress.csv gets every update)."""
@@ -142,8 +147,8 @@ class TrainConfig:
                 f"num_envs ({self.num_envs}) must be divisible by num_minibatches ({self.num_minibatches}): "
                 "minibatches hold whole envs"
             )
-        if self.checkpoint_every < 1 or self.log_every < 1 or self.validate_every < 0:
-            raise ValueError("checkpoint_every and log_every must be >= 1, validate_every >= 0")
+        if self.checkpoint_every < 1 or self.log_every < 1 or self.validate_every < 0 or self.keep_top_k < 0:
+            raise ValueError("checkpoint_every and log_every must be >= 1, validate_every and keep_top_k >= 0")
 
     @property
     def batch_size(self) -> int:
@@ -157,7 +162,7 @@ class TrainConfig:
 
 
 RESUME_MUTABLE = ("total_steps", "checkpoint_every", "validate_every", "val_num_envs", "log_every",
-                  "run_dir", "torch_threads", "device")
+                  "run_dir", "torch_threads", "device", "keep_top_k")
 """Fields that may differ between a run and its resume; all others must match the checkpoint."""
 
 _SCI_FLOAT = re.compile(r"^[-+]?(\d+\.?\d*|\.\d+)[eE][-+]?\d+$")
@@ -580,6 +585,65 @@ def _check_resume_config(cfg: TrainConfig, stored: dict[str, Any], path: Path) -
                          + "; ".join(diffs) + f" (only {', '.join(RESUME_MUTABLE)} may change)")
 
 
+TOP_INDEX = "index.json"
+"""The list of kept top checkpoints in ``checkpoints/top/`` (see :func:`keep_top`)."""
+
+
+def top_rank(entry: dict[str, Any]) -> tuple[float, float, int]:
+    """Sort key of a validated checkpoint, best first: higher success, then lower collision,
+    then the earlier step."""
+    return (-float(entry["success_rate"]), float(entry["collision_rate"]), int(entry["global_step"]))
+
+
+def read_top_index(top_dir: Path) -> list[dict[str, Any]]:
+    """The kept top checkpoints of a run, best first (empty if the run keeps none)."""
+    path = Path(top_dir) / TOP_INDEX
+    if not path.is_file():
+        return []
+    return sorted(json.loads(path.read_text(encoding="utf-8")), key=top_rank)
+
+
+def _write_top_index(top_dir: Path, entries: list[dict[str, Any]]) -> None:
+    tmp = top_dir / (TOP_INDEX + ".tmp")
+    tmp.write_text(json.dumps(sorted(entries, key=top_rank), indent=1) + "\n", encoding="utf-8")
+    os.replace(tmp, top_dir / TOP_INDEX)
+
+
+def keep_top(top_dir: Path, payload: dict[str, Any], val: dict[str, float], k: int) -> bool:
+    """Add one validated checkpoint to ``top_dir`` if it ranks among the ``k`` best; drop the one
+    that falls out. Files hold the weights only (kind "model", no optimizer). Returns whether it
+    was kept."""
+    if k <= 0:
+        return False
+    top_dir.mkdir(parents=True, exist_ok=True)
+    entries = read_top_index(top_dir)
+    step = int(payload["global_step"])
+    entry = {"global_step": step, "update": int(payload["update"]), "file": f"step_{step:09d}.pt",
+             **{key: float(val[key]) for key in ("success_rate", "collision_rate", "timeout_rate")},
+             "nav_time": None if math.isnan(val["nav_time"]) else float(val["nav_time"])}
+    ranked = sorted(entries + [entry], key=top_rank)
+    kept, dropped = ranked[:k], ranked[k:]
+    if entry not in kept:
+        return False
+    model = {key: value for key, value in payload.items() if key != "state"}
+    atomic_torch_save({**model, "kind": "model"}, top_dir / entry["file"])
+    _write_top_index(top_dir, kept)
+    for old in dropped:
+        (top_dir / old["file"]).unlink(missing_ok=True)
+    return True
+
+
+def _trim_top(top_dir: Path, global_step: int) -> None:
+    """On resume: forget top checkpoints written after the resumed step (a later run of those
+    updates replaces them)."""
+    entries = read_top_index(top_dir)
+    stale = [e for e in entries if int(e["global_step"]) > global_step]
+    if stale:
+        _write_top_index(top_dir, [e for e in entries if e not in stale])
+        for e in stale:
+            (top_dir / e["file"]).unlink(missing_ok=True)
+
+
 # ---------------------------------------------------------------------------------------------
 # Training loop
 
@@ -589,7 +653,8 @@ def train(cfg: TrainConfig, resume: str | os.PathLike | None = None, progress: b
 
     The run directory holds ``config.yaml`` (this config, resolved), ``sim_config.yaml`` (the
     simulator config trained on), ``progress.csv`` (one row per update, ``CSV_COLUMNS``),
-    ``tb/`` (TensorBoard) and ``checkpoints/last.pt`` (+ ``best.pt``, best validation success).
+    ``tb/`` (TensorBoard) and ``checkpoints/last.pt`` (+ ``best.pt``, best validation success,
+    and ``top/``, the weights of the ``keep_top_k`` best validated updates with ``index.json``).
 
     Parameters
     ----------
@@ -648,6 +713,7 @@ def train(cfg: TrainConfig, resume: str | os.PathLike | None = None, progress: b
         global_step, start_update = int(saved["global_step"]), int(saved["update"])
         episodes, best_val, wall_before = int(st["episodes"]), float(st["best_val_success"]), float(st["wall_time_s"])
         recent.extend(tuple(e) for e in st["recent"])
+        _trim_top(run_dir / "checkpoints" / "top", global_step)
 
     config_dict = to_dict(cfg)
     _write_yaml(run_dir / "config.yaml", config_dict,
@@ -710,7 +776,7 @@ def train(cfg: TrainConfig, resume: str | os.PathLike | None = None, progress: b
                 **stats, "lr": optimizer.param_groups[0]["lr"], "env_steps_per_s": batch_size / (t_end - t_start),
                 "time_inference_s": timer.inference, "time_env_s": timer.env, "time_update_s": timer.update,
             }
-            improved = False
+            improved, val = False, None
             if cfg.validate_every and update % cfg.validate_every == 0:
                 val = validate(policy, sim_config, cfg)
                 row.update({f"val_{k}": v for k, v in val.items()})
@@ -732,6 +798,8 @@ def train(cfg: TrainConfig, resume: str | os.PathLike | None = None, progress: b
             boundary = snapshot()
             if improved:
                 atomic_torch_save(boundary, run_dir / "checkpoints" / "best.pt")
+            if val is not None:
+                keep_top(run_dir / "checkpoints" / "top", boundary, val, cfg.keep_top_k)
             if update % cfg.checkpoint_every == 0 or update == num_updates:
                 atomic_torch_save(boundary, run_dir / "checkpoints" / "last.pt")
                 saved_update = update
