@@ -82,6 +82,20 @@ def test_report_marks_missing_methods_as_not_yet_and_fills_readme(tmp_path):
     assert png.stat().st_size > 1000
 
 
+def test_report_includes_the_hand_written_notes(tmp_path):
+    results = tmp_path / "results"
+    (results / "fov90").mkdir(parents=True)
+    (results / "fov90" / "orca.json").write_text(json.dumps({
+        "method": "orca", "experiment": "fov90", "episodes": 500, "success_rate": 0.75,
+        "collision_rate": 0.2, "timeout_rate": 0.05, "nav_time_s": 9.5}))
+    text = report.build_report(results, None, [0]).read_text()
+    assert "What we tried" not in text and "| ORCA | 9.50 (9.12)" in text
+    (results / report.NOTES_FILE).write_text("- lr 4e-5 learned nothing in 0.2M steps.\n")
+    text = report.build_report(results, None, [0]).read_text()
+    notes_at = text.index("## What we tried and noticed")
+    assert text.index("- lr 4e-5 learned nothing in 0.2M steps.") > notes_at > text.index("## Goal and findings")
+
+
 def test_every_documented_subcommand_is_registered():
     from crowdnav_dsrnn.cli import build_parser
 

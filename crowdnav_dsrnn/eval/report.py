@@ -365,6 +365,10 @@ def findings_markdown(results) -> str:
     return "\n".join(lines)
 
 
+NOTES_FILE = "NOTES.md"
+"""Hand-written notes (what was tried, with the commands that measure it) that the report includes."""
+
+
 def build_report(results_dir: Path, models_dir: Path | None, fig7_cases: list[int]) -> Path:
     """Write every figure, the tables and ``results/README.md``; returns the README path."""
     results = load_results(results_dir)
@@ -380,6 +384,7 @@ def build_report(results_dir: Path, models_dir: Path | None, fig7_cases: list[in
     missing = [f"{METHOD_LABELS[m]} / {e}" for m in METHODS for e in FOV_EXPERIMENTS + GROUP_EXPERIMENTS
                if (m, e) not in results]
     episodes = sorted({r["episodes"] for r in results.values()})
+    notes = results_dir / NOTES_FILE
     text = [
         "# Results: the paper's evaluation, reproduced",
         "",
@@ -420,6 +425,8 @@ def build_report(results_dir: Path, models_dir: Path | None, fig7_cases: list[in
         models_markdown(models, results),
         "",
         *([f"![Training curves]({curves.name})", ""] if curves else []),
+        *([f"## What we tried and noticed (hand-written: [{NOTES_FILE}]({NOTES_FILE}))", "",
+           notes.read_text(encoding="utf-8").strip(), ""] if notes.is_file() else []),
         "## Not yet evaluated",
         "",
         ", ".join(missing) if missing else "nothing: every method has every experiment.",
