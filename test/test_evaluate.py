@@ -63,12 +63,18 @@ def test_summarize_nav_time_is_over_successes_only():
     assert s["min_dist_in_discomfort_m"] == pytest.approx(0.1)
 
 
-def test_report_marks_missing_methods_as_not_yet_and_fills_readme(tmp_path):
+def _orca_fov90_result(tmp_path):
+    """A results directory with one summary: ORCA on FoV 90 (0.75 / 0.20 / 0.05, 9.5 s)."""
     results = tmp_path / "results"
     (results / "fov90").mkdir(parents=True)
     (results / "fov90" / "orca.json").write_text(json.dumps({
         "method": "orca", "experiment": "fov90", "episodes": 500, "success_rate": 0.75,
         "collision_rate": 0.2, "timeout_rate": 0.05, "nav_time_s": 9.5}))
+    return results
+
+
+def test_report_marks_missing_methods_as_not_yet_and_fills_readme(tmp_path):
+    results = _orca_fov90_result(tmp_path)
     loaded = report.load_results(results)
     table = report.table1_markdown(loaded)
     assert "| ORCA | 9.50 (9.12) | not yet (9.96)" in table
@@ -83,11 +89,7 @@ def test_report_marks_missing_methods_as_not_yet_and_fills_readme(tmp_path):
 
 
 def test_report_includes_the_hand_written_notes(tmp_path):
-    results = tmp_path / "results"
-    (results / "fov90").mkdir(parents=True)
-    (results / "fov90" / "orca.json").write_text(json.dumps({
-        "method": "orca", "experiment": "fov90", "episodes": 500, "success_rate": 0.75,
-        "collision_rate": 0.2, "timeout_rate": 0.05, "nav_time_s": 9.5}))
+    results = _orca_fov90_result(tmp_path)
     text = report.build_report(results, None, [0]).read_text()
     assert "What we tried" not in text and "| ORCA | 9.50 (9.12)" in text
     (results / report.NOTES_FILE).write_text("- lr 4e-5 learned nothing in 0.2M steps.\n")
