@@ -27,7 +27,7 @@ network:
   sarl_attention_sizes:
   - 100
   - 100
-total_steps: 3000000
+total_steps: 6000000
 num_envs: 64
 num_steps: 30
 num_minibatches: 2

@@ -27,7 +27,7 @@ network:
   sarl_attention_sizes:
   - 100
   - 100
-total_steps: 3000000
+total_steps: 4600000
 num_envs: 64
 num_steps: 30
 num_minibatches: 2
@@ -50,5 +50,6 @@ checkpoint_every: 10
 validate_every: 50
 val_episodes: 100
 val_num_envs: 50
+keep_top_k: 5
 log_every: 1
 run_dir: runs/rnn_attn_fov90
