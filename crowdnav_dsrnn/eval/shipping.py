@@ -87,6 +87,7 @@ def revalidate(candidates: list[dict[str, Any]], episodes: int, num_envs: int = 
     from tqdm import tqdm
 
     from crowdnav_dsrnn.rl.checkpoint import load_policy
+    from crowdnav_dsrnn.rl.ppo import top_rank
     from crowdnav_dsrnn.rl.rollout import run_episodes, summarize_episodes
 
     if not 1 <= episodes <= MAX_REVALIDATION:
@@ -97,8 +98,7 @@ def revalidate(candidates: list[dict[str, Any]], episodes: int, num_envs: int = 
         policy, meta = load_policy(cand["path"])
         cand["revalidation"] = summarize_episodes(run_episodes(policy, meta["sim_config"], seeds,
                                                                num_envs=num_envs, deterministic=True))
-    return sorted(candidates, key=lambda c: (-c["revalidation"]["success_rate"],
-                                             c["revalidation"]["collision_rate"], c["global_step"]))
+    return sorted(candidates, key=lambda c: top_rank({**c["revalidation"], "global_step": c["global_step"]}))
 
 
 def _json_number(x: float) -> float | None:
@@ -193,7 +193,7 @@ def add_export_arguments(parser) -> None:
     parser.add_argument("--checkpoint", default="best",
                         help="best (best validation success, default), last, or a checkpoint path")
     parser.add_argument("--revalidate", type=int, default=0, metavar="N",
-                        help="with best: pick among the run's top checkpoints (checkpoints/top/) and best.pt by N "
+                        help="with best: pick among best.pt, the run's top checkpoints (checkpoints/top/) and last.pt by N "
                         f"fresh validation episodes (seeds {REVALIDATION_SEED0}..; e.g. 500); with last or a path: "
                         "only measure it. Writes <name>_selection.json. 0 = off (default)")
     parser.add_argument("--num-envs", type=int, default=50, help="environments stepped together while re-validating")
