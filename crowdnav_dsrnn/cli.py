@@ -88,6 +88,8 @@ def _demo(args: argparse.Namespace) -> int:
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser with every subcommand registered."""
     parser = argparse.ArgumentParser(prog="crowdnav", description="Robot crowd navigation with DS-RNN.")
+    # Read by main() wherever it stands; declared here so that --help lists it.
+    parser.add_argument("--debug", action="store_true", help="show the traceback of a user error")
     subparsers = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
 
     version = subparsers.add_parser("version", help="print the package version")
@@ -146,16 +148,57 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-def main(argv: Sequence[str] | None = None) -> int:
-    """Run the subcommand named in ``argv`` (default: ``sys.argv[1:]``); return its exit code."""
-    argv = list(sys.argv[1:] if argv is None else argv)
-    if argv[:1] == ["train"]:
-        # `train` owns its options (argparse.REMAINDER cannot pass a leading "--help" through).
-        from crowdnav_dsrnn.rl.ppo import main_train
+USAGE_ERROR = 2
+"""Exit code of a user error (a bad option, file or config value), as argparse's own."""
 
-        return main_train(argv[1:])
-    args = build_parser().parse_args(argv)
-    return args.func(args)
+
+def user_error_message(exc: BaseException) -> str | None:
+    """One line for an exception that a user's input causes, or None for a bug.
+
+    User errors: invalid values (``ValueError``, which config validation and
+    :class:`~crowdnav_dsrnn.rl.checkpoint.CheckpointError` are), files that cannot be read or
+    written (``OSError``), malformed YAML, and ``SystemExit("error: ...")``.
+    """
+    import yaml
+
+    if isinstance(exc, SystemExit):
+        return exc.code if isinstance(exc.code, str) else None
+    if isinstance(exc, OSError) and exc.filename is not None:
+        return f"{exc.filename}: {exc.strerror or exc}"
+    if isinstance(exc, yaml.YAMLError):
+        mark = getattr(exc, "problem_mark", None)
+        where = f"{mark.name}:{mark.line + 1}: " if mark is not None else ""
+        return f"{where}malformed YAML: {getattr(exc, 'problem', None) or exc}"
+    if isinstance(exc, (ValueError, OSError)):
+        return str(exc)
+    return None
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run the subcommand named in ``argv`` (default: ``sys.argv[1:]``); return its exit code.
+
+    A user error ends in one line on stderr and exit code 2; ``--debug`` (anywhere in ``argv``)
+    shows its traceback instead.
+    """
+    argv = list(sys.argv[1:] if argv is None else argv)
+    debug = "--debug" in argv
+    argv = [a for a in argv if a != "--debug"]
+    try:
+        if argv[:1] == ["train"]:
+            # `train` owns its options (argparse.REMAINDER cannot pass a leading "--help" through).
+            from crowdnav_dsrnn.rl.ppo import main_train
+
+            return main_train(argv[1:])
+        args = build_parser().parse_args(argv)
+        return args.func(args)
+    except (SystemExit, Exception) as exc:
+        message = None if debug else user_error_message(exc)
+        if message is None:
+            raise
+        message = " ".join(message.removeprefix("error: ").split())
+        print(f"crowdnav {argv[0] if argv else ''}: error: {message} (--debug shows the traceback)",
+              file=sys.stderr)
+        return USAGE_ERROR
 
 
 if __name__ == "__main__":

@@ -98,6 +98,51 @@ def test_report_includes_the_hand_written_notes(tmp_path):
     assert text.index("- lr 4e-5 learned nothing in 0.2M steps.") > notes_at > text.index("## Goal and findings")
 
 
+def test_report_refuses_a_missing_or_empty_results_directory(tmp_path, capsys):
+    from crowdnav_dsrnn.cli import main
+
+    readme = tmp_path / "README.md"
+    readme.write_text(f"{report.README_START}\nmeasured\n{report.README_END}\n")
+    for results in (tmp_path / "missing", tmp_path / "empty"):
+        if results.name == "empty":
+            results.mkdir()
+        assert main(["report", "--results", str(results), "--readme", str(readme), "--models", str(tmp_path)]) == 2
+        err = capsys.readouterr().err
+        assert err.count("\n") == 1 and f"--results {results}" in err and "Traceback" not in err
+        assert readme.read_text() == f"{report.README_START}\nmeasured\n{report.README_END}\n"
+        assert not (results / "README.md").exists()
+
+
+def test_report_never_turns_a_measured_cell_into_not_yet(tmp_path, capsys):
+    from crowdnav_dsrnn.cli import main
+
+    results = _orca_fov90_result(tmp_path)
+    (results / "fov180").mkdir()
+    (results / "fov180" / "sf.json").write_text(json.dumps({
+        "method": "sf", "experiment": "fov180", "episodes": 500, "success_rate": 0.5,
+        "collision_rate": 0.5, "timeout_rate": 0.0, "nav_time_s": 12.0}))
+    readme = tmp_path / "README.md"
+    readme.write_text(f"intro\n{report.README_START}\n{report.README_END}\n")
+    assert report.update_readme_table(readme, report.load_results(results))
+    before = readme.read_text()
+    (results / "fov180" / "sf.json").unlink()
+    cli = ["report", "--results", str(results), "--readme", str(readme), "--models", str(tmp_path),
+           "--fig7-cases", "0"]
+    assert main(cli) == 2
+    err = capsys.readouterr().err
+    assert "SF / FoV 180°" in err and err.count("\n") == 1
+    assert readme.read_text() == before and not (results / "README.md").exists()
+    # What is still measured is kept; the lost one only with --force.
+    now = report.load_results(results)
+    lost = report.lost_cells(before, report.outcomes_markdown(now) + "\n\n" + report.table1_markdown(now))
+    assert lost == ["SF / FoV 180°"] * 2                  # the rates and the navigation time
+    assert report.lost_cells(before, before) == []
+    assert main(cli + ["--force"]) == 0
+    assert "| SF | not yet | not yet" in readme.read_text()
+    # A run that loses nothing writes without --force.
+    assert main(cli) == 0
+
+
 def test_every_documented_subcommand_is_registered():
     from crowdnav_dsrnn.cli import build_parser
 

@@ -189,6 +189,10 @@ def load_policy(path: str | os.PathLike, device: torch.device | str = "cpu") -> 
         sim_cfg = from_dict(SimConfig, payload["sim_config"])
     except (KeyError, TypeError, ValueError) as exc:
         raise CheckpointError(f"{path}: invalid stored config: {exc}") from exc
+    missing = [k for k in ("model", "kind", "global_step") if k not in payload]
+    if missing or not isinstance(payload["model"], dict):
+        raise CheckpointError(f"{path}: no {', '.join(missing) or 'model'} entry (a crowdnav_dsrnn checkpoint "
+                              "holds the weights under 'model')")
     policy = build_network(net_cfg).to(device)
     _check_fits(path, policy, payload["model"])
     policy.load_state_dict(payload["model"])
