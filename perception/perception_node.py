@@ -17,7 +17,9 @@ Publishes ``crowdnav/humans`` (visualization_msgs/MarkerArray, marker id = track
 while subscribed) and ``crowdnav/perception/status`` (std_msgs/String, one JSON object per
 frame: counts and stage timings). Frames that cannot be used (no camera_info yet, an
 unsupported encoding, a size that differs from camera_info, no robot pose at the stamp, a
-stamp older than the previous frame) are skipped with a throttled warning and counted.
+stamp not newer than the previous frame) are skipped with a throttled warning and counted; a
+clock jump (a frame or pose stamp far behind the newest, :mod:`crowdnav_dsrnn.control.stamps`)
+restarts the tracks and the pose buffer instead.
 """
 
 from __future__ import annotations
@@ -33,6 +35,7 @@ from sensor_msgs.msg import CameraInfo, Image
 from std_msgs.msg import String
 from visualization_msgs.msg import MarkerArray
 
+from crowdnav_dsrnn.control import stamps
 from crowdnav_dsrnn.nodes.common import DataclassParameters, WarningThrottle, guarded, run_node
 from perception import messages
 from perception.annotate import annotate
@@ -78,7 +81,6 @@ class PerceptionNode(Node):
         self._pending: tuple[Image, Image, float] | None = None
         self.camera_info: CameraInfo | None = None
         """The latest camera_info (None until one arrives)."""
-        self._last_stamp = -float("inf")
         self.skipped: dict[str, int] = {}
         """Frames skipped, by reason."""
 
@@ -112,7 +114,7 @@ class PerceptionNode(Node):
             self._throttle.warn("odom frame", f"robot pose in frame {msg.header.frame_id!r} ignored: expected {nav_frame!r}")
             return
         self.poses.add(messages.stamp_to_seconds(msg.header.stamp), messages.odometry_to_pose(msg))
-        if self._pending is not None and self.poses.newest >= self._pending[2]:
+        if self._pending is not None and self.poses.covers(self._pending[2]):
             pending, self._pending = self._pending, None
             self._process(*pending)
 
@@ -129,7 +131,7 @@ class PerceptionNode(Node):
         if self._pending is not None:  # superseded: use whatever pose there is for it
             pending, self._pending = self._pending, None
             self._process(*pending)
-        if self.poses.newest is None or self.poses.newest < pair[2]:
+        if not self.poses.covers(pair[2]):
             self._pending = pair
         else:
             self._process(*pair)
@@ -143,8 +145,12 @@ class PerceptionNode(Node):
             if (image.width, image.height) != (info.width, info.height):
                 return self._skip("size mismatch", f"{name} image is {image.width}x{image.height}, camera_info "
                                                    f"says {info.width}x{info.height}")
-        if stamp <= self._last_stamp:
+        verdict = self._pipeline.admit(stamp)
+        if verdict in (stamps.STALE, stamps.REPEAT):
             return self._skip("old stamp", f"stamp {stamp:.3f} s is not newer than the last frame's")
+        if verdict == stamps.JUMP:
+            self._throttle.warn("clock jump", f"clock jump: frame stamp {stamp:.3f} s is more than "
+                                              f"{stamps.CLOCK_JUMP:g} s behind the last frame's; tracks restarted")
         try:
             rgb = messages.image_to_rgb(colour)
             depth_m = messages.image_to_depth_metres(depth)
@@ -154,7 +160,6 @@ class PerceptionNode(Node):
         pose = self.poses.at(stamp, config.pose_tolerance)
         if pose is None:
             return self._skip("no pose", f"no robot pose on {config.odom_topic} near stamp {stamp:.3f} s")
-        self._last_stamp = stamp
         result = self._pipeline.process(rgb, depth_m, intrinsics, stamp, pose)
         self._humans_pub.publish(messages.humans_to_markers(result.humans, result.deleted_ids, colour.header.stamp,
                                                             config.nav_frame, config.human_radius))

@@ -15,6 +15,7 @@ from dataclasses import dataclass, field
 import cv2
 import numpy as np
 
+from crowdnav_dsrnn.control import stamps
 from perception.appearance import Embedder, make_embedder
 from perception.camera import CameraIntrinsics, PlanarPose
 from perception.config import PerceptionConfig
@@ -67,6 +68,8 @@ class PipelineStats:
     """Human positions produced (one per located human per frame)."""
     without_depth: int = 0
     """Matched confirmed tracks not published because their box had no valid depth."""
+    clock_jumps: int = 0
+    """Frames whose stamp jumped back (:meth:`PerceptionPipeline.admit`): the tracker restarted."""
 
 
 class PerceptionPipeline:
@@ -78,6 +81,7 @@ class PerceptionPipeline:
         self.tracker = tracker
         self.fusion = fusion
         self.stats = PipelineStats()
+        self._order = stamps.StampOrder()
 
     @classmethod
     def from_config(cls, config: PerceptionConfig) -> PerceptionPipeline:
@@ -95,6 +99,16 @@ class PerceptionPipeline:
         self.tracker.set_config(config.tracker_config())
         self.fusion = DepthFusion(config.fusion_config(), config.mount())
 
+    def admit(self, stamp: float) -> str:
+        """The verdict of :mod:`crowdnav_dsrnn.control.stamps` on the stamp (s) of the next frame:
+        "stale" or "repeat" (a frame not newer than the previous one: skip it), "new", or "jump" (a
+        clock jump back: the tracker restarts, so the frame can be processed)."""
+        verdict = self._order.check(stamp)
+        if verdict == stamps.JUMP:
+            self.tracker.reset()
+            self.stats.clock_jumps += 1
+        return verdict
+
     def process(self, image_rgb: np.ndarray, depth_m: np.ndarray, intrinsics: CameraIntrinsics, stamp: float,
                 robot_pose: PlanarPose) -> FrameResult:
         """Run one frame.
@@ -104,7 +118,7 @@ class PerceptionPipeline:
         image_rgb : (H, W, 3) uint8 RGB.
         depth_m : (H, W) float32 depth (m, NaN = none) aligned with the colour image.
         intrinsics : of both images.
-        stamp : the frame's time (s); frames must come in stamp order.
+        stamp : the frame's time (s); frames must come in stamp order (see :meth:`admit`).
         robot_pose : the robot base's pose at ``stamp``.
         """
         if image_rgb.shape[:2] != depth_m.shape or depth_m.shape != (intrinsics.height, intrinsics.width):

@@ -12,6 +12,7 @@ import math
 from collections import deque
 from typing import Any
 
+from crowdnav_dsrnn.control import stamps
 from perception.camera import PlanarPose
 
 
@@ -69,15 +70,27 @@ class PoseBuffer:
         self.history = history
         self._stamps: list[float] = []
         self._poses: list[PlanarPose] = []
+        self._order = stamps.StampOrder()
+
+    @property
+    def jumps(self) -> int:
+        """Clock jumps seen."""
+        return self._order.jumps
 
     def __len__(self) -> int:
         return len(self._stamps)
 
     def add(self, stamp: float, pose: PlanarPose) -> bool:
-        """Keep ``pose`` at ``stamp``; False (ignored) when older than the newest pose kept."""
-        if self._stamps and stamp < self._stamps[-1]:
+        """Keep ``pose`` at ``stamp``; False (ignored) when older than the newest pose kept. A clock
+        jump (a stamp more than :data:`~crowdnav_dsrnn.control.stamps.CLOCK_JUMP` older, see
+        :mod:`crowdnav_dsrnn.control.stamps`) empties the buffer first, counted in ``jumps``."""
+        verdict = self._order.check(stamp)
+        if verdict == stamps.STALE:
             return False
-        if self._stamps and stamp == self._stamps[-1]:
+        if verdict == stamps.JUMP:
+            self._stamps.clear()
+            self._poses.clear()
+        if verdict == stamps.REPEAT and self._stamps:
             self._poses[-1] = pose
             return True
         self._stamps.append(stamp)
@@ -91,6 +104,13 @@ class PoseBuffer:
     def newest(self) -> float | None:
         """Stamp (s) of the newest pose, None when empty."""
         return self._stamps[-1] if self._stamps else None
+
+    def covers(self, stamp: float) -> bool:
+        """A pose at or after ``stamp`` (s) on the same timeline has arrived: the newest is not
+        older, and not so much newer that the pose stream is still on a timeline it jumped away
+        from (then the next pose is awaited)."""
+        newest = self.newest
+        return newest is not None and 0.0 <= newest - stamp <= self._order.jump
 
     def at(self, stamp: float, tolerance: float) -> PlanarPose | None:
         """The pose at ``stamp``, interpolated between the poses around it (or the first / last

@@ -85,6 +85,13 @@ class Tracker:
         for track in self.tracks:
             track.n_init, track.max_age = config.n_init, config.max_age
 
+    def reset(self) -> None:
+        """Drop every track (after a clock jump: no motion can be predicted across it). Ids go on
+        counting, so a new track never reuses the id of one before the reset."""
+        self.tracks = []
+        self.deleted_ids = []
+        self._stamp = None
+
     def predict(self, stamp: float) -> None:
         """Advance every track to ``stamp`` (s).
 

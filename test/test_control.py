@@ -263,6 +263,53 @@ def test_safety_stops():
     assert "finite" in ctl.step(5.0).stop_reason
 
 
+def test_a_reordered_input_is_dropped():
+    ctl = controller()
+    ctl.set_goal(Goal(0.0, (4.0, 4.0)))
+    feed(ctl, 1.0, robot=(1.0, 0.0))
+    assert ctl.update_robot(RobotState(0.7, (0.0, 0.0), (0, 0), 0.0)) == "stale"
+    assert ctl.update_humans(detections(0.7, [0], [[9.0, 9.0]])) == "stale"
+    assert ctl.robot.position.tolist() == [1.0, 0.0] and ctl.slots.position[0].tolist() == [5.0, 5.0]
+    assert ctl.step(1.0).stop_reason is None
+
+
+@pytest.mark.parametrize("stream", ["robot", "humans"])
+def test_one_future_stamped_input_does_not_stop_the_robot_for_good(stream):
+    ctl = controller()
+    ctl.set_goal(Goal(0.0, (4.0, 4.0)))
+    for k in range(4):
+        feed(ctl, 0.25 * k)
+        assert ctl.step(0.25 * k).stop_reason is None
+    if stream == "robot":
+        assert ctl.update_robot(RobotState(1e6, (0, 0), (0, 0), 0.0)) == "new"
+    else:
+        assert ctl.update_humans(detections(1e6, [0], [[5.0, 5.0]])) == "new"
+    assert ctl.step(1.0).stop_reason is not None        # the other input looks 1e6 s old
+    resets = ctl.policy.resets
+    # The valid stream goes on: a clock jump back, every input restarted, the goal kept.
+    if stream == "robot":
+        verdict = ctl.update_robot(RobotState(1.0, (0, 0), (0, 0), 0.0))
+    else:
+        verdict = ctl.update_humans(detections(1.0, [0], [[5.0, 5.0]]))
+    assert verdict == "jump"
+    assert ctl.policy.resets == resets + 1 and ctl.goal is not None
+    feed(ctl, 1.25)
+    assert ctl.step(1.25).stop_reason is None
+    # The restarted stream's own order holds again.
+    assert ctl.update_robot(RobotState(1.0, (0, 0), (0, 0), 0.0)) == "stale"
+
+
+def test_a_clock_jump_back_restarts_lockstep():
+    ctl = controller(lockstep=True)
+    ctl.set_goal(Goal(0.0, (4.0, 4.0)))
+    for k in range(1, 9):
+        feed(ctl, 0.25 * k)
+        assert ctl.lockstep_ready()
+        ctl.step(0.25 * k)
+    feed(ctl, 0.25)                                      # the bag restarted
+    assert ctl.lockstep_ready() and ctl.step(0.25).stop_reason is None
+
+
 def test_goal_reached_stops_and_clears_the_goal():
     ctl = controller(goal_tolerance=0.3)
     ctl.set_goal(Goal(0.0, (1.0, 0.0)))
@@ -393,6 +440,22 @@ def test_localizer_reports_bad_input():
     assert unsure.state is not None and [kind for kind, _ in unsure.warnings] == ["confidence"]
     assert localizer.check_stale(0.5) is None
     assert "stale" in localizer.check_stale(0.8)
+
+
+def test_localizer_drops_reorders_and_restarts_after_a_clock_jump():
+    cfg = LocalizationConfig(zero_on_start=False)
+    localizer = Localizer(cfg)
+    for t in (0.0, 0.1, 0.2):
+        assert localizer.update(_camera_message(t, (t, 0.0), 0.0, (1.0, 0.0), 0.0, cfg), t).state is not None
+    reordered = localizer.update(_camera_message(0.15, (0.15, 0.0), 0.0, (1.0, 0.0), 0.0, cfg), 0.25)
+    assert reordered.state is None and reordered.warnings[0][0] == "stamp"
+    future = localizer.update(_camera_message(1e6, (0.3, 0.0), 0.0, (1.0, 0.0), 0.0, cfg), 0.3)
+    assert future.state is not None
+    # The valid stream after it: restarted at once, no "jump" of the pose measured across it.
+    for t in (0.4, 0.5):
+        result = localizer.update(_camera_message(t, (t, 0.0), 0.0, (1.0, 0.0), 0.0, cfg), t)
+        assert result.state is not None and result.state.stamp == t
+        assert [kind for kind, _ in result.warnings] == (["clock jump"] if t == 0.4 else [])
 
 
 # -- sim bridge ----------------------------------------------------------------------------------

@@ -121,3 +121,15 @@ def test_pose_buffer_interpolates_and_holds():
     assert buffer.add(0.5, PlanarPose(9.0, 9.0, 0.0)) is False  # out of order: ignored
     buffer.add(3.0, PlanarPose(5.0, 0.0, 0.0))
     assert len(buffer) == 1  # older than history
+
+
+def test_pose_buffer_restarts_after_a_clock_jump():
+    buffer = PoseBuffer()
+    buffer.add(10.0, PlanarPose(1.0, 0.0, 0.0))
+    buffer.add(1e6, PlanarPose(2.0, 0.0, 0.0))           # one pose stamped in the future
+    assert not buffer.covers(10.1)                       # a frame at 10.1 waits for the next pose
+    assert buffer.add(10.1, PlanarPose(3.0, 0.0, 0.0))   # the valid stream goes on
+    assert buffer.covers(10.1) and buffer.covers(10.0) and not buffer.covers(10.2)
+    assert buffer.jumps == 1 and buffer.newest == 10.1 and len(buffer) == 1
+    assert buffer.at(10.1, tolerance=0.05).x == 3.0
+    assert buffer.add(10.05, PlanarPose(9.0, 9.0, 0.0)) is False  # a reorder is still ignored

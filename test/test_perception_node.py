@@ -181,6 +181,22 @@ def test_bad_frames_are_skipped_and_the_node_goes_on(ros, camera):
     assert feeder.skipped()["old stamp"] == 1
 
 
+def test_a_clock_jump_restarts_the_tracks_and_the_node_goes_on(ros, camera):
+    make, executor = ros
+    node, feeder = start(make, executor, camera)
+    feeder.send_camera_info()
+    for i in range(4):
+        feeder.frame(100.0 + i / FPS)
+    before = {m.id for m in feeder.humans[-1].markers if m.action == Marker.ADD}
+    feeder.frame(1e6)                                    # one pose and frame stamped in the future
+    for i in range(4, 8):
+        status = feeder.frame(100.0 + i / FPS)
+    assert status["totals"]["clock_jumps"] == 1 and status["skipped"] == {}
+    # Tracks confirmed again (at the third frame), with ids never used before the jump.
+    after = {m.id for m in feeder.humans[-1].markers if m.action == Marker.ADD}
+    assert before and after and not after & before
+
+
 def test_parameters_validated_on_set(ros, camera):
     make, executor = ros
     node, _ = start(make, executor, camera)

@@ -200,6 +200,14 @@ def test_backwards_stamp_rejected_and_update_needs_predict():
     tracker.predict(1.0)
     with pytest.raises(ValueError, match="older"):
         tracker.predict(0.5)
+    # After a reset (a clock jump) any stamp goes, and ids do not repeat.
+    tracker = Tracker(TrackerConfig(n_init=1), False)
+    tracker.predict(1e6)
+    tracker.update([box()])
+    tracker.reset()
+    tracker.predict(0.5)
+    tracker.update([box()])
+    assert [t.track_id for t in tracker.tracks] == [2]
 
 
 def test_invalid_config():

@@ -20,7 +20,11 @@ A new goal starts a new episode for the policy, exactly like a simulator reset: 
 human memory and slot assignment are cleared (tracks are re-acquired from the next humans
 message). Time is in seconds of whatever clock stamps the inputs; "now" is never taken to be
 earlier than the newest input stamp, so a clock that lags its inputs (sim time arriving on
-/clock after the data) cannot make fresh data look stale.
+/clock after the data) cannot make fresh data look stale. A reordered input (older than the newest
+of its stream) is dropped; a clock jump (an input more than
+:data:`~crowdnav_dsrnn.control.stamps.CLOCK_JUMP` older: a restarted bag, a reset clock, or the
+valid stream after one message stamped in the future) restarts every input stream and the
+policy's state from it (:mod:`crowdnav_dsrnn.control.stamps`).
 """
 
 from __future__ import annotations
@@ -32,6 +36,7 @@ from typing import Any
 
 import numpy as np
 
+from crowdnav_dsrnn.control import stamps
 from crowdnav_dsrnn.control.frames import world_to_base
 from crowdnav_dsrnn.control.tracks import HumanDetections, TrackSlots
 from crowdnav_dsrnn.sim.config import SimConfig
@@ -279,6 +284,8 @@ class PolicyController:
         self.humans_stamp: float | None = None
         self._newest_stamp = -math.inf
         self._consumed_stamp = -math.inf  # robot stamp of the last step (lockstep: one step per stamp)
+        self._robot_order = stamps.StampOrder()
+        self._humans_order = stamps.StampOrder()
         self._memory_stamp: float | None = None  # robot stamp of the last observation
         self._last_velocity = np.zeros(2)  # last command: holonomic world [vx, vy], unicycle [v, omega]
         self._reset_episode()
@@ -302,14 +309,42 @@ class PolicyController:
         self._reset_episode()
         return True
 
-    def update_robot(self, state: RobotState) -> None:
+    def update_robot(self, state: RobotState) -> str:
+        """Take a robot state. Returns the stamp verdict of :mod:`~crowdnav_dsrnn.control.stamps`:
+        "stale" (a reordered message, dropped), "jump" (a clock jump: taken after
+        :meth:`_clock_jump`), else "new" or "repeat"."""
+        verdict = self._robot_order.check(state.stamp)
+        if verdict == stamps.STALE:
+            return verdict
+        if verdict == stamps.JUMP:
+            self._clock_jump(self._robot_order, state.stamp)
         self.robot = state
         self._newest_stamp = max(self._newest_stamp, state.stamp)
+        return verdict
 
-    def update_humans(self, detections: HumanDetections) -> None:
+    def update_humans(self, detections: HumanDetections) -> str:
+        """Take a humans message; returns the stamp verdict as :meth:`update_robot`."""
+        verdict = self._humans_order.check(detections.stamp)
+        if verdict == stamps.STALE:
+            return verdict
+        if verdict == stamps.JUMP:
+            self._clock_jump(self._humans_order, detections.stamp)
         self.slots.update(detections, None if self.robot is None else self.robot.position)
         self.humans_stamp = detections.stamp
         self._newest_stamp = max(self._newest_stamp, detections.stamp)
+        return verdict
+
+    def _clock_jump(self, stream: stamps.StampOrder, stamp: float) -> None:
+        """Restart every input stream on the timeline that ``stream`` jumped to at ``stamp``: what
+        came before (robot state, tracks, memory, hidden state, the newest stamp) is forgotten,
+        the goal is kept."""
+        for order in (self._robot_order, self._humans_order):
+            if order is not stream:
+                order.reset()
+        self.robot = None
+        self._newest_stamp = stamp
+        self._consumed_stamp = -math.inf
+        self._reset_episode()
 
     def lockstep_ready(self) -> bool:
         """A robot state and humans with the same stamp, newer than the last step, are waiting."""

@@ -13,7 +13,9 @@ twist in the body frame (REP 105; some realsense-ros versions use the odometry f
 3. reports, without stopping: jumps (consecutive poses farther apart than ``max_speed`` allows;
    the T265 jumps when it relocalises), a pose variance above ``max_position_variance`` (the
    T265's confidence drop: realsense-ros sets it to 0.01 x 10^(3 - confidence)), and stale input
-   (:meth:`Localizer.check_stale`). Messages with NaN / inf or a reordered stamp are dropped.
+   (:meth:`Localizer.check_stale`). Messages with NaN / inf or a reordered stamp are dropped; a
+   clock jump (a stamp more than :data:`~crowdnav_dsrnn.control.stamps.CLOCK_JUMP` behind the
+   newest) restarts the stream from it.
 
 The robot state's velocity is in the navigation frame (what the policy observes), not the
 child frame.
@@ -26,6 +28,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from crowdnav_dsrnn.control import stamps
 from crowdnav_dsrnn.control.frames import matrix_to_yaw, quaternion_to_matrix, rotate, rpy_to_matrix, wrap_angle
 
 
@@ -107,7 +110,7 @@ class LocalizationResult:
 
     state: PlanarState | None
     warnings: list[tuple[str, str]] = field(default_factory=list)
-    """(kind, message): kinds "invalid", "stamp", "confidence", "jump"."""
+    """(kind, message): kinds "invalid", "stamp", "clock jump", "confidence", "jump"."""
 
 
 class Localizer:
@@ -119,6 +122,7 @@ class Localizer:
         self._rezero_pending = config.zero_on_start
         self.last: PlanarState | None = None
         self.last_input_time: float | None = None
+        self._order = stamps.StampOrder()
         self._set_extrinsic()
 
     def set_config(self, config: LocalizationConfig) -> None:
@@ -154,11 +158,18 @@ class Localizer:
             r_odom_cam = quaternion_to_matrix(odom.orientation)
         except ValueError as exc:
             return LocalizationResult(None, [("invalid", f"odometry has an {exc}; message dropped")])
-        if self.last is not None and odom.stamp <= self.last.stamp and not self._rezero_pending:
+        newest = self._order.newest
+        verdict = self._order.check(odom.stamp)
+        if verdict in (stamps.STALE, stamps.REPEAT) and self.last is not None and not self._rezero_pending:
             return LocalizationResult(None, [("stamp", f"odometry stamp {odom.stamp:.3f} s is not newer than "
-                                                       f"{self.last.stamp:.3f} s; message dropped")])
+                                                       f"{newest:.3f} s; message dropped")])
         self.last_input_time = received
         warnings = []
+        if verdict == stamps.JUMP:
+            # No motion can be measured across the jump.
+            self.last = None
+            warnings.append(("clock jump", f"clock jump: odometry stamp {odom.stamp:.3f} s is more than "
+                                           f"{stamps.CLOCK_JUMP:g} s behind {newest:.3f} s; restarted from it"))
         if not math.isfinite(odom.position_variance) or odom.position_variance > self.config.max_position_variance:
             warnings.append(("confidence", f"low tracking confidence: position variance {odom.position_variance:.3g}"
                                            f" m^2 > {self.config.max_position_variance:.3g}"))

@@ -23,6 +23,7 @@ from std_msgs.msg import String
 from visualization_msgs.msg import MarkerArray
 
 from crowdnav_dsrnn import ros_interface as ri
+from crowdnav_dsrnn.control import stamps
 from crowdnav_dsrnn.control.controller import PolicyController, PolicyNodeConfig, load_policy_for_node
 from crowdnav_dsrnn.nodes.common import DataclassParameters, WarningThrottle, guarded, run_node
 
@@ -69,7 +70,7 @@ class PolicyNode(Node):
         except ValueError as exc:
             self._throttle.warn("robot state", f"robot state dropped: {exc}")
             return
-        self._controller.update_robot(state)
+        self._stamp_verdict("robot state", self._controller.update_robot(state), state.stamp)
         self._lockstep()
 
     def _on_humans(self, msg: MarkerArray) -> None:
@@ -78,8 +79,16 @@ class PolicyNode(Node):
         except ValueError as exc:
             self._throttle.warn("humans", f"humans message dropped: {exc}")
             return
-        self._controller.update_humans(detections)
+        self._stamp_verdict("humans", self._controller.update_humans(detections), detections.stamp)
         self._lockstep()
+
+    def _stamp_verdict(self, what: str, verdict: str, stamp: float) -> None:
+        if verdict == stamps.STALE:
+            self._throttle.warn(f"stale {what}", f"{what} dropped: stamp {stamp:.3f} s is older than the newest")
+        elif verdict == stamps.JUMP:
+            self._throttle.warn("clock jump", f"clock jump: {what} stamp {stamp:.3f} s is more than "
+                                              f"{stamps.CLOCK_JUMP:g} s behind the newest input; inputs and "
+                                              "policy state reset, goal kept")
 
     def _on_goal(self, msg: PoseStamped) -> None:
         try:
