@@ -310,6 +310,31 @@ def test_a_clock_jump_back_restarts_lockstep():
     assert ctl.lockstep_ready() and ctl.step(0.25).stop_reason is None
 
 
+def test_inputs_beyond_float32_are_rejected_and_a_poisoned_policy_recovers(tiny_network):
+    for bad in (lambda: RobotState(0.0, (1e39, 0.0), (0, 0), 0.0), lambda: Goal(0.0, (0.0, -1e39)),
+                lambda: detections(0.0, [0], [[1e39, 0.0]])):
+        with pytest.raises(ValueError, match="float32"):
+            bad()
+    # Each input fits float32, their difference does not: stopped before the policy sees it.
+    ctl = controller()
+    ctl.set_goal(Goal(0.0, (4.0, 4.0)))
+    feed(ctl, 0.0, robot=(-3e38, 0.0), humans=((3e38, 1.0),))
+    assert "observation is not finite" in ctl.step(0.0).stop_reason and ctl.policy.observations == []
+    # A non-finite output (the hidden state went non-finite with it): the state starts afresh,
+    # so the policy drives again at the next valid step.
+    ctl = PolicyController(NetworkPolicy(tiny_network()), load_sim_config("fov360"), PolicyNodeConfig())
+    ctl.set_goal(Goal(0.0, (4.0, 4.0)))
+    feed(ctl, 0.0, humans=((2.0, 1.0),))
+    assert ctl.step(0.0).stop_reason is None
+    for h in ctl.policy.hidden.values():
+        h.fill_(math.nan)
+    feed(ctl, 0.25, humans=((2.0, 1.0),))
+    assert "policy state reset" in ctl.step(0.25).stop_reason
+    feed(ctl, 0.5, humans=((2.0, 1.0),))
+    command = ctl.step(0.5)
+    assert command.stop_reason is None and np.all(np.isfinite(command.action))
+
+
 def test_goal_reached_stops_and_clears_the_goal():
     ctl = controller(goal_tolerance=0.3)
     ctl.set_goal(Goal(0.0, (1.0, 0.0)))

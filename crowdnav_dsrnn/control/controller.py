@@ -4,8 +4,8 @@ One control step (:meth:`PolicyController.step`) turns the latest robot state, t
 goal into a velocity command:
 
 1. safety checks: a goal exists, robot state and humans are at most ``input_timeout`` old
-   (everything reaching the controller has already been checked for NaN / inf); otherwise a
-   zero command with the reason;
+   (everything reaching the controller has already been checked for NaN / inf, also in float32,
+   and so is the observation); otherwise a zero command with the reason;
 2. goal reached (distance < ``goal_tolerance``): zero command, status "reached", goal cleared;
 3. the observation, built by the simulator's own
    :func:`~crowdnav_dsrnn.sim.observation.build_observation` from the human slots of
@@ -225,6 +225,8 @@ class RobotState:
         values = np.concatenate([self.position, self.velocity, [self.theta, self.stamp]])
         if not np.all(np.isfinite(values)):
             raise ValueError("robot state contains NaN or inf")
+        if not fits_float32(values[:5]):
+            raise ValueError("robot state is beyond the float32 range of the policy")
 
 
 @dataclass
@@ -238,6 +240,8 @@ class Goal:
         self.position = np.asarray(self.position, dtype=np.float64).reshape(2)
         if not (np.all(np.isfinite(self.position)) and math.isfinite(self.stamp)):
             raise ValueError("goal contains NaN or inf")
+        if not fits_float32(self.position):
+            raise ValueError("goal is beyond the float32 range of the policy")
 
     def same_as(self, other: "Goal | None") -> bool:
         return other is not None and other.stamp == self.stamp and np.array_equal(other.position, self.position)
@@ -370,10 +374,16 @@ class PolicyController:
             self.status = "reached"
             return self._stop("goal reached")
 
-        obs = self._observe(robot)
+        with np.errstate(over="ignore", invalid="ignore"):  # overflows are caught just below
+            obs = self._observe(robot)
+        if not all(np.all(np.isfinite(v)) for v in obs.values()):
+            return self._stop("observation is not finite in float32 (inputs too far apart)")
         action = np.asarray(self.policy.act(obs), dtype=np.float64)
         if action.shape != (2,) or not np.all(np.isfinite(action)):
-            return self._stop("policy output is not a finite 2-vector")
+            # The recurrent state is as non-finite as the output by now: without a fresh start
+            # the policy would never recover once the inputs are valid again.
+            self.policy.reset()
+            return self._stop("policy output is not a finite 2-vector (policy state reset)")
         command = self._command(action, robot)
         command.action = action
         return command
@@ -404,7 +414,8 @@ class PolicyController:
         obs, self.memory = build_observation(
             robot.position[None], robot.velocity[None], np.array([robot.theta]), r.radius, r.v_pref,
             self.goal.position[None], human_pos[None], human_vel[None], human_radius[None], present[None],
-            self.fov, mem, np.array([elapsed]), self.sim_config.dummy_position)
+            self.fov, mem, np.array([elapsed]), self.sim_config.dummy_position, r.camera_yaw,
+            frame=self.sim_config.observation_frame)
         obs["visible"][0, lost] = 0.0
         return obs
 

@@ -27,6 +27,11 @@ import numpy as np
 FREE = -1
 
 
+def fits_float32(values: np.ndarray) -> bool:
+    """Every value is finite also in float32, the policy's dtype (1e39 m is finite in float64 only)."""
+    return bool(np.all(np.abs(values) <= np.finfo(np.float32).max))
+
+
 @dataclass
 class HumanDetections:
     """One humans message: the humans tracked at one instant (navigation frame)."""
@@ -54,6 +59,8 @@ class HumanDetections:
             raise ValueError(f"duplicate track ids in one message: {self.ids.tolist()}")
         if not (np.isfinite(self.stamp) and np.all(np.isfinite(self.positions)) and np.all(np.isfinite(self.radii))):
             raise ValueError("humans message contains NaN or inf")
+        if not (fits_float32(self.positions) and fits_float32(self.radii)):
+            raise ValueError("humans message is beyond the float32 range of the policy")
         if np.any(self.radii <= 0.0):
             raise ValueError(f"human radii must be positive, got {self.radii.tolist()}")
 
