@@ -335,6 +335,23 @@ def test_inputs_beyond_float32_are_rejected_and_a_poisoned_policy_recovers(tiny_
     assert command.stop_reason is None and np.all(np.isfinite(command.action))
 
 
+def test_the_watchdog_stops_within_input_timeout_of_the_inputs():
+    ctl = controller(input_timeout=0.5)
+    ctl.set_goal(Goal(0.0, (4.0, 4.0)))
+    feed(ctl, 10.0)
+    assert ctl.input_deadline() is None                  # nothing driven yet
+    assert ctl.step(10.0).stop_reason is None
+    deadline = ctl.input_deadline()
+    assert 10.45 <= deadline < 10.5
+    assert ctl.watchdog(deadline - 0.01) is None
+    assert "watchdog" in ctl.watchdog(deadline).stop_reason
+    assert ctl.input_deadline() is None                  # stopped: nothing to watch
+    assert ctl.step(deadline).stop_reason is not None    # the control step agrees
+    feed(ctl, 10.3)                                      # fresh inputs move the deadline
+    ctl.step(10.3)
+    assert ctl.watchdog(deadline) is None and ctl.input_deadline() > deadline
+
+
 def test_goal_reached_stops_and_clears_the_goal():
     ctl = controller(goal_tolerance=0.3)
     ctl.set_goal(Goal(0.0, (1.0, 0.0)))

@@ -233,6 +233,46 @@ def test_policy_node_stops_on_stale_input(ros, model_path):
     assert all((c.linear.x, c.linear.y) == (0.0, 0.0) for c in cmds[count:])
 
 
+def test_policy_node_watchdog_stops_within_input_timeout(ros, model_path):
+    """Lockstep, so only the watchdog can stop the robot once the inputs end; sim time, so the
+    test moves the clock itself, 50 ms at a time."""
+    from rosgraph_msgs.msg import Clock
+
+    make, executor = ros
+    node = make(PolicyNode, parameter_overrides=[Parameter("model", value=str(model_path)),
+                                                 Parameter("lockstep", value=True), Parameter("input_timeout", value=0.5),
+                                                 Parameter("use_sim_time", value=True)])
+    probe = Probe(make)
+    state_pub, humans_pub = probe.publisher(Odometry, ri.ROBOT_STATE), probe.publisher(MarkerArray, ri.HUMANS)
+    goal_pub = probe.publisher(PoseStamped, ri.GOAL, ri.COMMAND_QOS)
+    clock_pub = probe.publisher(Clock, ri.CLOCK)
+    stopped_at = []
+    probe.record(Twist, ri.CMD_VEL, ri.COMMAND_QOS, callback=lambda m: stopped_at.append(
+        node.get_clock().now().nanoseconds) if (m.linear.x, m.linear.y, m.angular.z) == (0.0, 0.0, 0.0) else None)
+    probe.record(String, ri.GOAL_STATUS, ri.LATCHED_QOS)
+    cmds, statuses = probe.received[ri.CMD_VEL], probe.received[ri.GOAL_STATUS]
+    spin_until(executor, lambda: all(p.get_subscription_count() for p in (state_pub, humans_pub, goal_pub, clock_pub)))
+
+    def set_clock(ns):
+        clock_pub.publish(Clock(clock=ri.ns_to_stamp(ns)))
+        spin_until(executor, lambda: node.get_clock().now().nanoseconds == ns)
+        for _ in range(3):  # whatever timer the new time makes due
+            executor.spin_once(timeout_sec=0.01)
+
+    last_input = 10_000_000_000
+    set_clock(last_input)
+    goal_pub.publish(goal(last_input, 4.0, 0.0))
+    spin_until(executor, lambda: statuses and json.loads(statuses[-1].data)["status"] == "active")
+    state_pub.publish(robot_state(last_input))
+    humans_pub.publish(humans(last_input, [(3.0, 1.0)]))
+    spin_until(executor, lambda: cmds)
+    assert math.hypot(cmds[-1].linear.x, cmds[-1].linear.y) > 0.05 and not stopped_at
+    for k in range(1, 11):
+        set_clock(last_input + k * 50_000_000)
+    spin_until(executor, lambda: stopped_at)             # by the deadline: the clock stands still now
+    assert stopped_at[0] <= last_input + 500_000_000
+
+
 # -- localization node -------------------------------------------------------------------------------------
 def test_localization_node_applies_the_extrinsic_and_rezeroes(ros):
     make, executor = ros

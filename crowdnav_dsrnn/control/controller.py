@@ -44,6 +44,9 @@ from crowdnav_dsrnn.sim.observation import DEFAULT_HUMAN_RADIUS, HumanMemory, bu
 
 DEFAULT_MODEL = "dsrnn_fov360.pt"
 BASELINE_NAMES = ("orca", "sf")
+WATCHDOG_LEAD = 0.05
+"""Seconds (at most a tenth of ``input_timeout``) before ``input_timeout`` at which inputs count as
+stale, so that a watchdog callback running up to this late still stops within ``input_timeout``."""
 
 
 @dataclass(frozen=True)
@@ -62,7 +65,8 @@ class PolicyNodeConfig:
     nav_frame: str = "odom"
     """Frame of the robot state, the humans and the goal; inputs in other frames are rejected."""
     input_timeout: float = 0.5
-    """Robot state or humans older than this (s) stop the robot."""
+    """Robot state or humans older than this (s) stop the robot; cmd_vel is zero within this time
+    of the older input's stamp (a watchdog, not the next control step)."""
     goal_tolerance: float = 0.3
     """The goal counts as reached within this distance (m); the simulator's success radius is the
     robot radius (0.3 m), the paper's robot used 0.6 m."""
@@ -364,9 +368,10 @@ class PolicyController:
             self._consumed_stamp = max(self._consumed_stamp, self.robot.stamp)
         if self.goal is None:
             return self._stop("no goal")
-        if self.robot is None or now - self.robot.stamp > cfg.input_timeout:
+        # The same comparison as input_deadline's, so that the watchdog and the step agree.
+        if self.robot is None or now >= self.robot.stamp + self._stale_age():
             return self._stop("robot state missing or older than input_timeout")
-        if self.humans_stamp is None or now - self.humans_stamp > cfg.input_timeout:
+        if self.humans_stamp is None or now >= self.humans_stamp + self._stale_age():
             return self._stop("humans missing or older than input_timeout")
         robot = self.robot
         if float(np.hypot(*(self.goal.position - robot.position))) < cfg.goal_tolerance:
@@ -387,6 +392,26 @@ class PolicyController:
         command = self._command(action, robot)
         command.action = action
         return command
+
+    def _stale_age(self) -> float:
+        timeout = self.config.input_timeout
+        return timeout - min(WATCHDOG_LEAD, 0.1 * timeout)
+
+    def input_deadline(self) -> float | None:
+        """When (s, on the inputs' clock) the older of the robot state and the humans goes stale, so
+        that the robot must be stopped; None while it is not driven (no goal, an input missing, or
+        the last command a stop). The node's watchdog runs :meth:`watchdog` then: a stop never
+        waits for the next control step, ``input_timeout`` is an upper bound."""
+        if self.goal is None or self.robot is None or self.humans_stamp is None or not np.any(self._last_velocity):
+            return None
+        return min(self.robot.stamp, self.humans_stamp) + self._stale_age()
+
+    def watchdog(self, now: float) -> Command | None:
+        """A stop if the robot is driven on inputs that are stale at ``now`` (s), else None."""
+        deadline = self.input_deadline()
+        if deadline is None or max(now, self._newest_stamp) < deadline:
+            return None
+        return self._stop("robot state or humans older than input_timeout (watchdog)")
 
     def _observe(self, robot: RobotState) -> dict[str, np.ndarray]:
         """The batch-of-one observation of the current slots (updates the human memory)."""

@@ -8,7 +8,9 @@ RViz sends it); publishes ``cmd_vel`` (geometry_msgs/Twist, base frame) and
 message, repeats included, is answered with the current status).
 
 One command per control period dt of the model (a timer on the node's clock, sim time under
-``use_sim_time``), or with ``lockstep`` one per (robot state, humans) pair with equal stamps.
+``use_sim_time``), or with ``lockstep`` one per (robot state, humans) pair with equal stamps. A
+watchdog timer, armed after each command for the moment its inputs go stale, publishes the stop
+then, so the robot stops within ``input_timeout`` of its inputs whatever the control period.
 The logic is :class:`~crowdnav_dsrnn.control.controller.PolicyController`.
 """
 
@@ -52,6 +54,9 @@ class PolicyNode(Node):
         self._timer = None
         if not config.lockstep:
             self._timer = self.create_timer(sim_config.time_step, guarded(self._throttle, self._control))
+        # One-shot, armed after each command for the moment its inputs go stale.
+        self._watchdog = self.create_timer(config.input_timeout, guarded(self._throttle, self._on_watchdog))
+        self._watchdog.cancel()
         self._publish_status()
         mode = "lockstep" if config.lockstep else f"every {sim_config.time_step} s"
         self.get_logger().info(f"running the {description} ({sim_config.robot.kinematics}, "
@@ -106,12 +111,31 @@ class PolicyNode(Node):
             self._control()
 
     def _control(self) -> None:
-        command = self._controller.step(self._now())
+        self._publish_command(self._controller.step(self._now()))
+
+    def _on_watchdog(self) -> None:
+        self._watchdog.cancel()
+        command = self._controller.watchdog(self._now())
+        if command is not None:
+            self._publish_command(command)
+        else:
+            self._arm_watchdog()  # newer inputs arrived since the last command
+
+    def _arm_watchdog(self) -> None:
+        deadline = self._controller.input_deadline()
+        if deadline is None:
+            self._watchdog.cancel()
+            return
+        self._watchdog.timer_period_ns = max(1_000_000, int((deadline - self._now()) * 1e9))
+        self._watchdog.reset()
+
+    def _publish_command(self, command) -> None:
         self._cmd_pub.publish(ri.command_to_twist(command))
         if command.stop_reason == "goal reached":
             self.get_logger().info("goal reached: stopped")
         elif command.stop_reason is not None:
             self._throttle.warn(command.stop_reason, f"stopping: {command.stop_reason}")
+        self._arm_watchdog()
         self._publish_status()
 
     def _publish_status(self, force: bool = False) -> None:
