@@ -352,6 +352,22 @@ def test_the_watchdog_stops_within_input_timeout_of_the_inputs():
     assert ctl.watchdog(deadline) is None and ctl.input_deadline() > deadline
 
 
+def test_a_flood_of_humans_is_cut_to_the_nearest():
+    ctl = controller()
+    n = ctl.slots.num_slots
+    ctl.set_goal(Goal(0.0, (4.0, 4.0)))
+    ctl.update_robot(RobotState(0.0, (100.0, 0.0), (0, 0), 0.0))
+    far = [(1000.0 + k, 0.0) for k in range(10_000)]
+    near = [(100.0, 1.0 + k) for k in range(n)]
+    ids = list(range(10_000 + n))
+    ctl.update_humans(detections(0.0, ids, far[:5000] + near + far[5000:]))
+    assert ctl.humans_dropped == 10_000 + n - 4 * n
+    assert sorted(ctl.slots.track_id.tolist()) == list(range(5000, 5000 + n))
+    assert ctl.step(0.0).stop_reason is None
+    ctl.update_humans(detections(0.25, [1], [(101.0, 0.0)]))
+    assert ctl.humans_dropped == 0
+
+
 def test_goal_reached_stops_and_clears_the_goal():
     ctl = controller(goal_tolerance=0.3)
     ctl.set_goal(Goal(0.0, (1.0, 0.0)))

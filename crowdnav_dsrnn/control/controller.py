@@ -44,6 +44,9 @@ from crowdnav_dsrnn.sim.observation import DEFAULT_HUMAN_RADIUS, HumanMemory, bu
 
 DEFAULT_MODEL = "dsrnn_fov360.pt"
 BASELINE_NAMES = ("orca", "sf")
+HUMANS_PER_SLOT = 4
+"""A humans message is cut to the nearest ``HUMANS_PER_SLOT`` x (number of human slots) humans
+before slot assignment: the slots keep the nearest anyway, and the cut bounds the work per message."""
 WATCHDOG_LEAD = 0.05
 """Seconds (at most a tenth of ``input_timeout``) before ``input_timeout`` at which inputs count as
 stale, so that a watchdog callback running up to this late still stops within ``input_timeout``."""
@@ -294,6 +297,8 @@ class PolicyController:
         self._consumed_stamp = -math.inf  # robot stamp of the last step (lockstep: one step per stamp)
         self._robot_order = stamps.StampOrder()
         self._humans_order = stamps.StampOrder()
+        self.humans_dropped = 0
+        """Humans of the latest humans message beyond the nearest (see HUMANS_PER_SLOT)."""
         self._memory_stamp: float | None = None  # robot stamp of the last observation
         self._last_velocity = np.zeros(2)  # last command: holonomic world [vx, vy], unicycle [v, omega]
         self._reset_episode()
@@ -337,7 +342,10 @@ class PolicyController:
             return verdict
         if verdict == stamps.JUMP:
             self._clock_jump(self._humans_order, detections.stamp)
-        self.slots.update(detections, None if self.robot is None else self.robot.position)
+        robot_position = None if self.robot is None else self.robot.position
+        kept = nearest(detections, HUMANS_PER_SLOT * self.slots.num_slots, robot_position)
+        self.humans_dropped = len(detections.ids) - len(kept.ids)
+        self.slots.update(kept, robot_position)
         self.humans_stamp = detections.stamp
         self._newest_stamp = max(self._newest_stamp, detections.stamp)
         return verdict

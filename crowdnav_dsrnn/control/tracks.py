@@ -65,6 +65,19 @@ class HumanDetections:
             raise ValueError(f"human radii must be positive, got {self.radii.tolist()}")
 
 
+def nearest(detections: HumanDetections, k: int, robot_position) -> HumanDetections:
+    """The ``k`` humans of ``detections`` nearest to ``robot_position`` (2,) (None: the origin),
+    in message order; ``detections`` itself when it has no more. O(K) (``np.argpartition``), so
+    that a flood of humans costs the rest of the pipeline no more than ``k`` do."""
+    if len(detections.ids) <= k:
+        return detections
+    robot = np.zeros(2) if robot_position is None else np.asarray(robot_position, dtype=np.float64)
+    distance = np.hypot(*(detections.positions - robot).T)
+    keep = np.sort(np.argpartition(distance, k - 1)[:k])
+    return HumanDetections(detections.stamp, detections.ids[keep], detections.positions[keep],
+                           detections.radii[keep], detections.ended)
+
+
 def finite_difference_velocity(previous: np.ndarray, current: np.ndarray, dt: float,
                                fallback: np.ndarray) -> np.ndarray:
     """(current - previous) / dt, or ``fallback`` when dt <= 0 (a repeated or reordered stamp)."""

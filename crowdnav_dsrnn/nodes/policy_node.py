@@ -85,6 +85,9 @@ class PolicyNode(Node):
             self._throttle.warn("humans", f"humans message dropped: {exc}")
             return
         self._stamp_verdict("humans", self._controller.update_humans(detections), detections.stamp)
+        if self._controller.humans_dropped:
+            self._throttle.warn("too many humans", f"humans message with {len(detections.ids)} humans: kept the "
+                                                   f"nearest {len(detections.ids) - self._controller.humans_dropped}")
         self._lockstep()
 
     def _stamp_verdict(self, what: str, verdict: str, stamp: float) -> None:
