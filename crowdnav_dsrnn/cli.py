@@ -128,6 +128,20 @@ def build_parser() -> argparse.ArgumentParser:
     add_report_arguments(report)
     report.set_defaults(func=main_report)
 
+    fit = subparsers.add_parser("perception-fit", help="fit the simulator's sensing model to perception_node "
+                                "on the synthetic camera (writes config/sensing/d435_fitted.yaml)")
+    from crowdnav_dsrnn.eval.perception_fit import add_perception_fit_arguments, main_perception_fit
+
+    add_perception_fit_arguments(fit)
+    fit.set_defaults(func=main_perception_fit)
+
+    deploy = subparsers.add_parser("deploy", help="the TurtleBot deployment evaluation: sim, sim_noise and the "
+                                   "real-time closed loop (results/deploy/)")
+    from crowdnav_dsrnn.eval.deploy import add_deploy_arguments, main_deploy
+
+    add_deploy_arguments(deploy)
+    deploy.set_defaults(func=main_deploy)
+
     curve = subparsers.add_parser("curve", help="plot a run's training curve (progress.csv) as a PNG")
     curve.add_argument("run", help="run directory or progress.csv")
     curve.add_argument("--out", help="PNG path (default: next to the CSV)")

@@ -124,19 +124,25 @@ def _node_parameters(name: str) -> dict[str, Any]:
 
 def write_params(path: Path, *, model: str, experiment: str, first_case: int, episodes: int,
                  real_time_factor: float, gif_path: str | None, perception: bool = False,
-                 overrides: dict[str, dict[str, Any]] | None = None) -> Path:
+                 overrides: dict[str, dict[str, Any]] | None = None, realtime: bool = False) -> Path:
     """The params file of the nodes for one run (see the module docstring). With ``perception``,
-    perception_node gets the simulator's camera mount unless ``overrides`` give it one."""
+    perception_node gets the simulator's camera mount unless ``overrides`` give it one. With
+    ``realtime``, lockstep is off: the simulator steps on wall time (real-time factor 1 unless
+    ``real_time_factor`` says otherwise) with the latest cmd_vel, the policy runs on its timer, and
+    perception processes the frames at the rate it achieves (as on a robot)."""
     from crowdnav_dsrnn import ros_interface as ri
 
     params = {name: _node_parameters(name) for name in NODES if perception or name != "perception_node"}
-    params["policy_node"].update(model=model, lockstep=True, use_sim_time=True)
+    lockstep = not realtime
+    if realtime and real_time_factor <= 0.0:
+        real_time_factor = 1.0
+    params["policy_node"].update(model=model, lockstep=lockstep, use_sim_time=True)
     if model in BASELINE_NAMES:
         params["policy_node"]["experiment"] = experiment
     # The simulated T265's odometry frame is the world frame: keep it as the navigation frame.
     params["localization_node"].update(zero_on_start=False, use_sim_time=True)
     params["crowdsim_node"].update(experiment=experiment, first_case=first_case, num_episodes=episodes,
-                                   real_time_factor=float(real_time_factor), lockstep=True,
+                                   real_time_factor=float(real_time_factor), lockstep=lockstep,
                                    gif_path=gif_path or "", gif_episode=0, camera=perception)
     if perception:
         # A lost answer is replaced by a zero action, which changes the episode: with a detector in
@@ -372,7 +378,7 @@ def run_graph(model: str = DEFAULT_MODEL, *, experiment: str | None = None, epis
               gif_path: str | os.PathLike | None = None, domain_id: int | None = None,
               real_time_factor: float = 0.0, timeout: float = 900.0, log_dir: str | os.PathLike | None = None,
               overrides: dict[str, dict[str, Any]] | None = None, perception: bool = False,
-              on_outcome: Callable[[dict[str, Any]], None] | None = None) -> dict[str, Any]:
+              on_outcome: Callable[[dict[str, Any]], None] | None = None, realtime: bool = False) -> dict[str, Any]:
     """Play test cases ``first_case .. first_case + episodes - 1`` through the graph.
 
     Parameters
@@ -388,6 +394,8 @@ def run_graph(model: str = DEFAULT_MODEL, *, experiment: str | None = None, epis
     overrides : extra parameters per node name, e.g. ``{"policy_node": {"max_linear_accel": 1.0}}``.
     perception : the policy gets its humans from perception_node on the simulator's synthetic
         camera instead of the ground truth (see the module docstring).
+    realtime : no lockstep: the simulator runs on wall time, the nodes at their own rates
+        (:func:`write_params`).
     on_outcome : called with each episode's record as it arrives.
 
     Raises
@@ -410,7 +418,7 @@ def run_graph(model: str = DEFAULT_MODEL, *, experiment: str | None = None, epis
         params = write_params(logs / "params.yaml", model=policy_param, experiment=experiment,
                               first_case=first_case, episodes=episodes, real_time_factor=real_time_factor,
                               gif_path=str(Path(gif_path).resolve()) if gif_path else None, perception=perception,
-                              overrides=overrides)
+                              overrides=overrides, realtime=realtime)
         camera_yaw = float(yaml.safe_load(params.read_text())["crowdsim_node"]["ros__parameters"]["camera_rpy"][2])
         domain = default_domain_id() if domain_id is None else int(domain_id)
         env = dict(os.environ, ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST",
@@ -459,6 +467,7 @@ def run_graph(model: str = DEFAULT_MODEL, *, experiment: str | None = None, epis
         "experiment": label,
         "runner": "ros_graph",
         "humans": "perception" if perception else "ground_truth",
+        "mode": "realtime" if realtime else "lockstep",
         "episodes": episodes,
         "first_case": first_case,
         **summarize(records),
@@ -543,7 +552,10 @@ def add_graph_arguments(parser) -> None:
                         help="also run the same cases in the batched simulator and print both")
     parser.add_argument("--domain-id", type=int, help="ROS domain of the run (default: derived from the pid)")
     parser.add_argument("--real-time-factor", type=float, default=0.0,
-                        help="crowdsim pacing, 1.0 = wall clock (default 0: as fast as the policy answers)")
+                        help="crowdsim pacing, 1.0 = wall clock (default 0: as fast as the policy answers; "
+                             "1.0 with --realtime)")
+    parser.add_argument("--realtime", action="store_true",
+                        help="no lockstep: the simulator on wall time, policy and perception at their own rates")
     parser.add_argument("--log-dir", type=Path, help="keep the nodes' logs here")
     parser.add_argument("--timeout", type=float, default=900.0, help="wall seconds for the whole run")
 
@@ -560,7 +572,8 @@ def main_graph(args) -> int:
         summary = run_graph(args.model, experiment=args.experiment, episodes=args.episodes,
                             first_case=args.first_case, gif_path=args.gif, domain_id=args.domain_id,
                             real_time_factor=args.real_time_factor, timeout=args.timeout, log_dir=args.log_dir,
-                            perception=args.perception, on_outcome=lambda r: print(format_record(r), flush=True))
+                            perception=args.perception, on_outcome=lambda r: print(format_record(r), flush=True),
+                            realtime=args.realtime)
     except (GraphError, OSError, ValueError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 1

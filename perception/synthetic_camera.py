@@ -4,10 +4,11 @@
 (navigation frame), what an aligned RGB-D camera would give:
 
 - **colour** (H, W, 3) uint8 RGB: a static floor and wall, then each human as a billboard of a
-  real person photo (:class:`PersonSprite`, by default the cameraman of scikit-image's
-  ``camera.png``, head to thighs, with its own background, plus two trouser legs) facing the
-  camera, scaled by distance (1.75 m tall), its coat recoloured per human so that appearance
-  models can tell people apart;
+  real person photo (:class:`PersonSprite`; by default four appearances, :func:`default_sprites`:
+  the cameraman of scikit-image's ``camera.png``, head to thighs, with its own background, and
+  the astronaut of ``astronaut.png``, head to waist, cut out, each also mirrored; plus two
+  trouser legs) facing the camera, scaled by distance (1.75 m tall), its coat recoloured per
+  human so that appearance models can tell people apart;
 - **depth** (H, W) uint16 millimetres (``16UC1``, 0 = no return): the floor, and each human's
   billboard (photo and legs) as the front of an upright cylinder of the human's radius, flat at
   the body axis's depth where the photo is wider than the body. Colour and depth agree pixel by
@@ -77,6 +78,42 @@ class PersonSprite:
         bottom_rows = np.nonzero(mask[-10:])[1]
         return cls(gray=gray, mask=mask, coat=coat, bottom=0.55, legs=float(bottom_rows.mean() + 0.5) / gray.shape[1])
 
+    @classmethod
+    def astronaut(cls) -> PersonSprite:
+        """Eileen Collins in scikit-image's ``astronaut.png`` (head to waist, drawn from 1.75 m down to 0.55 m like the cameraman: YOLO found it far less often drawn to scale, 0.85 m),
+        cut out of its background with OpenCV's GrabCut; the orange suit is the recoloured coat."""
+        try:
+            from skimage.data import astronaut
+        except ImportError as exc:
+            raise ImportError("the default person sprites need scikit-image (pip install scikit-image)") from exc
+        rgb = astronaut()
+        labels = np.zeros(rgb.shape[:2], np.uint8)
+        models = (np.zeros((1, 65)), np.zeros((1, 65)))
+        cv2.setRNGSeed(0)
+        cv2.grabCut(np.ascontiguousarray(rgb[..., ::-1]), labels, (60, 20, 340, 492), *models, 5, cv2.GC_INIT_WITH_RECT)
+        mask = (labels == cv2.GC_FGD) | (labels == cv2.GC_PR_FGD)
+        mask[:, 380:] = False  # the flag pole and the helmet's far side
+        rows = np.flatnonzero(mask.any(axis=1))
+        cols = np.flatnonzero(mask.any(axis=0))
+        box = (slice(rows[0], rows[-1] + 1), slice(cols[0], cols[-1] + 1))
+        rgb, mask = rgb[box], mask[box]
+        gray = cv2.cvtColor(rgb, cv2.COLOR_RGB2GRAY)
+        r, g, b = (rgb[..., c].astype(np.int32) for c in range(3))
+        coat = mask & (r > 120) & (r - b > 70) & (g < r - 30)
+        bottom_rows = np.nonzero(mask[-10:])[1]
+        return cls(gray=gray, mask=mask, coat=coat, bottom=0.55, legs=float(bottom_rows.mean() + 0.5) / gray.shape[1])
+
+    def mirrored(self) -> PersonSprite:
+        """The same person seen from the other side (flipped left-right)."""
+        return PersonSprite(gray=self.gray[:, ::-1].copy(), mask=self.mask[:, ::-1].copy(),
+                            coat=self.coat[:, ::-1].copy(), bottom=self.bottom, legs=1.0 - self.legs)
+
+
+def default_sprites() -> list[PersonSprite]:
+    """The synthetic camera's people: two photos, each also mirrored (four appearances)."""
+    cameraman, astronaut = PersonSprite.cameraman(), PersonSprite.astronaut()
+    return [cameraman, astronaut, cameraman.mirrored(), astronaut.mirrored()]
+
 
 def _as_pose(pose) -> PlanarPose:
     return pose if isinstance(pose, PlanarPose) else PlanarPose(*(float(v) for v in pose))
@@ -101,7 +138,8 @@ class SyntheticCamera:
     ----------
     intrinsics : of the colour and aligned depth images; default: D435 640x480, 69.4 deg HFOV.
     mount : camera_link in the base frame; the default is 1 m up, looking forward, level.
-    sprite : the person photo; default :meth:`PersonSprite.cameraman`.
+    sprite : a single person photo for everyone; default: :func:`default_sprites`, given to the
+        humans by index (cycling), so that appearance models see several people.
     near, far : humans whose axis is nearer (m) are not drawn; depths beyond ``far`` are 0.
     colors : (K, 3) uint8 coat colours by human index (cycling); default :data:`PALETTE`.
     seed : of the static background texture.
@@ -112,7 +150,8 @@ class SyntheticCamera:
                  colors: np.ndarray | None = None, seed: int = 0):
         self.intrinsics = intrinsics if intrinsics is not None else d435_intrinsics()
         self.mount = mount if mount is not None else CameraMount()
-        self.sprite = sprite if sprite is not None else PersonSprite.cameraman()
+        self.sprites = [sprite] if sprite is not None else default_sprites()
+        self.sprite = self.sprites[0]
         self.near, self.far = float(near), float(far)
         self.colors = np.asarray(colors if colors is not None else PALETTE, np.uint8).reshape(-1, 3)
         self._background, self._floor_depth = self._static_scene(np.random.default_rng(seed))
@@ -149,7 +188,7 @@ class SyntheticCamera:
         positions = np.asarray(human_pos, dtype=np.float64).reshape(-1, 2)
         views = []
         for i, position in enumerate(positions):
-            placement = self._placement(robot_pose, position)
+            placement = self._placement(robot_pose, position, i)
             if placement is not None:
                 views.append(HumanView(i, placement[0], placement[1]))
         return sorted(views, key=lambda view: -view.depth)
@@ -164,19 +203,22 @@ class SyntheticCamera:
         (u_top, v_top), (_, v_bottom) = self.intrinsics.project(np.array([top, bottom]))
         return float(u_top), float(v_top), float(v_bottom), depth
 
-    def _extent(self, u: float, v_top: float, v_bottom: float) -> np.ndarray:
+    def sprite_of(self, index: int) -> PersonSprite:
+        """The appearance of human ``index``."""
+        return self.sprites[index % len(self.sprites)]
+
+    def _extent(self, u: float, v_top: float, v_bottom: float, sprite: PersonSprite) -> np.ndarray:
         """(4,) unclipped tlwh of the body: the photo's width, head top to feet."""
-        sprite = self.sprite
         photo_height = (HUMAN_HEIGHT - sprite.bottom) / HUMAN_HEIGHT * (v_bottom - v_top)
         width = photo_height * sprite.gray.shape[1] / sprite.gray.shape[0]
         return np.array([u - 0.5 * width, v_top, width, v_bottom - v_top])
 
-    def _placement(self, robot_pose: PlanarPose, position: np.ndarray):
+    def _placement(self, robot_pose: PlanarPose, position: np.ndarray, index: int):
         """(tlwh of the body clipped to the image, depth) or None when not in view."""
         geometry = self._geometry(robot_pose, position)
         if geometry is None:
             return None
-        x, y, w, h = self._extent(*geometry[:3])
+        x, y, w, h = self._extent(*geometry[:3], self.sprite_of(index))
         k = self.intrinsics
         clipped = np.array([max(x, 0.0), max(y, 0.0), min(x + w, k.width), min(y + h, k.height)])
         if clipped[2] <= clipped[0] or clipped[3] <= clipped[1]:
@@ -211,9 +253,9 @@ class SyntheticCamera:
 
     def _draw(self, image: np.ndarray, zbuffer: np.ndarray, robot_pose: PlanarPose, position: np.ndarray,
               radius: float, index: int) -> None:
-        k, sprite = self.intrinsics, self.sprite
+        k, sprite = self.intrinsics, self.sprite_of(index)
         u_axis, v_top, v_bottom, axis_depth = self._geometry(robot_pose, position)
-        x, y, w, h = self._extent(u_axis, v_top, v_bottom)
+        x, y, w, h = self._extent(u_axis, v_top, v_bottom, sprite)
         c0, r0 = max(0, int(np.floor(x))), max(0, int(np.floor(y)))
         c1, r1 = min(k.width, int(np.ceil(x + w))), min(k.height, int(np.ceil(y + h)))
         if c1 <= c0 or r1 <= r0:
@@ -223,7 +265,7 @@ class SyntheticCamera:
         # drawn pixels are the dark clothes (recoloured).
         layer = np.zeros((r1 - r0, c1 - c0), np.float32)
         coat = np.zeros(layer.shape, bool)
-        self._paste(layer, coat, x - c0, y - r0,
+        self._paste(sprite, layer, coat, x - c0, y - r0,
                     (HUMAN_HEIGHT - sprite.bottom) * pixels_per_metre / sprite.gray.shape[0])
         # Below the photo (which ends at the thighs): two dark trouser legs.
         leg_width, gap = 0.13 * pixels_per_metre, 0.06 * pixels_per_metre
@@ -251,9 +293,10 @@ class SyntheticCamera:
         pixels[is_coat] = colour * (0.35 + gray[is_coat, None] / 110.0)
         image[region][visible] = np.clip(pixels, 0, 255).astype(np.uint8)
 
-    def _paste(self, layer: np.ndarray, coat: np.ndarray, x0: float, y0: float, scale: float) -> None:
-        """Resample the sprite at ``scale`` with its top-left corner at (x0, y0) of ``layer``."""
-        sprite = self.sprite
+    @staticmethod
+    def _paste(sprite: PersonSprite, layer: np.ndarray, coat: np.ndarray, x0: float, y0: float,
+               scale: float) -> None:
+        """Resample ``sprite`` at ``scale`` with its top-left corner at (x0, y0) of ``layer``."""
         rows, cols = layer.shape
         # Pixel centres of the layer mapped back into the sprite; only the layer's part is
         # resampled (a near human's photo is larger than the image).

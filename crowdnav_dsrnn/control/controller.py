@@ -38,8 +38,9 @@ import numpy as np
 
 from crowdnav_dsrnn.control import stamps
 from crowdnav_dsrnn.control.frames import world_to_base
-from crowdnav_dsrnn.control.tracks import HumanDetections, TrackSlots
+from crowdnav_dsrnn.control.tracks import HumanDetections, TrackSlots, fits_float32, nearest
 from crowdnav_dsrnn.sim.config import SimConfig
+from crowdnav_dsrnn.sim.kernels import diff_drive_command
 from crowdnav_dsrnn.sim.observation import DEFAULT_HUMAN_RADIUS, HumanMemory, build_observation
 
 DEFAULT_MODEL = "dsrnn_fov360.pt"
@@ -99,6 +100,15 @@ class PolicyNodeConfig:
             value = getattr(self, name)
             if not (math.isfinite(value) and value >= 0.0):
                 raise ValueError(f"{name} must be >= 0, got {value}")
+
+
+def _tighter(a: float, b: float) -> float:
+    """The tighter of two acceleration limits where 0 means none."""
+    if a <= 0.0:
+        return b
+    if b <= 0.0:
+        return a
+    return min(a, b)
 
 
 class ModelNotFoundError(FileNotFoundError):
@@ -469,6 +479,15 @@ class PolicyController:
             self._last_velocity = velocity
             linear = world_to_base(velocity, robot.theta)
             return Command(float(linear[0]), float(linear[1]), 0.0)
+        if r.kinematics == "diff_drive":
+            # The simulator's mapping itself, inside the tighter of the model's and the node's limits.
+            v, omega = diff_drive_command(
+                float(action[0]), float(action[1]), float(self._last_velocity[0]), float(self._last_velocity[1]),
+                r.min_speed, min(r.v_pref, cfg.max_linear_speed), min(r.max_angular_speed, cfg.max_angular_speed),
+                _tighter(r.max_linear_accel, cfg.max_linear_accel),
+                _tighter(r.max_angular_accel, cfg.max_angular_accel), self.dt)
+            self._last_velocity = np.array([v, omega])
+            return Command(float(v), 0.0, float(omega))
         # Unicycle: the simulator's kinematics (crowdnav_dsrnn.sim.kernels.robot_motion).
         dv = min(max(action[0], -r.max_delta_v), r.max_delta_v)
         dtheta = min(max(action[1], -r.max_delta_theta), r.max_delta_theta)

@@ -205,12 +205,16 @@ class EpisodeRunner:
         """The simulator action of a base-frame Twist at the current state.
 
         Holonomic: the base-frame velocity in the world frame. Unicycle: [new speed - current
-        speed, angular.z * dt], which the simulator clips as usual.
+        speed, angular.z * dt], which the simulator clips as usual. Diff-drive: the normalised
+        action of target [linear.x, angular.z] (the policy node already applied the same limits).
         """
         s = self.sim.state
         theta = float(s.robot_theta[0])
         if self.config.robot.kinematics == "holonomic":
             return base_to_world((linear_x, linear_y), theta)
+        if self.config.robot.kinematics == "diff_drive":
+            r = self.config.robot
+            return np.array(K.diff_drive_action(linear_x, angular_z, r.min_speed, r.v_pref, r.max_angular_speed))
         return np.array([linear_x - float(s.robot_speed[0]), angular_z * self.dt])
 
     def step(self, action) -> dict[str, Any] | None:

@@ -17,7 +17,7 @@ from typing import Any
 
 import numpy as np
 
-from crowdnav_dsrnn.sim.config import SimConfig, load_sim_config, to_dict
+from crowdnav_dsrnn.sim.config import SimConfig, load_sim_config, to_dict, with_sensing
 
 TEST_SEED_OFFSET = 1000
 MAX_TEST_CASES = 1000  # seeds 1000..1999; 2000+ belong to training
@@ -108,13 +108,33 @@ def format_summary(summary: dict[str, Any]) -> str:
 
 
 def check_model_fits(path, trained: SimConfig, target: SimConfig) -> None:
-    """A model trained with one robot cannot drive another: same kinematics and dt required."""
-    if trained.robot.kinematics != target.robot.kinematics:
+    """A model trained with one robot cannot drive another: same kinematics and dt required
+    (a holonomic model may drive a differential-drive robot through
+    :class:`~crowdnav_dsrnn.policies.DiffDriveAdapter`)."""
+    adaptable = trained.robot.kinematics == "holonomic" and target.robot.kinematics == "diff_drive"
+    if trained.robot.kinematics != target.robot.kinematics and not adaptable:
         raise SystemExit(f"error: {path} was trained with {trained.robot.kinematics} kinematics, "
                          f"the experiment uses {target.robot.kinematics}")
     if abs(trained.time_step - target.time_step) > 1e-9:
         raise SystemExit(f"error: {path} was trained with dt = {trained.time_step} s, the experiment uses "
                          f"dt = {target.time_step} s")
+
+
+def model_policy(network, trained: SimConfig, sim_config: SimConfig):
+    """The policy that runs ``network`` (trained on ``trained``) on ``sim_config``'s robot, the
+    experiment it then plays, and notes for the summary. A holonomic model on a differential-drive
+    robot goes through :class:`~crowdnav_dsrnn.policies.DiffDriveAdapter` and keeps the observation
+    frame it was trained with."""
+    if trained.robot.kinematics == sim_config.robot.kinematics:
+        return network, sim_config, {}
+    import dataclasses
+
+    from crowdnav_dsrnn.policies import DiffDriveAdapter
+    from crowdnav_dsrnn.rl.rollout import TorchPolicyAdapter
+
+    sim_config = dataclasses.replace(sim_config, observation_frame=trained.observation_frame)
+    return (DiffDriveAdapter(TorchPolicyAdapter(network, "cpu", True), sim_config), sim_config,
+            {"adapter": "holonomic model on a diff-drive robot (DiffDriveAdapter)"})
 
 
 def main_evaluate(args) -> int:
@@ -135,14 +155,16 @@ def main_evaluate(args) -> int:
         else:
             experiment = (meta.get("config") or {}).get("experiment") or "model"
             sim_config = trained
+        sim_config = with_sensing(sim_config, args.sensing)
         check_model_fits(args.model, trained, sim_config)
-        policy = network
+        policy, sim_config, adapted = model_policy(network, trained, sim_config)
+        extra.update(adapted)
         method = args.label or meta["network_config"].kind
         extra["model"] = str(args.model)
         extra["model_global_step"] = int(meta["global_step"])
     else:
         experiment = args.experiment or "fov360"
-        sim_config = load_sim_config(experiment)
+        sim_config = with_sensing(load_sim_config(experiment), args.sensing)
         policy = make_baseline(args.method, sim_config)
         method = args.method
     summary = evaluate(policy, sim_config, method=method, experiment=Path(experiment).stem, episodes=args.episodes,
@@ -158,6 +180,8 @@ def add_evaluate_arguments(parser) -> None:
     parser.add_argument("--model", type=Path, help="a trained checkpoint (models/*.pt or a run's checkpoint)")
     parser.add_argument("--experiment", help="fov90, fov180, fov360, group10, group15, group20 or a YAML path "
                         "(default: the model's training experiment, else fov360)")
+    parser.add_argument("--sensing", help="sensing model: perfect, noisy (fitted to perception_node by "
+                        "`crowdnav perception-fit`) or a YAML path (default: the experiment's)")
     parser.add_argument("--episodes", type=int, default=500, help="number of test cases (default 500)")
     parser.add_argument("--first-case", type=int, default=0, help="first test case K (seed 1000 + K)")
     parser.add_argument("--num-envs", type=int, default=50, help="episodes run in parallel")

@@ -5,6 +5,9 @@ Every policy is a plain object with ``reset(num_envs=None)`` and ``act(obs, done
 The simulator never imports this package.
 """
 
+import dataclasses
+
+from crowdnav_dsrnn.policies._common import DiffDriveAdapter
 from crowdnav_dsrnn.policies.orca import OrcaPolicy
 from crowdnav_dsrnn.policies.social_force import SocialForceParams, SocialForcePolicy
 
@@ -12,12 +15,19 @@ BASELINES = {"orca": OrcaPolicy, "sf": SocialForcePolicy}
 
 
 def make_baseline(name: str, sim_config):
-    """A baseline policy by name (``orca`` or ``sf``) for an experiment's :class:`SimConfig`."""
+    """A baseline policy by name (``orca`` or ``sf``) for an experiment's :class:`SimConfig`.
+
+    On a differential-drive robot the holonomic baseline's velocity is tracked by
+    :class:`DiffDriveAdapter` (turn toward it, drive at its forward component).
+    """
     try:
         cls = BASELINES[name]
     except KeyError:
         raise ValueError(f"unknown baseline {name!r}; choose from {sorted(BASELINES)}") from None
+    if sim_config.robot.kinematics == "diff_drive":
+        holonomic = dataclasses.replace(sim_config, robot=dataclasses.replace(sim_config.robot, kinematics="holonomic"))
+        return DiffDriveAdapter(cls.from_sim_config(holonomic), sim_config)
     return cls.from_sim_config(sim_config)
 
 
-__all__ = ["OrcaPolicy", "SocialForcePolicy", "SocialForceParams", "BASELINES", "make_baseline"]
+__all__ = ["DiffDriveAdapter", "OrcaPolicy", "SocialForcePolicy", "SocialForceParams", "BASELINES", "make_baseline"]

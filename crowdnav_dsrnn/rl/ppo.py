@@ -138,6 +138,12 @@ class TrainConfig:
     (progress.csv gets every update)."""
     run_dir: str | None = None
     """Output directory; default ``runs/<config-stem>-<YYYYmmdd-HHMMSS>``."""
+    init_from: str | None = None
+    """Warm start: initialise the network from this checkpoint or shipped model (same network
+    config) before the first update; the optimizer starts fresh. Ignored on resume."""
+    init_skip: tuple[str, ...] = ("actor_mean", "log_std")
+    """Parameters whose names start with one of these keep their fresh initialisation in a warm
+    start (default: the action head, whose meaning changes with the robot's kinematics)."""
 
     def __post_init__(self) -> None:
         if self.num_envs < 1 or self.num_steps < 1 or self.num_minibatches < 1 or self.update_epochs < 1:
@@ -260,6 +266,7 @@ def env_state(vec: CrowdSimVectorEnv) -> dict[str, Any]:
     return {
         "state": {f.name: t(getattr(sim.state, f.name)) for f in dataclasses.fields(sim.state)},
         "memory": {f.name: t(getattr(sim.memory, f.name)) for f in dataclasses.fields(sim.memory)},
+        "sensing": {f.name: t(getattr(sim.sensing, f.name)) for f in dataclasses.fields(sim.sensing)},
         "outcome": t(sim.outcome), "min_dist": t(sim.min_dist), "reward_terms": t(sim.reward_terms),
         "reward": t(sim._reward), "obs": {k: t(v) for k, v in sim.observation.items()},
         "returns": t(vec._returns),
@@ -277,6 +284,8 @@ def restore_env_state(vec: CrowdSimVectorEnv, saved: dict[str, Any]) -> None:
         setattr(sim.state, name, a(value))
     for name, value in saved["memory"].items():
         setattr(sim.memory, name, a(value))
+    for name, value in saved.get("sensing", {}).items():  # absent in runs from before the sensing model
+        setattr(sim.sensing, name, a(value))
     sim.outcome, sim.min_dist, sim.reward_terms = a(saved["outcome"]), a(saved["min_dist"]), a(saved["reward_terms"])
     sim._reward = a(saved["reward"])
     sim._obs = {k: a(v) for k, v in saved["obs"].items()}
@@ -648,6 +657,25 @@ def _trim_top(top_dir: Path, global_step: int) -> None:
 # Training loop
 
 
+def warm_start(policy: Policy, source: str | os.PathLike, skip: Sequence[str], device: torch.device) -> list[str]:
+    """Copy the weights of checkpoint or model ``source`` into ``policy``, except names starting
+    with a prefix in ``skip``; returns the names copied. Shapes must match (same network config)."""
+    from crowdnav_dsrnn.control.controller import resolve_model
+
+    path = resolve_model(str(source))
+    weights = load_checkpoint(path, device)["model"]
+    own = policy.state_dict()
+    missing = sorted(set(own) - set(weights))
+    mismatched = sorted(k for k in own if k in weights and own[k].shape != weights[k].shape)
+    if missing or mismatched:
+        raise ValueError(f"init_from {path}: not the same network (missing {missing[:3]}, "
+                         f"different shapes {mismatched[:3]})")
+    copied = [k for k in own if not any(k.startswith(prefix) for prefix in skip)]
+    own.update({k: weights[k] for k in copied})
+    policy.load_state_dict(own)
+    return copied
+
+
 def train(cfg: TrainConfig, resume: str | os.PathLike | None = None, progress: bool = True) -> Path:
     """Train with PPO; returns the run directory.
 
@@ -697,6 +725,8 @@ def train(cfg: TrainConfig, resume: str | os.PathLike | None = None, progress: b
     global_step, start_update, episodes, best_val, wall_before = 0, 0, 0, -math.inf, 0.0
     recent: deque = deque(maxlen=100)
 
+    if saved is None and cfg.init_from:
+        warm_start(policy, cfg.init_from, cfg.init_skip, device)
     if saved is not None:
         st = saved["state"]
         policy.load_state_dict(saved["model"])

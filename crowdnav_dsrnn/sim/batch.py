@@ -18,6 +18,7 @@ import numpy as np
 from crowdnav_dsrnn.sim import kernels as K
 from crowdnav_dsrnn.sim.config import SimConfig
 from crowdnav_dsrnn.sim.observation import HumanMemory, build_observation
+from crowdnav_dsrnn.sim.sensing import SensingState, pack_sensing, sense_batch, sensing_seed_state
 
 
 @dataclass
@@ -28,7 +29,8 @@ class SimState:
     robot_pos: np.ndarray      #: (B, 2)
     robot_vel: np.ndarray      #: (B, 2) world velocity of the last step
     robot_theta: np.ndarray    #: (B,) heading (rad)
-    robot_speed: np.ndarray    #: (B,) signed speed (unicycle) or |v| (holonomic)
+    robot_speed: np.ndarray    #: (B,) signed speed (unicycle, diff-drive) or |v| (holonomic)
+    robot_omega: np.ndarray    #: (B,) angular velocity of the last step (diff-drive; else 0)
     robot_goal: np.ndarray     #: (B, 2)
     human_pos: np.ndarray      #: (B, N, 2)
     human_vel: np.ndarray      #: (B, N, 2)
@@ -46,13 +48,14 @@ class SimState:
     def zeros(cls, num_envs: int, num_slots: int) -> "SimState":
         b, n = num_envs, num_slots
         return cls(np.zeros((b, 4), np.uint64), np.zeros((b, 2)), np.zeros((b, 2)), np.zeros(b), np.zeros(b),
-                   np.zeros((b, 2)), np.zeros((b, n, 2)), np.zeros((b, n, 2)), np.zeros((b, n, 2)),
+                   np.zeros(b), np.zeros((b, 2)), np.zeros((b, n, 2)), np.zeros((b, n, 2)), np.zeros((b, n, 2)),
                    np.full((b, n), 0.3), np.zeros((b, n)), np.zeros((b, n), bool), np.zeros((b, n), bool),
                    np.zeros(b, np.int64), np.zeros(b), np.zeros(b, np.int64), np.zeros(b))
 
     def arrays(self):
         """The arrays in the order the kernels take them (after ``rng``)."""
-        return (self.robot_pos, self.robot_vel, self.robot_theta, self.robot_speed, self.robot_goal,
+        return (self.robot_pos, self.robot_vel, self.robot_theta, self.robot_speed, self.robot_omega,
+                self.robot_goal,
                 self.human_pos, self.human_vel, self.human_goal, self.human_radius, self.human_v_pref,
                 self.human_present, self.human_static)
 
@@ -74,7 +77,15 @@ class BatchCrowdSim:
         self.num_slots = config.humans.max_humans
         self.params = K.pack_params(config)
         self.fov = math.radians(config.robot.fov_deg)
+        self.camera_yaw = config.robot.camera_yaw
         self.state = SimState.zeros(num_envs, self.num_slots)
+        # The sensing model (perfect sensing skips it: the observation builder's FoV test is the same).
+        self.noisy_sensing = not config.sensing.is_identity
+        self.sensing_params = pack_sensing(config.sensing, self.fov, self.camera_yaw, config.time_step)
+        self.sensing = SensingState.zeros(num_envs, self.num_slots)
+        b, n = num_envs, self.num_slots
+        self._sensed = (np.zeros((b, n, 2)), np.zeros((b, n, 2)), np.zeros((b, n), bool), np.zeros((b, n), bool),
+                        np.zeros((b, n), bool))
         self.memory = HumanMemory.empty((num_envs, self.num_slots))
         self.outcome = np.zeros(num_envs, np.int64)
         self.min_dist = np.full(num_envs, np.inf)
@@ -88,6 +99,7 @@ class BatchCrowdSim:
         """Set the RNG stream of environments ``indices`` from episode ``seeds``."""
         for i, s in zip(indices, seeds):
             self.state.rng[i] = K.seed_state(s)
+            self.sensing.rng[i] = sensing_seed_state(s)
 
     def reset(self, mask: np.ndarray | None = None, seeds: Sequence[int] | None = None) -> dict[str, np.ndarray]:
         """Start new episodes where ``mask`` (all envs by default); returns the observation of all envs.
@@ -108,7 +120,8 @@ class BatchCrowdSim:
         self.min_dist[idx] = np.inf
         self.reward_terms[idx] = 0.0
         self.memory.clear(idx)
-        obs_sub, mem_sub = self._observe(idx, elapsed=0.0)
+        self.sensing.clear(idx)
+        obs_sub, mem_sub = self._observe(idx, elapsed=0.0, mask=mask)
         self._store(idx, obs_sub, mem_sub)
         return self._obs
 
@@ -136,7 +149,7 @@ class BatchCrowdSim:
         K.step_batch(self.params, active, actions, s.rng, *s.arrays(), s.time, s.steps, s.prev_goal_dist,
                      self._reward, self.reward_terms, self.outcome, self.min_dist)
         idx = slice(None) if active is self._all else np.flatnonzero(active)
-        obs_sub, mem_sub = self._observe(idx, elapsed=self.config.time_step)
+        obs_sub, mem_sub = self._observe(idx, elapsed=self.config.time_step, mask=active)
         self._store(idx, obs_sub, mem_sub)
         outcome = self.outcome.copy()
         terminated = (outcome == K.SUCCESS) | (outcome == K.COLLISION)
@@ -144,15 +157,26 @@ class BatchCrowdSim:
         return self._obs, self._reward.copy(), terminated, truncated, outcome
 
     # -- observation ----------------------------------------------------------------------
-    def _observe(self, idx, elapsed: float):
+    def _observe(self, idx, elapsed: float, mask: np.ndarray):
         s = self.state
         mem = HumanMemory(self.memory.position[idx], self.memory.velocity[idx], self.memory.radius[idx],
                           self.memory.seen[idx])
+        human_pos, human_vel, present, detected = s.human_pos, s.human_vel, s.human_present, None
+        if self.noisy_sensing:
+            human_pos, human_vel, present, detected, switched = self._sensed
+            t = self.sensing
+            sense_batch(*self.sensing_params, mask, t.rng, s.robot_pos, s.robot_theta, s.human_pos, s.human_vel,
+                        s.human_radius, s.human_present, t.hits, t.misses, t.confirmed, t.fp_left, t.fp_pos,
+                        human_pos, human_vel, present, detected, switched)
+            # An identity switch (or a new phantom) is a new track: its slot's memory starts over.
+            mem.clear(switched[idx])
+            detected = detected[idx]
         return build_observation(
             s.robot_pos[idx], s.robot_vel[idx], s.robot_theta[idx], self.config.robot.radius,
-            self.config.robot.v_pref, s.robot_goal[idx], s.human_pos[idx], s.human_vel[idx],
-            s.human_radius[idx], s.human_present[idx], self.fov, mem,
-            np.full(s.time[idx].shape, elapsed), self.config.dummy_position)
+            self.config.robot.v_pref, s.robot_goal[idx], human_pos[idx], human_vel[idx],
+            s.human_radius[idx], present[idx], self.fov, mem,
+            np.full(s.time[idx].shape, elapsed), self.config.dummy_position, self.camera_yaw, detected,
+            self.config.observation_frame)
 
     def _store(self, idx, obs_sub, mem_sub) -> None:
         """Write the observation and memory of environments ``idx`` (a slice means all)."""
@@ -170,6 +194,18 @@ class BatchCrowdSim:
         self.memory.velocity[idx] = mem_sub.velocity
         self.memory.radius[idx] = mem_sub.radius
         self.memory.seen[idx] = mem_sub.seen
+
+    def published_humans(self, i: int) -> tuple[np.ndarray, np.ndarray]:
+        """World positions (N, 2) of env ``i``'s human slots as the robot last sensed them, and
+        which of them it sees now (N,) bool (phantoms included)."""
+        visible = self.observation["visible"][i] > 0.5
+        positions = self._sensed[0][i] if self.noisy_sensing else self.state.human_pos[i]
+        return positions.copy(), visible
+
+    def sensing_switched(self) -> np.ndarray:
+        """(B, N) bool: slots whose track changed identity (or became a phantom) in the last
+        observation; all False with perfect sensing."""
+        return self._sensed[4].copy()
 
     @property
     def observation(self) -> dict[str, np.ndarray]:

@@ -13,6 +13,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Mapping, TypeVar, get_args, get_origin, get_type_hints
 
+import numpy as np
 import yaml
 
 T = TypeVar("T")
@@ -43,7 +44,10 @@ class RobotConfig:
     """The robot: body, kinematics and sensor."""
 
     kinematics: str = "holonomic"
-    """'holonomic' (action = desired [vx, vy]) or 'unicycle' (action = [dv, dtheta])."""
+    """'holonomic' (action = desired [vx, vy]), 'unicycle' (the reference's: action = [dv, dtheta])
+    or 'diff_drive' (a differential-drive base such as the Kobuki: action = target [v, omega],
+    mapped into the speed and acceleration limits below by
+    :func:`crowdnav_dsrnn.sim.kernels.diff_drive_command`, the one function the policy node uses too)."""
     radius: float = 0.3
     """Body radius (m)."""
     v_pref: float = 1.0
@@ -56,10 +60,28 @@ class RobotConfig:
     """Unicycle: |dv| per step is clipped to this (m/s)."""
     max_delta_theta: float = 0.1
     """Unicycle: |dtheta| per step is clipped to this (rad)."""
+    min_speed: float = 0.0
+    """Diff-drive: lowest linear speed (m/s); 0 = never drive backwards (the camera looks forward)."""
+    max_angular_speed: float = 1.0
+    """Diff-drive: |omega| limit (rad/s)."""
+    max_linear_accel: float = 0.0
+    """Diff-drive: |dv/dt| limit (m/s^2); 0 = none."""
+    max_angular_accel: float = 0.0
+    """Diff-drive: |domega/dt| limit (rad/s^2); 0 = none."""
+    camera_yaw: float = 0.0
+    """Yaw (rad) of the camera mount relative to the heading; the FoV is centred on heading + this."""
+    goal_radius: float = 0.0
+    """Success when the robot centre is within this (m) of the goal; 0 = the robot's radius (the
+    reference's rule)."""
 
     def __post_init__(self) -> None:
-        if self.kinematics not in ("holonomic", "unicycle"):
-            raise ValueError(f"robot.kinematics must be 'holonomic' or 'unicycle', got {self.kinematics!r}")
+        if self.kinematics not in ("holonomic", "unicycle", "diff_drive"):
+            raise ValueError("robot.kinematics must be 'holonomic', 'unicycle' or 'diff_drive', "
+                             f"got {self.kinematics!r}")
+        if self.min_speed > 0 or self.min_speed < -self.v_pref:
+            raise ValueError(f"robot.min_speed must be in [-v_pref, 0], got {self.min_speed}")
+        if self.max_angular_speed <= 0 or self.max_linear_accel < 0 or self.max_angular_accel < 0:
+            raise ValueError("robot.max_angular_speed must be positive and the acceleration limits >= 0")
         if not 0.0 < self.fov_deg <= 360.0:
             raise ValueError(f"robot.fov_deg must be in (0, 360], got {self.fov_deg}")
         if self.radius <= 0 or self.v_pref <= 0:
@@ -129,9 +151,82 @@ class RewardConfig:
     potential_factor: float = 2.0
     """Potential shaping 2 (d_goal[t-1] - d_goal[t]) otherwise."""
     spin_penalty_factor: float = 2.0
-    """Unicycle only: -factor * dtheta^2 every step."""
+    """Unicycle and diff-drive: -factor * dtheta^2 every step (dtheta = rotation of the step)."""
     back_penalty_factor: float = 2.0
-    """Unicycle only: -factor * |v| when the speed is negative."""
+    """Unicycle and diff-drive: -factor * |v| when the speed is negative."""
+
+
+@dataclass(frozen=True)
+class SensingConfig:
+    """Parameters of the sensing model, :mod:`crowdnav_dsrnn.sim.sensing` (defaults: perfect sensing
+    inside the FoV)."""
+
+    max_range: float = 0.0
+    """Largest detection range (m) from the camera; 0 = unlimited."""
+    min_range: float = 0.0
+    """Smallest detection range (m); nearer people are not detected (too close for the image)."""
+    occlusion: bool = False
+    """People hidden behind nearer people, seen from the camera, are not detected."""
+    occlusion_threshold: float = 0.5
+    """A person is hidden when more than this fraction of its angular width is covered."""
+    occlusion_rays: int = 9
+    """Rays across a person's angular width used to measure the covered fraction."""
+    range_bins: tuple[float, ...] = ()
+    """Upper edges (m) of the range bins of ``detection_prob`` and ``position_noise``; the last
+    bin extends to infinity. Empty: one bin."""
+    detection_prob: tuple[float, ...] = ()
+    """Per range bin (len(range_bins) + 1 values), probability that a visible, unoccluded person
+    is detected in a step; empty = 1."""
+    position_noise: tuple[float, ...] = ()
+    """Per range bin, standard deviation (m) of the position error per axis; empty = 0."""
+    confirm_delay: float = 0.0
+    """Seconds of detections in a row before a new track is published."""
+    max_age: float = 0.0
+    """Seconds a confirmed track survives without a detection."""
+    id_switch_rate: float = 0.0
+    """Identity switches per second of a published track."""
+    false_positive_rate: float = 0.0
+    """Phantom people per second (into free human slots only)."""
+    false_positive_duration: float = 0.0
+    """Seconds a phantom person stays published."""
+    latency: float = 0.0
+    """Seconds between the moment an image is taken and its humans reach the policy."""
+    source: str = ""
+    """Where the parameters come from (for example the fit that produced them); informational."""
+
+    def __post_init__(self) -> None:
+        nb = len(self.range_bins) + 1
+        if list(self.range_bins) != sorted(self.range_bins) or any(b <= 0 for b in self.range_bins):
+            raise ValueError(f"sensing.range_bins must be positive and increasing, got {self.range_bins}")
+        for name in ("detection_prob", "position_noise"):
+            values = getattr(self, name)
+            if values and len(values) != nb:
+                raise ValueError(f"sensing.{name} needs {nb} values (one per range bin), got {len(values)}")
+        if any(not 0.0 <= p <= 1.0 for p in self.detection_prob):
+            raise ValueError(f"sensing.detection_prob must lie in [0, 1], got {self.detection_prob}")
+        if any(s < 0 for s in self.position_noise):
+            raise ValueError("sensing.position_noise must be >= 0")
+        for name in ("max_range", "min_range", "confirm_delay", "max_age", "id_switch_rate",
+                     "false_positive_rate", "false_positive_duration", "latency"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value >= 0.0):
+                raise ValueError(f"sensing.{name} must be a finite number >= 0, got {value}")
+        if self.max_range and self.min_range >= self.max_range:
+            raise ValueError("sensing.min_range must be below max_range")
+        if not 0.0 <= self.occlusion_threshold <= 1.0 or self.occlusion_rays < 1:
+            raise ValueError("sensing.occlusion_threshold must lie in [0, 1] and occlusion_rays be >= 1")
+
+    @property
+    def is_identity(self) -> bool:
+        """Perfect sensing: the ground truth inside the FoV."""
+        return (self.max_range == 0.0 and self.min_range == 0.0 and not self.occlusion
+                and all(p == 1.0 for p in self.detection_prob) and all(s == 0.0 for s in self.position_noise)
+                and self.confirm_delay == 0.0 and self.id_switch_rate == 0.0
+                and self.false_positive_rate == 0.0 and self.latency == 0.0)
+
+    def bin_index(self, distance: np.ndarray) -> np.ndarray:
+        """Range bin of each distance."""
+        return np.searchsorted(np.asarray(self.range_bins, dtype=np.float64), distance, side="right")
 
 
 @dataclass(frozen=True)
@@ -164,6 +259,11 @@ class SimConfig:
     """Group env: radius of static group members (m)."""
     max_moving_in_group_env: int = 4
     """Group env: groups are formed while more than this many humans are unassigned."""
+    observation_frame: str = "world"
+    """'world' (the paper's observation: world-frame positions, heading as an input) or 'robot'
+    (our option for non-holonomic robots: everything in the robot's frame, so a policy needs no
+    rotation by its heading and no global position; see
+    :func:`crowdnav_dsrnn.sim.observation.build_observation`)."""
     dummy_position: tuple[float, float] = (15.0, 15.0)
     """Where never-seen (and padded) humans appear in the observation (world frame, m)."""
     robot: RobotConfig = field(default_factory=RobotConfig)
@@ -172,10 +272,15 @@ class SimConfig:
     """The humans."""
     reward: RewardConfig = field(default_factory=RewardConfig)
     """The reward."""
+    sensing: SensingConfig = field(default_factory=SensingConfig)
+    """What the robot's people tracker reports (:mod:`crowdnav_dsrnn.sim.sensing`); the default
+    is the paper's perfect sensing inside the FoV."""
 
     def __post_init__(self) -> None:
         if self.scenario not in ("fov", "group"):
             raise ValueError(f"scenario must be 'fov' or 'group', got {self.scenario!r}")
+        if self.observation_frame not in ("world", "robot"):
+            raise ValueError(f"observation_frame must be 'world' or 'robot', got {self.observation_frame!r}")
         if self.time_step <= 0 or self.time_limit <= 0:
             raise ValueError("time_step and time_limit must be positive")
 
@@ -269,3 +374,38 @@ def load_sim_config(source: str | Path | Mapping[str, Any]) -> SimConfig:
         return from_dict(SimConfig, data)
     except (KeyError, TypeError, ValueError) as exc:
         raise ValueError(f"invalid experiment config {path}: {exc}") from exc
+
+
+SENSING_PRESETS = {"perfect": None, "noisy": "d435_fitted"}
+"""``--sensing`` names: perfect sensing (the identity), or the parameters fitted to
+perception_node (``config/sensing/d435_fitted.yaml``, written by ``crowdnav perception-fit``)."""
+
+
+def load_sensing_config(spec: str | Path) -> SensingConfig:
+    """A :class:`SensingConfig` from a preset name (``perfect``, ``noisy``) or a YAML path."""
+    spec = str(spec)
+    if spec in SENSING_PRESETS and SENSING_PRESETS[spec] is None:
+        return SensingConfig()
+    if spec in SENSING_PRESETS:
+        from crowdnav_dsrnn.paths import config_dir
+
+        path = config_dir() / "sensing" / f"{SENSING_PRESETS[spec]}.yaml"
+        if not path.is_file():
+            raise FileNotFoundError(f"no fitted sensing model at {path}; run `crowdnav perception-fit` first")
+    else:
+        path = Path(spec)
+        if not path.is_file():
+            raise FileNotFoundError(f"sensing model not found: {path} (give perfect, noisy or a YAML path)")
+    with open(path, encoding="utf-8") as fh:
+        data = yaml.safe_load(fh) or {}
+    try:
+        return from_dict(SensingConfig, data.get("sensing", data))
+    except (KeyError, TypeError, ValueError) as exc:
+        raise ValueError(f"invalid sensing model {path}: {exc}") from exc
+
+
+def with_sensing(config: SimConfig, spec: str | Path | None) -> SimConfig:
+    """``config`` with the sensing model ``spec`` (None: unchanged)."""
+    if spec is None:
+        return config
+    return dataclasses.replace(config, sensing=load_sensing_config(spec))

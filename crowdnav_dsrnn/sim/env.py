@@ -33,10 +33,14 @@ def observation_space(config: SimConfig) -> spaces.Dict:
 
 
 def action_space(config: SimConfig) -> spaces.Box:
-    """Holonomic: desired [vx, vy] (norm clipped to v_pref by the env). Unicycle: [dv, dtheta]."""
+    """Holonomic: desired [vx, vy] (norm clipped to v_pref by the env). Unicycle: [dv, dtheta].
+    Diff-drive: normalised [v, omega] in [-1, 1] (mapped into the limits, then acceleration-limited
+    by the env: :func:`~crowdnav_dsrnn.sim.kernels.diff_drive_command`)."""
     r = config.robot
     if r.kinematics == "holonomic":
         return spaces.Box(-r.v_pref, r.v_pref, (2,), np.float32)
+    if r.kinematics == "diff_drive":
+        return spaces.Box(-1.0, 1.0, (2,), np.float32)
     return spaces.Box(np.array([-r.max_delta_v, -r.max_delta_theta], np.float32),
                       np.array([r.max_delta_v, r.max_delta_theta], np.float32), dtype=np.float32)
 

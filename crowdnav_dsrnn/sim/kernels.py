@@ -27,12 +27,15 @@ from crowdnav_dsrnn.sim.orca import compute_new_velocity
  P_H_RADIUS, P_H_VPREF, P_RANDOMIZE, P_R_LO, P_R_HI, P_V_LO, P_V_HI, P_START_NOISE,
  P_GC_INTERVAL_STEPS, P_GC_CHANCE, P_END_GC_CHANCE, P_ORCA_NEIGHBOR_DIST, P_ORCA_MAX_NB,
  P_ORCA_TH, P_ORCA_INFLATE, P_ORCA_RESP, P_RW_SUCCESS, P_RW_COLLISION, P_RW_TIMEOUT,
- P_RW_DISC_DIST, P_RW_DISC_FACTOR, P_RW_POT, P_RW_SPIN, P_RW_BACK, NUM_PARAMS) = range(46)
+ P_RW_DISC_DIST, P_RW_DISC_FACTOR, P_RW_POT, P_RW_SPIN, P_RW_BACK, P_MIN_SPEED, P_MAX_OMEGA,
+ P_ACC_V, P_ACC_OMEGA, P_GOAL_R, NUM_PARAMS) = range(51)
 
 SCENARIO_FOV = 0
 SCENARIO_GROUP = 1
 KIN_HOLONOMIC = 0
 KIN_UNICYCLE = 1
+KIN_DIFF_DRIVE = 2
+KINEMATICS_CODES = {"holonomic": KIN_HOLONOMIC, "unicycle": KIN_UNICYCLE, "diff_drive": KIN_DIFF_DRIVE}
 
 # Outcome codes.
 RUNNING = 0
@@ -66,7 +69,7 @@ def pack_params(cfg: SimConfig) -> np.ndarray:
     p[P_GROUP_MEMBER_R] = cfg.group_member_radius
     p[P_MAX_MOVING_GROUP] = cfg.max_moving_in_group_env
     p[P_SCENARIO] = SCENARIO_FOV if cfg.scenario == "fov" else SCENARIO_GROUP
-    p[P_KINEMATICS] = KIN_HOLONOMIC if r.kinematics == "holonomic" else KIN_UNICYCLE
+    p[P_KINEMATICS] = KINEMATICS_CODES[r.kinematics]
     p[P_ROBOT_R] = r.radius
     p[P_ROBOT_VPREF] = r.v_pref
     p[P_INIT_HEADING] = r.initial_heading
@@ -96,6 +99,11 @@ def pack_params(cfg: SimConfig) -> np.ndarray:
     p[P_RW_POT] = rw.potential_factor
     p[P_RW_SPIN] = rw.spin_penalty_factor
     p[P_RW_BACK] = rw.back_penalty_factor
+    p[P_MIN_SPEED] = r.min_speed
+    p[P_MAX_OMEGA] = r.max_angular_speed
+    p[P_ACC_V] = r.max_linear_accel
+    p[P_ACC_OMEGA] = r.max_angular_accel
+    p[P_GOAL_R] = r.goal_radius if r.goal_radius > 0.0 else r.radius
     return p
 
 
@@ -174,7 +182,7 @@ def _sample_attributes(p, rng, i, j, h_radius, h_vpref):
 def _clear_of_agents(p, i, j, px, py, r_pos, r_goal, h_pos, h_goal, h_radius, h_present):
     """True if (px, py) keeps the discomfort distance to the robot and humans 0..j-1 (positions and goals)."""
     disc = p[P_RW_DISC_DIST]
-    if p[P_KINEMATICS] == KIN_UNICYCLE:
+    if p[P_KINEMATICS] != KIN_HOLONOMIC:
         # The reference keeps humans farther from a unicycle robot, which cannot dodge quickly.
         min_robot = p[P_CIRCLE_R] / 2.0
     else:
@@ -339,7 +347,7 @@ def _reset_group(p, rng, i, n_h, r_pos, r_goal, h_pos, h_vel, h_goal, h_radius, 
 
 
 @njit(cache=True)
-def reset_batch(p, mask, rng, r_pos, r_vel, r_theta, r_speed, r_goal, h_pos, h_vel, h_goal, h_radius,
+def reset_batch(p, mask, rng, r_pos, r_vel, r_theta, r_speed, r_omega, r_goal, h_pos, h_vel, h_goal, h_radius,
                 h_vpref, h_present, h_static, n_humans, time, steps, prev_goal_dist):
     """Start a new episode in every environment with ``mask[i]``, drawing from its own RNG stream."""
     num_envs, n_slots = h_present.shape
@@ -373,6 +381,7 @@ def reset_batch(p, mask, rng, r_pos, r_vel, r_theta, r_speed, r_goal, h_pos, h_v
         r_vel[i, 1] = 0.0
         r_theta[i] = p[P_INIT_HEADING]
         r_speed[i] = 0.0
+        r_omega[i] = 0.0
         time[i] = 0.0
         steps[i] = 0
         prev_goal_dist[i] = math.hypot(r_goal[i, 0] - r_pos[i, 0], r_goal[i, 1] - r_pos[i, 1])
@@ -399,17 +408,68 @@ def _segment_distance(ax, ay, bx, by):
 
 
 @njit(cache=True)
-def robot_motion(p, ax, ay, px, py, theta, speed):
+def _clip(x, lo, hi):
+    return min(max(x, lo), hi)
+
+
+@njit(cache=True)
+def diff_drive_command(action_v, action_omega, v_prev, omega_prev, min_speed, max_speed, max_omega,
+                       max_accel, max_alpha, dt):
+    """The (v, omega) a differential-drive base executes for a network action.
+
+    The one mapping of the simulator and the policy node. The action is normalised: each
+    component is clipped to [-1, 1], then -1..1 spans [min_speed, max_speed] for v and
+    [-max_omega, max_omega] for omega (0 = half speed straight on); each component then moves
+    from the previous command by at most max_accel * dt and max_alpha * dt (0 = no limit).
+    """
+    a_v = _clip(action_v, -1.0, 1.0)
+    a_w = _clip(action_omega, -1.0, 1.0)
+    v = min_speed + 0.5 * (a_v + 1.0) * (max_speed - min_speed)
+    w = a_w * max_omega
+    if max_accel > 0.0:
+        v = _clip(v, v_prev - max_accel * dt, v_prev + max_accel * dt)
+    if max_alpha > 0.0:
+        w = _clip(w, omega_prev - max_alpha * dt, omega_prev + max_alpha * dt)
+    return _clip(v, min_speed, max_speed), _clip(w, -max_omega, max_omega)
+
+
+@njit(cache=True)
+def diff_drive_action(v, omega, min_speed, max_speed, max_omega):
+    """The normalised action whose target is (v, omega) (inverse of the first stage of
+    :func:`diff_drive_command`; values outside the limits give actions outside [-1, 1])."""
+    span = max_speed - min_speed
+    a_v = 2.0 * (v - min_speed) / span - 1.0 if span > 0.0 else 0.0
+    return a_v, omega / max_omega
+
+
+@njit(cache=True)
+def _arc(px, py, theta, v, omega, dt):
+    """Pose after driving at (v, omega) for dt on the exact arc (heading wrapped to (-pi, pi])."""
+    new_theta = theta + omega * dt
+    if abs(omega) > 1e-9:
+        nx = px + v / omega * (math.sin(new_theta) - math.sin(theta))
+        ny = py - v / omega * (math.cos(new_theta) - math.cos(theta))
+    else:
+        nx = px + v * math.cos(theta) * dt
+        ny = py + v * math.sin(theta) * dt
+    return nx, ny, math.atan2(math.sin(new_theta), math.cos(new_theta))
+
+
+@njit(cache=True)
+def robot_motion(p, ax, ay, px, py, theta, speed, omega_prev):
     """Apply one action with the robot's kinematics.
 
-    Returns (new_px, new_py, vx, vy, new_theta, new_speed, dtheta) where (vx, vy) is the world
-    velocity after the step. Holonomic: the action is the desired velocity, norm-clipped to v_pref,
-    and the heading follows the velocity. Unicycle: the action is (dv, dtheta), each clipped; the
-    speed accumulates and is clipped to [-v_pref, v_pref]; the pose moves on the exact arc.
+    Returns (new_px, new_py, vx, vy, new_theta, new_speed, dtheta, omega) where (vx, vy) is the
+    world velocity after the step. Holonomic: the action is the desired velocity, norm-clipped to
+    v_pref, and the heading follows the velocity. Unicycle (the reference's): the action is
+    (dv, dtheta), each clipped; the speed accumulates and is clipped to [-v_pref, v_pref].
+    Diff-drive: the action is the target (v, omega), mapped by :func:`diff_drive_command`. Both
+    non-holonomic robots move on the exact arc.
     """
     dt = p[P_DT]
     v_pref = p[P_ROBOT_VPREF]
-    if p[P_KINEMATICS] == KIN_HOLONOMIC:
+    kin = p[P_KINEMATICS]
+    if kin == KIN_HOLONOMIC:
         norm = math.hypot(ax, ay)
         if norm > v_pref:
             ax = ax / norm * v_pref
@@ -418,20 +478,18 @@ def robot_motion(p, ax, ay, px, py, theta, speed):
         new_theta = theta
         if norm > 1e-9:
             new_theta = math.atan2(ay, ax)
-        return px + ax * dt, py + ay * dt, ax, ay, new_theta, norm, 0.0
-    dv = min(max(ax, -p[P_MAX_DV]), p[P_MAX_DV])
-    dth = min(max(ay, -p[P_MAX_DTH]), p[P_MAX_DTH])
-    v = min(max(speed + dv, -v_pref), v_pref)
-    omega = dth / dt
-    new_theta = theta + dth
-    if abs(omega) > 1e-9:
-        nx = px + v / omega * (math.sin(new_theta) - math.sin(theta))
-        ny = py - v / omega * (math.cos(new_theta) - math.cos(theta))
+        return px + ax * dt, py + ay * dt, ax, ay, new_theta, norm, 0.0, 0.0
+    if kin == KIN_UNICYCLE:
+        dv = _clip(ax, -p[P_MAX_DV], p[P_MAX_DV])
+        dth = _clip(ay, -p[P_MAX_DTH], p[P_MAX_DTH])
+        v = _clip(speed + dv, -v_pref, v_pref)
+        omega = dth / dt
     else:
-        nx = px + v * math.cos(theta) * dt
-        ny = py + v * math.sin(theta) * dt
-    new_theta = math.atan2(math.sin(new_theta), math.cos(new_theta))
-    return nx, ny, v * math.cos(new_theta), v * math.sin(new_theta), new_theta, v, dth
+        v, omega = diff_drive_command(ax, ay, speed, omega_prev, p[P_MIN_SPEED], v_pref, p[P_MAX_OMEGA],
+                                      p[P_ACC_V], p[P_ACC_OMEGA], dt)
+        dth = omega * dt
+    nx, ny, new_theta = _arc(px, py, theta, v, omega, dt)
+    return nx, ny, v * math.cos(new_theta), v * math.sin(new_theta), new_theta, v, dth, omega
 
 
 @njit(cache=True)
@@ -474,7 +532,7 @@ def human_velocities(p, i, h_pos, h_vel, h_goal, h_radius, h_vpref, h_present, h
 
 
 @njit(cache=True)
-def step_batch(p, active_env, actions, rng, r_pos, r_vel, r_theta, r_speed, r_goal, h_pos, h_vel, h_goal,
+def step_batch(p, active_env, actions, rng, r_pos, r_vel, r_theta, r_speed, r_omega, r_goal, h_pos, h_vel, h_goal,
                h_radius, h_vpref, h_present, h_static, time, steps, prev_goal_dist,
                out_reward, out_terms, out_outcome, out_dmin):
     """Advance every environment with ``active_env[i]`` by one step of dt.
@@ -504,8 +562,8 @@ def step_batch(p, active_env, actions, rng, r_pos, r_vel, r_theta, r_speed, r_go
             continue
         human_velocities(p, i, h_pos, h_vel, h_goal, h_radius, h_vpref, h_present, h_static, new_vel,
                          radius_buf, lines, proj_lines, order, dist_sq_buf, result)
-        nx, ny, vx, vy, new_theta, new_speed, dth = robot_motion(
-            p, actions[i, 0], actions[i, 1], r_pos[i, 0], r_pos[i, 1], r_theta[i], r_speed[i])
+        nx, ny, vx, vy, new_theta, new_speed, dth, new_omega = robot_motion(
+            p, actions[i, 0], actions[i, 1], r_pos[i, 0], r_pos[i, 1], r_theta[i], r_speed[i], r_omega[i])
 
         d_min = 1e9
         for j in range(n):
@@ -527,6 +585,7 @@ def step_batch(p, active_env, actions, rng, r_pos, r_vel, r_theta, r_speed, r_go
         r_vel[i, 1] = vy
         r_theta[i] = new_theta
         r_speed[i] = new_speed
+        r_omega[i] = new_omega
         steps[i] += 1
         time[i] = steps[i] * dt
         out_dmin[i] = d_min
@@ -535,7 +594,7 @@ def step_batch(p, active_env, actions, rng, r_pos, r_vel, r_theta, r_speed, r_go
         if d_min < 0.0:
             out_terms[i, T_COLLISION] = p[P_RW_COLLISION]
             out_outcome[i] = COLLISION
-        elif goal_dist < p[P_ROBOT_R]:
+        elif goal_dist < p[P_GOAL_R]:
             out_terms[i, T_SUCCESS] = p[P_RW_SUCCESS]
             out_outcome[i] = SUCCESS
         elif steps[i] >= p[P_MAX_STEPS]:
@@ -546,7 +605,7 @@ def step_batch(p, active_env, actions, rng, r_pos, r_vel, r_theta, r_speed, r_go
         else:
             out_terms[i, T_PROGRESS] = p[P_RW_POT] * (prev_goal_dist[i] - goal_dist)
         prev_goal_dist[i] = goal_dist
-        if p[P_KINEMATICS] == KIN_UNICYCLE:
+        if p[P_KINEMATICS] != KIN_HOLONOMIC:
             out_terms[i, T_SPIN] = -p[P_RW_SPIN] * dth * dth
             if new_speed < 0.0:
                 out_terms[i, T_BACK] = -p[P_RW_BACK] * abs(new_speed)

@@ -88,7 +88,7 @@ def in_fov(robot_pos: np.ndarray, robot_theta: np.ndarray, human_pos: np.ndarray
 
 def build_observation(robot_pos, robot_vel, robot_theta, robot_radius, robot_v_pref, goal,
                       human_pos, human_vel, human_radius, human_present, fov, memory: HumanMemory,
-                      elapsed, dummy_position=(15.0, 15.0)):
+                      elapsed, dummy_position=(15.0, 15.0), camera_yaw=0.0, detected=None, frame="world"):
     """Observation dict and updated memory (see the module docstring for the keys).
 
     Parameters
@@ -101,6 +101,12 @@ def build_observation(robot_pos, robot_vel, robot_theta, robot_radius, robot_v_p
     fov : field of view (rad). memory : :class:`HumanMemory` from the previous call (not modified).
     elapsed : (...) or scalar, time (s) since the memory was last updated, used to extrapolate
         humans out of view (0 at the first call of an episode).
+    camera_yaw : the FoV is centred on robot_theta + camera_yaw (rad).
+    detected : (..., N) bool or None. None: a present human is visible when inside the FoV
+        (perfect sensing). Otherwise the sensing model's verdict (FoV already applied).
+    frame : 'world' (the paper's observation) or 'robot': every position and velocity of the
+        observation expressed in the robot's frame (origin at the robot, x along its heading;
+        then px = py = theta = 0). The memory stays in the world frame either way.
 
     Returns
     -------
@@ -118,7 +124,10 @@ def build_observation(robot_pos, robot_vel, robot_theta, robot_radius, robot_v_p
     human_radius = np.broadcast_to(np.asarray(human_radius, dtype=np.float64), slots)
     elapsed = np.asarray(elapsed, dtype=np.float64)
 
-    visible = present & in_fov(robot_pos, robot_theta, human_pos, fov)
+    if detected is None:
+        visible = present & in_fov(robot_pos, robot_theta + camera_yaw, human_pos, fov)
+    else:
+        visible = present & np.asarray(detected, dtype=bool)
     seen_before = memory.seen & present
     extrapolated = memory.position + memory.velocity * elapsed[..., None, None]
     vis2 = visible[..., None]
@@ -132,20 +141,38 @@ def build_observation(robot_pos, robot_vel, robot_theta, robot_radius, robot_v_p
     dummy = np.asarray(dummy_position, dtype=np.float64)
     abs_pos = np.where(known[..., None], new_memory.position, dummy)
 
+    rel = abs_pos - robot_pos[..., None, :]
+    human_v = np.where(known[..., None], new_memory.velocity, 0.0)
+    node_pos, node_goal, node_theta, node_vel = robot_pos, goal, robot_theta, robot_vel
+    if frame == "robot":
+        c, s = np.cos(robot_theta), np.sin(robot_theta)
+
+        def to_robot(v, c=c, s=s):
+            return np.stack([c * v[..., 0] + s * v[..., 1], -s * v[..., 0] + c * v[..., 1]], axis=-1)
+
+        c2, s2 = c[..., None], s[..., None]
+        rel = np.where(known[..., None], to_robot(rel, c2, s2), rel)  # never-seen humans stay at the dummy offset
+        human_v = to_robot(human_v, c2, s2)
+        node_goal = to_robot(goal - robot_pos)
+        node_vel = to_robot(robot_vel)
+        node_pos, node_theta = np.zeros_like(robot_pos), np.zeros_like(robot_theta)
+    elif frame != "world":
+        raise ValueError(f"observation frame must be 'world' or 'robot', got {frame!r}")
+
     robot_node = np.empty(lead + (7,), dtype=np.float32)
-    robot_node[..., 0:2] = robot_pos
+    robot_node[..., 0:2] = node_pos
     robot_node[..., 2] = robot_radius
-    robot_node[..., 3:5] = goal
+    robot_node[..., 3:5] = node_goal
     robot_node[..., 5] = robot_v_pref
-    robot_node[..., 6] = robot_theta
+    robot_node[..., 6] = node_theta
     obs = {
         "robot_node": robot_node,
-        "temporal_edges": robot_vel.astype(np.float32),
-        "spatial_edges": (abs_pos - robot_pos[..., None, :]).astype(np.float32),
+        "temporal_edges": node_vel.astype(np.float32),
+        "spatial_edges": rel.astype(np.float32),
         "spatial_mask": known.astype(np.float32),
         "visible": visible.astype(np.float32),
         "num_humans": present.sum(axis=-1, keepdims=True).astype(np.int64),
-        "human_velocities": np.where(known[..., None], new_memory.velocity, 0.0).astype(np.float32),
+        "human_velocities": human_v.astype(np.float32),
         "human_radii": new_memory.radius.astype(np.float32),
     }
     return obs, new_memory

@@ -1,0 +1,23 @@
+# The policy node on the real TurtleBot 2i (Kobuki base, RealSense D435 for people):
+#   ros2 run crowdnav_dsrnn policy_node --ros-args --params-file config/turtlebot.yaml \
+#     -r cmd_vel:=/commands/velocity
+# One entry per field of crowdnav_dsrnn.control.controller.PolicyNodeConfig. Floats need a decimal
+# point (ROS parameters are typed).
+policy_node:
+  ros__parameters:
+    # DS-RNN trained for this robot: differential drive, the D435's 69.4 deg view, the sensing
+    # model fitted to perception_node (config/experiments/turtlebot.yaml, issue 11).
+    model: dsrnn_turtlebot.pt
+    experiment: turtlebot
+    lockstep: false
+    nav_frame: odom
+    input_timeout: 0.5
+    # The paper's TurtleBot stopped within 0.6 m of its goal.
+    goal_tolerance: 0.6
+    # The model's own limits (config/experiments/turtlebot.yaml); the node applies the same
+    # mapping (crowdnav_dsrnn.sim.kernels.diff_drive_command) and can only tighten them.
+    max_linear_speed: 0.7
+    max_angular_speed: 2.0
+    max_linear_accel: 1.0
+    max_angular_accel: 4.0
+    track_timeout: 5.0

@@ -1,0 +1,240 @@
+"""The deployment evaluation (issue 11): one robot, three ways of sensing, the same test cases.
+
+Files ``results/deploy/<method>_<mode>.json`` hold the keys every evaluation writes
+(:func:`crowdnav_dsrnn.eval.evaluate.evaluate` and :func:`crowdnav_dsrnn.graph.run_graph`):
+
+- ``sim``: the batched simulator, perfect sensing (``crowdnav evaluate --sensing perfect``);
+- ``sim_noise``: the batched simulator with the sensing model fitted to perception_node
+  (``crowdnav evaluate --sensing noisy``);
+- ``closed_loop``: the ROS graph with the synthetic camera and the real yolov3-tiny, in real
+  time (``crowdnav graph --perception --realtime``).
+
+:func:`deploy_markdown` renders the table and the goal checks for ``results/README.md``, and
+:func:`perception_fit_markdown` / :func:`plot_perception_fit` the sensing model against the
+measurements of ``crowdnav perception-fit`` (``results/perception_fit/fit.json``).
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any
+
+MODES = ("sim", "sim_noise", "closed_loop")
+MODE_LABELS = {"sim": "simulator, perfect sensing", "sim_noise": "simulator, fitted sensing model",
+               "closed_loop": "ROS graph, camera + yolov3-tiny, real time"}
+METHOD_LABELS = {"dsrnn_turtlebot": "DS-RNN TurtleBot (diff-drive, 69.4°)",
+                 "dsrnn_fov90": "DS-RNN FoV 90° (holonomic, adapted)",
+                 "dsrnn_fov360": "DS-RNN FoV 360° (holonomic, adapted)", "orca": "ORCA (adapted)"}
+GOALS = {"closed_loop_success": 0.85, "closed_loop_collision": 0.10, "gap": 0.05, "sim_success": 0.90}
+
+
+def load_deploy(results_dir: Path) -> dict[tuple[str, str], dict[str, Any]]:
+    """(method, mode) -> summary of ``results_dir/deploy/*.json``."""
+    out = {}
+    for path in sorted((results_dir / "deploy").glob("*.json")):
+        for mode in sorted(MODES, key=len, reverse=True):
+            if path.stem.endswith("_" + mode):
+                out[(path.stem[: -len(mode) - 1], mode)] = json.loads(path.read_text())
+                break
+    return out
+
+
+def _cell(summary: dict[str, Any] | None) -> str:
+    if summary is None:
+        return "not run"
+    nav = summary.get("nav_time_s")
+    nav_s = "n/a" if nav is None else f"{nav:.2f} s"
+    return (f"{summary['success_rate']:.2f} / {summary['collision_rate']:.2f} / {summary['timeout_rate']:.2f}, "
+            f"{nav_s} (n={summary['episodes']})")
+
+
+def deploy_markdown(results_dir: Path) -> str:
+    """The deployment table and goal checks ('' if there are no deployment results)."""
+    results = load_deploy(results_dir)
+    if not results:
+        return ""
+    methods = [m for m in METHOD_LABELS if any((m, mode) in results for mode in MODES)]
+    methods += sorted({m for m, _ in results} - set(methods))
+    lines = ["## Deployment: the TurtleBot experiment, three ways of sensing", "",
+             "Same test cases for every cell (`results/deploy/<method>_<mode>.json`); success / collision / "
+             "timeout, navigation time. Holonomic methods drive the differential-drive robot through "
+             "`DiffDriveAdapter` (turn toward their velocity, drive at its forward part).", "",
+             "| method | " + " | ".join(MODE_LABELS[m] for m in MODES) + " |", "|---|" + "---|" * len(MODES)]
+    for method in methods:
+        lines.append(f"| {METHOD_LABELS.get(method, method)} | "
+                     + " | ".join(_cell(results.get((method, mode))) for mode in MODES) + " |")
+    ours = {mode: results.get(("dsrnn_turtlebot", mode)) for mode in MODES}
+    lines += ["", "Goals (DS-RNN TurtleBot):", ""]
+
+    def check(ok, text):
+        lines.append(f"- {'met' if ok else 'missed'}: {text}")
+    if ours["closed_loop"] is not None:
+        s, c = ours["closed_loop"]["success_rate"], ours["closed_loop"]["collision_rate"]
+        check(s >= GOALS["closed_loop_success"] and c <= GOALS["closed_loop_collision"],
+              f"closed loop success {s:.2f} (goal >= 0.85), collision {c:.2f} (goal <= 0.10)")
+        if ours["sim_noise"] is not None:
+            gap = abs(ours["sim_noise"]["success_rate"] - s)
+            check(gap <= GOALS["gap"], f"|sim_noise - closed_loop| success = {gap:.2f} (goal <= 0.05)")
+    else:
+        lines.append("- closed loop: not run yet")
+    if ours["sim"] is not None:
+        s = ours["sim"]["success_rate"]
+        check(s >= GOALS["sim_success"], f"sim success {s:.2f} (goal >= 0.90)")
+    return "\n".join(lines)
+
+
+def load_fit(results_dir: Path) -> dict[str, Any] | None:
+    path = results_dir / "perception_fit" / "fit.json"
+    return json.loads(path.read_text()) if path.is_file() else None
+
+
+def _fmt(value, digits=2):
+    return "–" if value is None else f"{value:.{digits}f}"
+
+
+def perception_fit_markdown(results_dir: Path, figure: Path | None = None) -> str:
+    """The fitted sensing model against its measurements, per range bin ('' without a fit)."""
+    fit = load_fit(results_dir)
+    if fit is None:
+        return ""
+    measured = fit["diagnostics"]["statistics"]["bins"]
+    model = fit["diagnostics"].get("model_statistics", {}).get("bins", [{}] * len(measured))
+    p = fit["fitted"]
+    d = fit["diagnostics"]
+    lines = ["## The sensing model, fitted to perception_node", "",
+             f"`{fit['command']}` ran perception_node's pipeline (yolov3-tiny, HSV appearance tracker, depth "
+             f"fusion) on the synthetic D435 over {fit['diagnostics']['statistics']['frames']} frames and fitted "
+             "`config/sensing/d435_fitted.yaml`; the model was then run on the same episodes. Per range bin: "
+             "the detector's own recall (boxes, before tracking), the share of in-view, unoccluded people "
+             "published, and the per-step continuation of a published track (the model's detection "
+             "probability), measured / model.", ""]
+    if figure is not None:
+        lines += [f"![sensing model vs measurement]({figure.relative_to(results_dir).as_posix()})", ""]
+    lines += ["| range (m) | in view (records) | raw recall | published: measured / model | continuation: "
+              "measured / model | RMS error (m): measured / model |", "|---|---|---|---|---|---|"]
+    for row, mrow in zip(measured, model):
+        hi = row["range_hi"]
+        rng = f"{row['range_lo']:g}–{hi:g}" if hi is not None else f">{row['range_lo']:g}"
+        lines.append(f"| {rng} | {row['in_view']} | {_fmt(row['raw_recall'])} | {_fmt(row['published_rate'])} / "
+                     f"{_fmt(mrow.get('published_rate'))} | {_fmt(row['continuation'])} / "
+                     f"{_fmt(mrow.get('continuation'))} | {_fmt(row['rms_error'])} / {_fmt(mrow.get('rms_error'))} |")
+    lines += ["", f"Fitted: confirmation delay {p['confirm_delay']} s (steps histogram "
+              f"{d['confirm_delay_steps_histogram'][:8]}), latency {p['latency']} s (regression; pipeline "
+              f"processing {_fmt(d['processing_s_mean'], 3)} s per frame), identity switches "
+              f"{p['id_switch_rate']} per published second ({d['id_switches']} in {d['published_seconds']} s), "
+              f"false positives {p['false_positive_rate']} per s lasting {p['false_positive_duration']} s, "
+              f"occluded people continued at {_fmt(d['occluded_continuation_mean'])} (the model hides them).", ""]
+    return "\n".join(lines)
+
+
+def plot_perception_fit(results_dir: Path) -> Path | None:
+    """``results/perception_fit/model_vs_measurement.png`` (None without a fit)."""
+    fit = load_fit(results_dir)
+    if fit is None:
+        return None
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import numpy as np
+
+    measured = fit["diagnostics"]["statistics"]["bins"]
+    model = fit["diagnostics"].get("model_statistics", {}).get("bins", [])
+    centres = [0.5 * (r["range_lo"] + (r["range_hi"] if r["range_hi"] is not None else r["range_lo"] + 2.0))
+               for r in measured]
+
+    def series(rows, key):
+        return np.array([np.nan if r.get(key) is None else r[key] for r in rows], dtype=float)
+
+    fig, axes = plt.subplots(1, 3, figsize=(13, 3.6))
+    for ax, key, title in zip(axes, ("published_rate", "continuation", "rms_error"),
+                              ("published (in view, unoccluded)", "track continuation per step",
+                               "position error RMS (m)")):
+        ax.plot(centres, series(measured, key), "o-", label="perception_node (measured)")
+        if model:
+            ax.plot(centres, series(model, key), "s--", label="sensing model (fitted)")
+        if key == "published_rate":
+            ax.plot(centres, series(measured, "raw_recall"), "^:", color="gray", label="detector recall (raw)")
+        ax.set_xlabel("range (m)")
+        ax.set_title(title)
+        ax.grid(alpha=0.3)
+    axes[0].legend(fontsize=8)
+    fig.tight_layout()
+    out = results_dir / "perception_fit" / "model_vs_measurement.png"
+    out.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(out, dpi=110)
+    plt.close(fig)
+    return out
+
+
+DEFAULT_METHODS = ("dsrnn_turtlebot", "dsrnn_fov90", "dsrnn_fov360", "orca")
+HOLONOMIC_MODELS = ("dsrnn_fov90", "dsrnn_fov360")
+"""Holonomic models run in the simulator modes only: the policy node drives a model's own robot."""
+
+
+def run_deploy(method: str, mode: str, episodes: int, first_case: int, out: Path, progress: bool = True,
+               experiment: str = "turtlebot") -> dict[str, Any]:
+    """One cell of the deployment table: evaluate ``method`` in ``mode`` and write ``out``."""
+    from crowdnav_dsrnn.eval.evaluate import check_model_fits, evaluate, model_policy, write_summary
+    from crowdnav_dsrnn.sim.config import load_sim_config, with_sensing
+
+    model = None if method == "orca" else f"{method}.pt"
+    if mode == "closed_loop":
+        if method in HOLONOMIC_MODELS:
+            raise ValueError(f"{method} is holonomic: the policy node drives only its own robot "
+                             "(closed loop: dsrnn_turtlebot and orca)")
+        from crowdnav_dsrnn.graph import run_graph
+
+        summary = run_graph(model or "orca", experiment=experiment, episodes=episodes, first_case=first_case,
+                            perception=True, realtime=True, timeout=max(900.0, 120.0 * episodes))
+        summary["mode"] = "closed_loop"
+    else:
+        sim_config = with_sensing(load_sim_config(experiment), "perfect" if mode == "sim" else "noisy")
+        if model is None:
+            from crowdnav_dsrnn.policies import make_baseline
+
+            policy, extra = make_baseline("orca", sim_config), {}
+        else:
+            from crowdnav_dsrnn.control.controller import resolve_model
+            from crowdnav_dsrnn.rl.checkpoint import load_policy
+
+            path = resolve_model(model)
+            network, meta = load_policy(path)
+            check_model_fits(path, meta["sim_config"], sim_config)
+            policy, sim_config, extra = model_policy(network, meta["sim_config"], sim_config)
+            extra.update(model=str(path), model_global_step=int(meta["global_step"]))
+        summary = evaluate(policy, sim_config, method=method, experiment=experiment, episodes=episodes,
+                           first_case=first_case, progress=progress, extra={**extra, "mode": mode})
+    write_summary(summary, out)
+    return summary
+
+
+def main_deploy(args) -> int:
+    """``crowdnav deploy``: the deployment table's evaluations (results/deploy/)."""
+    from crowdnav_dsrnn.eval.evaluate import format_summary
+
+    modes = args.modes.split(",")
+    unknown = sorted(set(modes) - set(MODES))
+    if unknown:
+        raise SystemExit(f"error: unknown --modes {unknown}; choose from {', '.join(MODES)}")
+    out_dir = Path(args.out_dir)
+    for method in args.methods.split(","):
+        for mode in modes:
+            if mode == "closed_loop" and method in HOLONOMIC_MODELS:
+                print(f"skip {method} {mode}: a holonomic model cannot drive the TurtleBot through the policy node")
+                continue
+            summary = run_deploy(method, mode, args.episodes, args.first_case, out_dir / f"{method}_{mode}.json",
+                                 progress=not args.quiet)
+            print(f"{mode:>12s}  {format_summary(summary)}", flush=True)
+    return 0
+
+
+def add_deploy_arguments(parser) -> None:
+    parser.add_argument("--methods", default=",".join(DEFAULT_METHODS),
+                        help=f"comma-separated (default {','.join(DEFAULT_METHODS)})")
+    parser.add_argument("--modes", default=",".join(MODES), help=f"comma-separated from {', '.join(MODES)}")
+    parser.add_argument("--episodes", type=int, default=200, help="test cases (default 200)")
+    parser.add_argument("--first-case", type=int, default=0, help="first test case K (seed 1000 + K)")
+    parser.add_argument("--out-dir", default="results/deploy", help="where the JSON files go")
+    parser.add_argument("--quiet", action="store_true", help="no progress bars")

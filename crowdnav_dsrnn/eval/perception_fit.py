@@ -1,0 +1,454 @@
+"""Fit the simulator's sensing model to the real perception pipeline (``crowdnav perception-fit``).
+
+The pipeline of ``perception_node`` (YOLO detector, appearance tracker, depth fusion:
+:class:`perception.pipeline.PerceptionPipeline`) runs on the synthetic RGB-D camera
+(:class:`perception.synthetic_camera.SyntheticCamera`) while a robot drives through episodes of an
+experiment; every frame is compared with the ground truth. The same measurements are taken of the
+sensing model itself (:func:`measure_model`), so one estimator (:func:`fit_sensing`) serves both:
+fitted on model data it must give back the model's parameters (tested), fitted on pipeline data it
+gives the shipped noisy model, ``config/sensing/d435_fitted.yaml``.
+
+Measurements (one record per frame and ground-truth human, numpy columns):
+
+- ``range``, ``in_view`` (inside the FoV), ``occluded`` (fraction of its angular width hidden by
+  nearer people, :func:`crowdnav_dsrnn.sim.sensing.occluded_fraction`);
+- ``published`` (a published track matched to this human, nearest within ``MATCH_GATE``),
+  ``track`` (its id, -1 if none) and ``error`` (published position minus the true position at
+  the moment the policy gets it: frame time plus processing time), ``velocity`` (true);
+- for the pipeline also ``raw_detected``: a detector box overlaps the human's image extent
+  (IoU >= ``RAW_IOU``), the detector's own recall before tracking.
+
+Per frame: the ids of published tracks that match no human (false positives) and the processing
+time. Estimators (``fit_sensing``):
+
+- detection probability per range bin: P(published at t | published at t-1, in view and not
+  occluded at t), which for a confirmed track is the per-step detection probability;
+- occlusion: the same rate for occluded humans (reported); the model hides a person above 0.5;
+- confirmation delay: the most frequent number of steps from a human coming into view (after
+  more than ``max_age`` unpublished) to its first publication;
+- latency: least squares of error = -velocity * latency + noise; position noise per range bin:
+  the RMS per axis of the rest;
+- identity switches: changes of track id between consecutive publications of the same human,
+  per second published; false positives: new unmatched track ids per second, and their mean
+  duration.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Sequence
+
+import numpy as np
+
+from crowdnav_dsrnn.sim.batch import BatchCrowdSim
+from crowdnav_dsrnn.sim.config import SensingConfig, SimConfig, load_sim_config, to_dict
+from crowdnav_dsrnn.sim.sensing import occluded_fraction
+
+FIT_SEED_OFFSET = 10_000
+"""Episodes of the fit use seeds 10000.. (validation 0..999, test 1000..1999, training 2000..)."""
+RANGE_BINS = (1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 8.0)
+"""Upper edges (m) of the fitted range bins (the last bin extends beyond 8 m)."""
+MATCH_GATE = 1.0
+"""A published track matches a true human within this distance (m)."""
+RAW_IOU = 0.3
+"""A detector box counts as a raw detection of a human at this IoU with its image extent."""
+OCCLUDED = 0.5
+"""A human more than this fraction hidden counts as occluded."""
+
+
+@dataclass
+class Measurements:
+    """Per (frame, human) records and per-frame counts (see the module docstring)."""
+
+    dt: float
+    episode: np.ndarray
+    step: np.ndarray
+    human: np.ndarray
+    range: np.ndarray
+    in_view: np.ndarray
+    occluded: np.ndarray
+    published: np.ndarray
+    track: np.ndarray
+    error: np.ndarray
+    velocity: np.ndarray
+    raw_detected: np.ndarray | None
+    fp_tracks: list[list[int]]
+    """Per frame, ids of published tracks that match no human."""
+    frame_seconds: np.ndarray
+    """Per frame, processing time (s); 0 for the model."""
+    source: str = ""
+
+    @property
+    def frames(self) -> int:
+        return len(self.fp_tracks)
+
+    def to_json(self) -> dict[str, Any]:
+        def col(a):
+            return None if a is None else np.asarray(a).tolist()
+        return {"dt": self.dt, "source": self.source, "episode": col(self.episode), "step": col(self.step),
+                "human": col(self.human), "range": np.round(self.range, 4).tolist(), "in_view": col(self.in_view),
+                "occluded": np.round(self.occluded, 3).tolist(), "published": col(self.published),
+                "track": col(self.track), "error": np.round(self.error, 4).tolist(),
+                "velocity": np.round(self.velocity, 4).tolist(), "raw_detected": col(self.raw_detected),
+                "fp_tracks": self.fp_tracks, "frame_seconds": np.round(self.frame_seconds, 5).tolist()}
+
+    @classmethod
+    def from_json(cls, data: dict[str, Any]) -> "Measurements":
+        def arr(key, dtype=None):
+            return None if data.get(key) is None else np.asarray(data[key], dtype=dtype)
+        return cls(float(data["dt"]), arr("episode", np.int64), arr("step", np.int64), arr("human", np.int64),
+                   arr("range", float), arr("in_view", bool), arr("occluded", float), arr("published", bool),
+                   arr("track", np.int64), arr("error", float).reshape(-1, 2), arr("velocity", float).reshape(-1, 2),
+                   arr("raw_detected", bool), [list(f) for f in data["fp_tracks"]], arr("frame_seconds", float),
+                   data.get("source", ""))
+
+
+def _track_key(episode: int, track_id: int) -> int:
+    """A track id unique over the measured episodes."""
+    return int(episode) * 1_000_000 + int(track_id)
+
+
+class _Recorder:
+    def __init__(self, dt: float, source: str):
+        self.dt, self.source = dt, source
+        self.rows: dict[str, list] = {k: [] for k in ("episode", "step", "human", "range", "in_view", "occluded",
+                                                      "published", "track", "error", "velocity", "raw")}
+        self.fp_tracks: list[list[int]] = []
+        self.frame_seconds: list[float] = []
+
+    def frame(self, episode, step, robot_pos, heading, fov, human_pos, human_vel, human_radius, published_pos,
+              published_ids, latency, raw=None, seconds=0.0):
+        """One frame: true humans (n, 2) and the published tracks (m, 2) with their ids."""
+        n = len(human_pos)
+        matched = np.full(n, -1)
+        used = set()
+        if n and len(published_pos):
+            d = np.linalg.norm(human_pos[:, None, :] - published_pos[None, :, :], axis=-1)
+            for flat in np.argsort(d, axis=None):
+                i, j = divmod(int(flat), d.shape[1])
+                if d[i, j] > MATCH_GATE:
+                    break
+                if matched[i] < 0 and j not in used:
+                    matched[i] = j
+                    used.add(j)
+        for i in range(n):
+            rel = human_pos[i] - robot_pos
+            bearing = math.atan2(rel[1], rel[0]) - heading
+            bearing = math.atan2(math.sin(bearing), math.cos(bearing))
+            others = np.delete(np.arange(n), i)
+            occ = occluded_fraction(robot_pos[0], robot_pos[1], human_pos[i, 0], human_pos[i, 1], human_radius[i],
+                                    human_pos[others, 0].copy(), human_pos[others, 1].copy(),
+                                    human_radius[others].copy(), 9)
+            j = matched[i]
+            truth_then = human_pos[i] + human_vel[i] * latency
+            r = self.rows
+            r["episode"].append(episode)
+            r["step"].append(step)
+            r["human"].append(i)
+            r["range"].append(float(np.hypot(*rel)))
+            r["in_view"].append(fov >= 2 * math.pi - 1e-9 or abs(bearing) <= fov / 2 + 1e-9)
+            r["occluded"].append(occ)
+            r["published"].append(j >= 0)
+            r["track"].append(_track_key(episode, published_ids[j]) if j >= 0 else -1)
+            r["error"].append(published_pos[j] - truth_then if j >= 0 else np.zeros(2))
+            r["velocity"].append(human_vel[i])
+            r["raw"].append(bool(raw[i]) if raw is not None else False)
+        self.fp_tracks.append([_track_key(episode, published_ids[j]) for j in range(len(published_pos)) if j not in used])
+        self.frame_seconds.append(float(seconds))
+
+    def result(self, has_raw: bool) -> Measurements:
+        r = self.rows
+        return Measurements(self.dt, np.array(r["episode"], np.int64), np.array(r["step"], np.int64),
+                            np.array(r["human"], np.int64), np.array(r["range"], float), np.array(r["in_view"], bool),
+                            np.array(r["occluded"], float), np.array(r["published"], bool),
+                            np.array(r["track"], np.int64), np.array(r["error"], float).reshape(-1, 2),
+                            np.array(r["velocity"], float).reshape(-1, 2),
+                            np.array(r["raw"], bool) if has_raw else None, self.fp_tracks,
+                            np.array(self.frame_seconds, float), self.source)
+
+
+def _driver(sim_config: SimConfig):
+    """The robot's policy while measuring: ORCA (through the diff-drive adapter where needed)."""
+    from crowdnav_dsrnn.policies import make_baseline
+
+    return make_baseline("orca", sim_config)
+
+
+def measure_model(sim_config: SimConfig, seeds: Sequence[int], max_steps: int | None = None) -> Measurements:
+    """Measurements of the simulator's own sensing model (``sim_config.sensing``) on ``seeds``."""
+    policy = _driver(sim_config)
+    rec = _Recorder(sim_config.time_step, "model")
+    fov = math.radians(sim_config.robot.fov_deg)
+    for e, seed in enumerate(seeds):
+        sim = BatchCrowdSim(sim_config, 1)
+        obs = sim.reset(seeds=[seed])
+        policy.reset(1)
+        ids = np.arange(sim.num_slots)  # track id per slot: a new id at every new track or switch
+        next_id = sim.num_slots
+        confirm = int(round(sim_config.sensing.confirm_delay / sim_config.time_step))
+        steps = max_steps or sim_config.max_steps
+        for step in range(steps):
+            s = sim.state
+            switched = sim.sensing_switched()
+            published = obs["visible"][0] > 0.5
+            # A track is new on its first publication (confirmed in this step) or on a switch.
+            new = (published & (sim.sensing.hits[0] == confirm + 1) & s.human_present[0]) | switched[0]
+            for j in np.flatnonzero(new):
+                ids[j] = next_id
+                next_id += 1
+            real = s.human_present[0]
+            sensed, _ = sim.published_humans(0)
+            pub_pos = sensed[published]
+            rec.frame(e, step, s.robot_pos[0].copy(), float(s.robot_theta[0]) + sim_config.robot.camera_yaw, fov,
+                      s.human_pos[0, real], s.human_vel[0, real], s.human_radius[0, real], pub_pos,
+                      ids[published], 0.0)
+            action = policy.act(obs)
+            obs, _, term, trunc, _ = sim.step(np.asarray(action, dtype=np.float64).reshape(1, 2))
+            if term[0] or trunc[0]:
+                break
+    return rec.result(has_raw=False)
+
+
+def _iou(a: np.ndarray, b: np.ndarray) -> float:
+    x0, y0 = max(a[0], b[0]), max(a[1], b[1])
+    x1, y1 = min(a[0] + a[2], b[0] + b[2]), min(a[1] + a[3], b[1] + b[3])
+    inter = max(0.0, x1 - x0) * max(0.0, y1 - y0)
+    union = a[2] * a[3] + b[2] * b[3] - inter
+    return inter / union if union > 0 else 0.0
+
+
+def measure_pipeline(sim_config: SimConfig, seeds: Sequence[int], perception_config=None,
+                     progress: bool = True) -> Measurements:
+    """Run the perception pipeline on the synthetic camera over episodes ``seeds`` (perfect sensing
+    in the simulator; the robot driven by ORCA) and measure it against the ground truth."""
+    from tqdm import tqdm
+
+    from perception.camera import PlanarPose
+    from perception.config import PerceptionConfig
+    from perception.pipeline import PerceptionPipeline
+    from perception.synthetic_camera import SyntheticCamera
+
+    sim_config = dataclasses.replace(sim_config, sensing=SensingConfig())
+    pconfig = perception_config or PerceptionConfig(depth_offset=0.3)  # the renders' cylinders (graph.py)
+    camera = SyntheticCamera()
+    policy = _driver(sim_config)
+    rec = _Recorder(sim_config.time_step, "perception_node pipeline on the synthetic D435")
+    fov = camera.intrinsics.hfov
+    bar = tqdm(total=len(seeds), desc="perception-fit episodes", unit="ep", disable=not progress)
+    for e, seed in enumerate(seeds):
+        pipeline = PerceptionPipeline.from_config(pconfig)
+        sim = BatchCrowdSim(sim_config, 1)
+        obs = sim.reset(seeds=[seed])
+        policy.reset(1)
+        for step in range(sim_config.max_steps):
+            s = sim.state
+            real = s.human_present[0]
+            pos, vel, rad = s.human_pos[0, real], s.human_vel[0, real], s.human_radius[0, real]
+            pose = PlanarPose(float(s.robot_pos[0, 0]), float(s.robot_pos[0, 1]), float(s.robot_theta[0]))
+            rgb, depth_mm = camera.render(pose, pos, rad)
+            depth = np.where(depth_mm > 0, depth_mm.astype(np.float32) / 1000.0, np.nan).astype(np.float32)
+            result = pipeline.process(rgb, depth, camera.intrinsics, float(s.time[0]), pose)
+            seconds = float(sum(result.seconds.values()))
+            raw = np.zeros(len(pos), bool)
+            for view in camera.views(pose, pos):
+                raw[view.index] = any(_iou(view.tlwh, box) >= RAW_IOU for box in result.detections.tlwh)
+            located = result.located
+            pub_pos = np.array([h.position for h in located]).reshape(-1, 2)
+            pub_ids = np.array([h.track_id for h in located], np.int64)
+            rec.frame(e, step, s.robot_pos[0].copy(), pose.yaw, fov, pos, vel, rad, pub_pos, pub_ids, seconds,
+                      raw=raw, seconds=seconds)
+            action = policy.act(obs)
+            obs, _, term, trunc, _ = sim.step(np.asarray(action, dtype=np.float64).reshape(1, 2))
+            if term[0] or trunc[0]:
+                break
+        bar.update(1)
+    bar.close()
+    return rec.result(has_raw=True)
+
+
+# ---------------------------------------------------------------------------------------------
+# The estimators
+
+
+def _bin_of(distance: np.ndarray, bins: Sequence[float]) -> np.ndarray:
+    return np.searchsorted(np.asarray(bins, dtype=np.float64), distance, side="right")
+
+
+def _previous(m: Measurements) -> np.ndarray:
+    """Index of the same human's record one step earlier in the same episode (-1 if none)."""
+    key = {(int(e), int(h), int(s)): k for k, (e, h, s) in enumerate(zip(m.episode, m.human, m.step))}
+    return np.array([key.get((int(e), int(h), int(s) - 1), -1) for e, h, s in zip(m.episode, m.human, m.step)])
+
+
+def statistics(m: Measurements, bins: Sequence[float] = RANGE_BINS) -> dict[str, Any]:
+    """Per range bin rates of ``m`` (the numbers the report compares between model and pipeline)."""
+    prev = _previous(m)
+    has_prev = prev >= 0
+    prev_pub = np.where(has_prev, m.published[np.maximum(prev, 0)], False)
+    b = _bin_of(m.range, bins)
+    view = m.in_view & (m.occluded <= OCCLUDED)
+    rows = []
+    for k in range(len(bins) + 1):
+        sel = b == k
+        cont = sel & view & prev_pub
+        occ = sel & m.in_view & (m.occluded > OCCLUDED) & prev_pub
+        pub = m.published & sel
+        err = m.error[pub]
+        rows.append({
+            "bin": k, "range_lo": 0.0 if k == 0 else bins[k - 1], "range_hi": bins[k] if k < len(bins) else None,
+            "in_view": int((sel & view).sum()),
+            "published_rate": float(m.published[sel & view].mean()) if (sel & view).any() else None,
+            "continuation": float(m.published[cont].mean()) if cont.any() else None,
+            "continuation_n": int(cont.sum()),
+            "continuation_occluded": float(m.published[occ].mean()) if occ.any() else None,
+            "raw_recall": (float(m.raw_detected[sel & view].mean())
+                           if m.raw_detected is not None and (sel & view).any() else None),
+            "rms_error": float(np.sqrt(np.mean(err ** 2))) if len(err) else None,
+        })
+    return {"bins": rows, "published_rate": float(m.published[view].mean()) if view.any() else None,
+            "frames": m.frames}
+
+
+def fit_sensing(m: Measurements, bins: Sequence[float] = RANGE_BINS, max_age: float = 2.0,
+                min_samples: int = 20) -> tuple[SensingConfig, dict[str, Any]]:
+    """Fit a :class:`SensingConfig` to measurements (module docstring); returns it and diagnostics.
+
+    ``max_age`` is the tracker's (not identifiable from step-rate data; perception_node's default).
+    Range bins with fewer than ``min_samples`` continuation samples borrow the nearest bin's rate.
+    """
+    dt = m.dt
+    stats = statistics(m, bins)
+    rates = [row["continuation"] if row["continuation_n"] >= min_samples else None for row in stats["bins"]]
+    known = [k for k, r in enumerate(rates) if r is not None]
+    if not known:
+        raise ValueError("too few measurements to fit the detection probability (no human tracked twice in a row)")
+    pdet = tuple(round(float(rates[k] if rates[k] is not None else rates[min(known, key=lambda q: abs(q - k))]), 4)
+                 for k in range(len(rates)))
+
+    # Latency and noise from the published errors.
+    pub = m.published
+    e, v = m.error[pub], m.velocity[pub]
+    vv = float(np.sum(v * v))
+    latency = max(0.0, -float(np.sum(e * v)) / vv) if vv > 1e-9 else 0.0
+    resid = e + v * latency
+    b = _bin_of(m.range[pub], bins)
+    noise = []
+    for k in range(len(bins) + 1):
+        rk = resid[b == k]
+        noise.append(float(np.sqrt(np.mean(rk ** 2))) if len(rk) >= min_samples else None)
+    known_n = [k for k, s in enumerate(noise) if s is not None]
+    noise_t = tuple(round(float(noise[k] if noise[k] is not None
+                                else (noise[min(known_n, key=lambda q: abs(q - k))] if known_n else 0.0)), 4)
+                    for k in range(len(noise)))
+
+    # Confirmation delay: steps from coming into view (unpublished for > max_age) to publication.
+    gap_steps = int(round(max_age / dt))
+    delays = []
+    order = np.lexsort((m.step, m.human, m.episode))
+    last_key, since_pub, onset, started = None, 10 ** 9, None, False
+    for k in order:
+        key = (int(m.episode[k]), int(m.human[k]))
+        if key != last_key:
+            last_key, since_pub, onset, started = key, 10 ** 9, None, True
+        view = bool(m.in_view[k] and m.occluded[k] <= OCCLUDED)
+        if m.published[k]:
+            if onset is not None:
+                delays.append(int(m.step[k]) - onset)
+            onset, since_pub = None, 0
+            continue
+        since_pub += 1
+        if onset is None and view and (since_pub > gap_steps or started):
+            onset = int(m.step[k])
+        if not view and onset is not None:
+            onset = None
+        started = False
+    delays_arr = np.array(delays, np.int64)
+    confirm_steps = int(np.bincount(delays_arr).argmax()) if len(delays_arr) else 0
+
+    # Identity switches between consecutive publications of a human.
+    prev = _previous(m)
+    both = pub & (prev >= 0)
+    both &= np.where(prev >= 0, m.published[np.maximum(prev, 0)], False)
+    switches = int((m.track[both] != m.track[np.maximum(prev, 0)][both]).sum())
+    published_seconds = float(both.sum()) * dt
+    switch_rate = switches / published_seconds if published_seconds > 0 else 0.0
+
+    # False positives: unmatched track ids.
+    fp_ids: dict[int, int] = {}
+    for ids in m.fp_tracks:
+        for t in ids:
+            fp_ids[t] = fp_ids.get(t, 0) + 1
+    total_time = m.frames * dt
+    fp_rate = len(fp_ids) / total_time if total_time > 0 else 0.0
+    fp_duration = float(np.mean(list(fp_ids.values()))) * dt if fp_ids else 0.0
+
+    occ_rates = [row["continuation_occluded"] for row in stats["bins"] if row["continuation_occluded"] is not None]
+    config = SensingConfig(
+        max_range=0.0, min_range=0.0, occlusion=True, occlusion_threshold=OCCLUDED,
+        range_bins=tuple(float(x) for x in bins), detection_prob=pdet, position_noise=noise_t,
+        confirm_delay=round(confirm_steps * dt, 4), max_age=float(max_age),
+        id_switch_rate=round(switch_rate, 5), false_positive_rate=round(fp_rate, 5),
+        false_positive_duration=round(fp_duration, 4), latency=round(latency, 4),
+        source=f"crowdnav perception-fit ({m.source}, {m.frames} frames)")
+    diagnostics = {
+        "statistics": stats,
+        "confirm_delay_steps_histogram": np.bincount(delays_arr).tolist() if len(delays_arr) else [],
+        "id_switches": switches, "published_seconds": round(published_seconds, 2),
+        "false_positive_tracks": len(fp_ids), "seconds": round(total_time, 2),
+        "latency_regression_s": round(latency, 4),
+        "processing_s_mean": round(float(np.mean(m.frame_seconds)), 4) if len(m.frame_seconds) else None,
+        "occluded_continuation_mean": round(float(np.mean(occ_rates)), 4) if occ_rates else None,
+    }
+    return config, diagnostics
+
+
+def write_fit(config: SensingConfig, diagnostics: dict[str, Any], measurements: Measurements,
+              params_path: Path, data_path: Path, command: str) -> None:
+    """The fitted parameters (YAML, loadable with ``--sensing``) and the data they came from (JSON)."""
+    import yaml
+
+    params_path.parent.mkdir(parents=True, exist_ok=True)
+    data_path.parent.mkdir(parents=True, exist_ok=True)
+    header = (f"# Sensing model fitted to perception_node's pipeline on the synthetic D435 camera.\n"
+              f"# Written by `{command}`; the measurements are in {data_path.as_posix()}.\n"
+              f"# Load with --sensing noisy (or this path). Fields: crowdnav_dsrnn.sim.config.SensingConfig.\n")
+    params_path.write_text(header + yaml.safe_dump({"sensing": to_dict(config)}, sort_keys=False))
+    data_path.write_text(json.dumps({"command": command, "fitted": to_dict(config), "diagnostics": diagnostics,
+                                     "measurements": measurements.to_json()}) + "\n")
+
+
+def main_perception_fit(args) -> int:
+    """``crowdnav perception-fit``: measure the pipeline, fit, compare the model with the pipeline."""
+    from crowdnav_dsrnn.paths import config_dir
+
+    sim_config = load_sim_config(args.experiment)
+    seeds = [FIT_SEED_OFFSET + args.first_episode + k for k in range(args.episodes)]
+    measured = measure_pipeline(sim_config, seeds, progress=not args.quiet)
+    config, diagnostics = fit_sensing(measured)
+    # The fitted model measured on the same episodes, for the per-bin comparison.
+    model_data = measure_model(dataclasses.replace(sim_config, sensing=config), seeds)
+    diagnostics["model_statistics"] = statistics(model_data)
+    params = Path(args.out) if args.out else config_dir() / "sensing" / "d435_fitted.yaml"
+    data = Path(args.data)
+    command = (f"crowdnav perception-fit --experiment {args.experiment} --episodes {args.episodes} "
+               f"--first-episode {args.first_episode}")
+    write_fit(config, diagnostics, measured, params, data, command)
+    print(f"fitted on {measured.frames} frames: detection {config.detection_prob}, noise {config.position_noise}, "
+          f"confirm {config.confirm_delay} s, latency {config.latency} s, switches {config.id_switch_rate}/s, "
+          f"false positives {config.false_positive_rate}/s")
+    print(f"wrote {params} and {data}")
+    return 0
+
+
+def add_perception_fit_arguments(parser) -> None:
+    parser.add_argument("--experiment", default="turtlebot", help="experiment whose episodes are measured")
+    parser.add_argument("--episodes", type=int, default=60, help="episodes to measure (seeds 10000 + k)")
+    parser.add_argument("--first-episode", type=int, default=0, help="first episode k")
+    parser.add_argument("--out", help="fitted parameters (default config/sensing/d435_fitted.yaml)")
+    parser.add_argument("--data", default="results/perception_fit/fit.json",
+                        help="measurements and diagnostics (JSON)")
+    parser.add_argument("--quiet", action="store_true", help="no progress bar")

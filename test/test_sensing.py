@@ -1,0 +1,185 @@
+"""The sensing model: identity, its statistics against its parameters, occlusion, and the fit."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+import pytest
+
+from crowdnav_dsrnn.eval.perception_fit import RANGE_BINS, fit_sensing, measure_model
+from crowdnav_dsrnn.sim.batch import BatchCrowdSim
+from crowdnav_dsrnn.sim.config import SensingConfig, load_sensing_config, load_sim_config
+from crowdnav_dsrnn.sim.sensing import (
+    SensingState, occluded_fraction, pack_sensing, sense_batch, sensing_seed_state,
+)
+
+
+def test_perfect_sensing_is_the_identity():
+    """The kernel run with the identity parameters gives exactly the fast path's observations."""
+    cfg = load_sim_config("turtlebot")
+    assert cfg.sensing.is_identity
+    fast, kernel = BatchCrowdSim(cfg, 8), BatchCrowdSim(cfg, 8)
+    kernel.noisy_sensing = True
+    obs_a, obs_b = fast.reset(seeds=range(8)), kernel.reset(seeds=range(8))
+    rng = np.random.default_rng(0)
+    for _ in range(60):
+        for key in obs_a:
+            np.testing.assert_array_equal(obs_a[key], obs_b[key], err_msg=key)
+        action = rng.uniform(-1, 1, (8, 2))
+        obs_a, *_ = fast.step(action)
+        obs_b, *_ = kernel.step(action)
+
+
+def _scene(cfg: SensingConfig, num_envs: int, human=(3.0, 0.0), velocity=(0.0, 0.0), radius=0.3, slots=1,
+           fov=math.radians(69.4), dt=0.25):
+    """The kernel on ``num_envs`` copies of one static scene: robot at the origin facing +x."""
+    params = pack_sensing(cfg, fov, 0.0, dt)
+    state = SensingState.zeros(num_envs, slots)
+    for i in range(num_envs):
+        state.rng[i] = sensing_seed_state(i)
+    h_pos = np.zeros((num_envs, slots, 2))
+    h_pos[:, 0] = human
+    h_vel = np.zeros((num_envs, slots, 2))
+    h_vel[:, 0] = velocity
+    present = np.zeros((num_envs, slots), bool)
+    present[:, 0] = True
+    outs = (np.zeros((num_envs, slots, 2)), np.zeros((num_envs, slots, 2)), np.zeros((num_envs, slots), bool),
+            np.zeros((num_envs, slots), bool), np.zeros((num_envs, slots), bool))
+
+    def step():
+        sense_batch(*params, np.ones(num_envs, bool), state.rng, np.zeros((num_envs, 2)), np.zeros(num_envs),
+                    h_pos, h_vel, np.full((num_envs, slots), radius), present, state.hits, state.misses,
+                    state.confirmed, state.fp_left, state.fp_pos, *outs)
+        return [o.copy() for o in outs]
+    return step
+
+
+def test_detection_probability_noise_and_latency_match_their_parameters():
+    n = 4000
+    cfg = SensingConfig(range_bins=(2.0, 4.0), detection_prob=(1.0, 0.7, 0.2), position_noise=(0.0, 0.12, 0.5),
+                        latency=0.3)
+    step = _scene(cfg, n, human=(3.0, 0.0), velocity=(1.0, -0.5))
+    pos, _, _, detected, _ = step()
+    rate = detected[:, 0].mean()
+    assert abs(rate - 0.7) < 4 * math.sqrt(0.7 * 0.3 / n)
+    err = pos[detected[:, 0], 0] - np.array([3.0, 0.0])
+    # Latency: the published position is where the human was 0.3 s ago; noise 0.12 m per axis.
+    assert err.mean(axis=0) == pytest.approx([-0.3, 0.15], abs=4 * 0.12 / math.sqrt(len(err)))
+    assert err.std(axis=0) == pytest.approx([0.12, 0.12], rel=0.06)
+
+
+def test_confirmation_delay_track_loss_and_identity_switches():
+    cfg = SensingConfig(confirm_delay=0.5, max_age=0.5)  # 2 steps to confirm, 2 steps of grace
+    step = _scene(cfg, 1)
+    published = [bool(step()[3][0, 0]) for _ in range(4)]
+    assert published == [False, False, True, True]  # published at the third detection in a row
+
+    switching = SensingConfig(id_switch_rate=0.4)
+    step = _scene(switching, 3000)
+    switches = np.mean([step()[4][:, 0].mean() for _ in range(10)])
+    expected = 1.0 - math.exp(-0.4 * 0.25)
+    assert abs(switches - expected) < 4 * math.sqrt(expected / 30000)
+
+
+def test_track_loss_needs_a_new_confirmation():
+    cfg = SensingConfig(confirm_delay=0.5, max_age=0.5)
+    params = pack_sensing(cfg, math.radians(69.4), 0.0, 0.25)
+    state = SensingState.zeros(1, 1)
+    inside, outside = np.array([[[3.0, 0.0]]]), np.array([[[-3.0, 0.0]]])  # in view / behind the robot
+    outs = [np.zeros((1, 1, 2)), np.zeros((1, 1, 2)), np.zeros((1, 1), bool), np.zeros((1, 1), bool),
+            np.zeros((1, 1), bool)]
+
+    def step(h_pos):
+        sense_batch(*params, np.ones(1, bool), state.rng, np.zeros((1, 2)), np.zeros(1), h_pos, np.zeros((1, 1, 2)),
+                    np.full((1, 1), 0.3), np.ones((1, 1), bool), state.hits, state.misses, state.confirmed,
+                    state.fp_left, state.fp_pos, *outs)
+        return bool(outs[3][0, 0])
+
+    seq = [step(inside) for _ in range(3)] + [step(outside) for _ in range(2)] + [step(inside)]
+    assert seq == [False, False, True, False, False, True]          # a 2-step gap: the track survives
+    seq = [step(outside) for _ in range(3)] + [step(inside) for _ in range(3)]
+    assert seq == [False, False, False, False, False, True]         # a 3-step gap: confirmed again
+
+
+def test_false_positives_appear_at_their_rate_in_free_slots_and_inside_the_view():
+    n = 3000
+    cfg = SensingConfig(false_positive_rate=0.8, false_positive_duration=0.5, max_range=6.0)
+    step = _scene(cfg, n, slots=3)
+    counts, positions = [], []
+    for _ in range(12):
+        pos, _, present, detected, switched = step()
+        counts.append(switched[:, 1:].sum() / n)  # new phantoms (slot 0 holds the real human)
+        positions.append(pos[:, 1:][detected[:, 1:]])
+    expected = 1.0 - math.exp(-0.8 * 0.25)
+    # One draw per step; with two free slots there is almost always one for a new phantom.
+    assert np.mean(counts) == pytest.approx(expected, rel=0.06)
+    p = np.concatenate(positions)
+    assert np.all(np.abs(np.arctan2(p[:, 1], p[:, 0])) <= math.radians(69.4) / 2 + 1e-9)
+    assert np.all(np.hypot(p[:, 0], p[:, 1]) <= 6.0 + 1e-9)
+
+
+def test_occlusion_geometry_on_hand_built_scenes():
+    def hidden(target, *others, radius=0.3):
+        o = np.array(others, dtype=float).reshape(-1, 2)
+        return occluded_fraction(0.0, 0.0, target[0], target[1], radius, o[:, 0].copy(), o[:, 1].copy(),
+                                 np.full(len(o), 0.3), 9)
+
+    assert hidden((4.0, 0.0), (2.0, 0.0)) == 1.0          # right behind a nearer person
+    assert hidden((2.0, 0.0), (4.0, 0.0)) == 0.0          # a farther person hides nobody
+    assert hidden((4.0, 1.0), (2.0, 0.0)) == 0.0          # beside it, seen from the camera
+    partly = hidden((4.0, 0.5), (2.0, 0.0))               # two thirds of its width behind the person
+    assert 0.5 < partly < 0.85
+    left, right = hidden((4.0, 0.0), (3.0, 0.2)), hidden((4.0, 0.0), (3.0, -0.2))
+    assert left < 1.0 and right < 1.0
+    assert hidden((4.0, 0.0), (3.0, 0.2), (3.0, -0.2)) == 1.0  # two people together cover it all
+    # In the kernel: the hidden person is not detected, the nearer one is.
+    cfg = SensingConfig(occlusion=True)
+    params = pack_sensing(cfg, math.radians(69.4), 0.0, 0.25)
+    state = SensingState.zeros(1, 2)
+    h_pos = np.array([[[4.0, 0.0], [2.0, 0.0]]])
+    outs = [np.zeros((1, 2, 2)), np.zeros((1, 2, 2)), np.zeros((1, 2), bool), np.zeros((1, 2), bool),
+            np.zeros((1, 2), bool)]
+    sense_batch(*params, np.ones(1, bool), state.rng, np.zeros((1, 2)), np.zeros(1), h_pos, np.zeros((1, 2, 2)),
+                np.full((1, 2), 0.3), np.ones((1, 2), bool), state.hits, state.misses, state.confirmed,
+                state.fp_left, state.fp_pos, *outs)
+    assert outs[3].tolist() == [[False, True]]
+
+
+def test_fit_recovers_the_parameters_of_data_generated_by_the_model():
+    base = load_sim_config("turtlebot")
+    cfg = dataclasses.replace(base, humans=dataclasses.replace(base.humans, num_humans=6, num_humans_range=(3, 6)))
+    true = SensingConfig(occlusion=True, range_bins=RANGE_BINS,
+                         detection_prob=(0.9, 0.9, 0.85, 0.8, 0.7, 0.6, 0.5, 0.5),
+                         position_noise=(0.05, 0.05, 0.08, 0.1, 0.15, 0.2, 0.25, 0.3), confirm_delay=0.5,
+                         max_age=2.0, id_switch_rate=0.05, false_positive_rate=0.2, false_positive_duration=0.5,
+                         latency=0.2)
+    data = measure_model(dataclasses.replace(cfg, sensing=true), range(20_000, 20_200))
+    fit, diagnostics = fit_sensing(data)
+    well_sampled = [k for k, row in enumerate(diagnostics["statistics"]["bins"]) if row["continuation_n"] >= 200]
+    assert len(well_sampled) >= 4
+    for k in well_sampled:
+        assert fit.detection_prob[k] == pytest.approx(true.detection_prob[k], abs=0.06)
+        assert fit.position_noise[k] == pytest.approx(true.position_noise[k], rel=0.6)
+    assert fit.confirm_delay == true.confirm_delay
+    assert fit.latency == pytest.approx(true.latency, abs=0.03)
+    assert fit.false_positive_duration == pytest.approx(true.false_positive_duration, abs=0.15)
+    # A quarter of the episodes have no free slot for a phantom: the rate seen is 3/4 of the model's.
+    assert fit.false_positive_rate == pytest.approx(0.75 * true.false_positive_rate, rel=0.35)
+    # Swaps between crossing people add to the identity switches; the order of magnitude holds.
+    assert true.id_switch_rate * 0.7 < fit.id_switch_rate < true.id_switch_rate * 2.5
+    assert fit.occlusion
+
+
+def test_sensing_presets_and_files(tmp_path):
+    assert load_sensing_config("perfect").is_identity
+    path = tmp_path / "s.yaml"
+    path.write_text("sensing:\n  latency: 0.1\n  range_bins: [2.0]\n  detection_prob: [1.0, 0.5]\n")
+    loaded = load_sensing_config(path)
+    assert loaded.latency == 0.1 and loaded.detection_prob == (1.0, 0.5) and not loaded.is_identity
+    path.write_text("sensing:\n  detection_prob: [0.5, 0.5]\n")
+    with pytest.raises(ValueError, match="one per range bin"):
+        load_sensing_config(path)
+    with pytest.raises(FileNotFoundError, match="perfect, noisy or a YAML path"):
+        load_sensing_config(tmp_path / "missing.yaml")
