@@ -15,7 +15,9 @@ pair's stamp, and :class:`~perception.pipeline.PerceptionPipeline` detects, trac
 Publishes ``crowdnav/humans`` (visualization_msgs/MarkerArray, marker id = track id, see
 :mod:`perception.messages`), ``crowdnav/perception/annotated`` (sensor_msgs/Image rgb8, only
 while subscribed) and ``crowdnav/perception/status`` (std_msgs/String, one JSON object per
-frame: counts and stage timings). Frames that cannot be used (no camera_info yet, an
+frame: counts and stage timings; ``"depth": "no depth"`` for a depth image without a single
+valid pixel, whose frame publishes no humans: a dead depth stream is not an empty room, and the
+policy stops when its humans go stale). Frames that cannot be used (no camera_info yet, an
 unsupported encoding, a size that differs from camera_info, no robot pose at the stamp, a
 stamp not newer than the previous frame) are skipped with a throttled warning and counted; a
 clock jump (a frame or pose stamp far behind the newest, :mod:`crowdnav_dsrnn.control.stamps`)
@@ -82,6 +84,7 @@ class PerceptionNode(Node):
         self.camera_info: CameraInfo | None = None
         """The latest camera_info (None until one arrives)."""
         self.skipped: dict[str, int] = {}
+        self._big_endian_depth = 0
         """Frames skipped, by reason."""
 
         self._humans_pub = self.create_publisher(MarkerArray, HUMANS_TOPIC, STREAM_QOS)
@@ -160,16 +163,27 @@ class PerceptionNode(Node):
         pose = self.poses.at(stamp, config.pose_tolerance)
         if pose is None:
             return self._skip("no pose", f"no robot pose on {config.odom_topic} near stamp {stamp:.3f} s")
+        if depth.is_bigendian:
+            self._big_endian_depth += 1
+            self._throttle.warn("big-endian depth", f"depth image is big-endian (byte-swapped; "
+                                                    f"{self._big_endian_depth} so far)")
         result = self._pipeline.process(rgb, depth_m, intrinsics, stamp, pose)
-        self._humans_pub.publish(messages.humans_to_markers(result.humans, result.deleted_ids, colour.header.stamp,
-                                                            config.nav_frame, config.human_radius))
+        if result.has_depth:
+            self._humans_pub.publish(messages.humans_to_markers(result.humans, result.deleted_ids,
+                                                                colour.header.stamp, config.nav_frame,
+                                                                config.human_radius))
+        else:
+            self._throttle.warn("no depth", "no depth: the depth image has no valid pixel (all zero, NaN, inf or "
+                                            "negative); humans not published (unknown, not an empty room)")
         if config.publish_annotated and self._annotated_pub.get_subscription_count() > 0:
             self._annotated_pub.publish(messages.numpy_to_image(annotate(rgb, result), "rgb8", colour.header.stamp,
                                                                 colour.header.frame_id))
         self._status_pub.publish(String(data=json.dumps(self._status(result), sort_keys=True)))
 
     def _status(self, result) -> dict:
-        return {"stamp": result.stamp, "detections": len(result.detections), "humans": len(result.humans),
+        return {"stamp": result.stamp, "depth": "ok" if result.has_depth else "no depth",
+                "big_endian_depth_frames": self._big_endian_depth,
+                "detections": len(result.detections), "humans": len(result.humans),
                 "located": len(result.located), "deleted": result.deleted_ids,
                 "seconds": {k: round(v, 5) for k, v in result.seconds.items()},
                 "totals": dataclasses.asdict(self._pipeline.stats), "skipped": dict(self.skipped),

@@ -49,8 +49,16 @@ class FrameResult:
     """Confirmed tracks matched in this frame, with or without a position."""
     deleted_ids: list[int]
     """Confirmed tracks that ended in this frame."""
+    depth_pixels: int = -1
+    """Pixels of the depth image with a measurement (finite and positive); 0 = a dead depth stream."""
     seconds: dict[str, float] = field(default_factory=dict)
     """Wall time of each stage: detect, embed, track, fuse."""
+
+    @property
+    def has_depth(self) -> bool:
+        """The depth image has at least one measurement. Without any, no human can be located, so
+        the frame says nothing about who is there (it must not be published as "nobody")."""
+        return self.depth_pixels != 0
 
     @property
     def located(self) -> list[TrackedHuman]:
@@ -68,6 +76,8 @@ class PipelineStats:
     """Human positions produced (one per located human per frame)."""
     without_depth: int = 0
     """Matched confirmed tracks not published because their box had no valid depth."""
+    without_depth_frames: int = 0
+    """Frames whose depth image had no measurement at all (all zero, NaN, inf or negative)."""
     clock_jumps: int = 0
     """Frames whose stamp jumped back (:meth:`PerceptionPipeline.admit`): the tracker restarted."""
 
@@ -147,8 +157,10 @@ class PerceptionPipeline:
                                        position.copy() if located else None))
         t4 = time.perf_counter()
         seconds.update(detect=t1 - t0, embed=t2 - t1, track=t3 - t2, fuse=t4 - t3)
-        result = FrameResult(stamp, detections, humans, list(self.tracker.deleted_ids), seconds)
+        result = FrameResult(stamp, detections, humans, list(self.tracker.deleted_ids),
+                             int(np.count_nonzero(np.isfinite(depth_m) & (depth_m > 0.0))), seconds)
         self.stats.frames += 1
+        self.stats.without_depth_frames += not result.has_depth
         self.stats.detections += len(detections)
         self.stats.published += len(result.located)
         self.stats.without_depth += len(humans) - len(result.located)

@@ -96,7 +96,8 @@ class Feeder:
         self.odom.publish(msg)
 
     def publish_frame(self, t: float, info: bool = True, colour_encoding: str = "rgb8",
-                      depth_encoding: str = "16UC1", depth_size=None) -> None:
+                      depth_encoding: str = "16UC1", depth_size=None, depth_fill=None,
+                      big_endian: bool = False) -> None:
         stamp = messages.seconds_to_stamp(t)
         rgb, depth_mm = self.camera.render(ROBOT, humans_at(t), 0.3)
         if info:
@@ -108,8 +109,15 @@ class Feeder:
             colour.encoding = colour_encoding  # a wrong label on rgb8 bytes
         if depth_size is not None:
             depth_mm = np.ascontiguousarray(depth_mm[:depth_size[1], :depth_size[0]])
-        depth = (messages.numpy_to_image(depth_mm.astype(np.float32) / 1000.0, "32FC1", stamp)
+        depth_m = depth_mm.astype(np.float32) / 1000.0
+        if depth_fill is not None:  # a dead depth stream
+            depth_m[:] = depth_fill
+            depth_mm = np.zeros_like(depth_mm)
+        depth = (messages.numpy_to_image(depth_m, "32FC1", stamp)
                  if depth_encoding == "32FC1" else messages.numpy_to_image(depth_mm, "16UC1", stamp))
+        if big_endian:
+            depth.data = (depth_m.astype(">f4") if depth_encoding == "32FC1" else depth_mm.astype(">u2")).tobytes()
+            depth.is_bigendian = 1
         self.colour.publish(colour)
         self.depth.publish(depth)
 
@@ -195,6 +203,25 @@ def test_a_clock_jump_restarts_the_tracks_and_the_node_goes_on(ros, camera):
     # Tracks confirmed again (at the third frame), with ids never used before the jump.
     after = {m.id for m in feeder.humans[-1].markers if m.action == Marker.ADD}
     assert before and after and not after & before
+
+
+def test_dead_depth_is_no_depth_not_an_empty_room(ros, camera):
+    make, executor = ros
+    node, feeder = start(make, executor, camera)
+    feeder.send_camera_info()
+    for i in range(4):
+        assert feeder.frame(100.0 + i / FPS)["depth"] == "ok"
+    dead = [100.0 + i / FPS for i in range(4, 8)]
+    for t, fill, encoding in zip(dead, (0.0, math.nan, -1.0, math.inf), ("16UC1", "32FC1", "32FC1", "32FC1")):
+        status = feeder.frame(t, depth_fill=fill, depth_encoding=encoding)
+        assert status["depth"] == "no depth" and status["detections"] > 0
+    status = feeder.frame(100.0 + 8 / FPS, big_endian=True)
+    assert status["depth"] == "ok" and status["located"] >= 1 and status["big_endian_depth_frames"] == 1
+    assert status["totals"]["without_depth_frames"] == 4
+    spin_until(executor, lambda: feeder.humans and messages.stamp_to_seconds(
+        feeder.humans[-1].markers[0].header.stamp) == pytest.approx(100.0 + 8 / FPS))
+    published = [messages.stamp_to_seconds(m.markers[0].header.stamp) for m in feeder.humans]
+    assert not any(t == pytest.approx(d) for t in published for d in dead)
 
 
 def test_parameters_validated_on_set(ros, camera):
