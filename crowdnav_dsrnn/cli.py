@@ -23,6 +23,26 @@ from pathlib import Path
 import crowdnav_dsrnn
 
 
+def int_at_least(low: int):
+    """An argparse ``type``: an int >= ``low``; argparse names the option in its one-line error."""
+
+    def parse(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected an integer >= {low}, got {text!r}") from None
+        if value < low:
+            raise argparse.ArgumentTypeError(f"must be >= {low}, got {value}")
+        return value
+
+    parse.__name__ = f"int >= {low}"
+    return parse
+
+
+positive_int = int_at_least(1)
+nonnegative_int = int_at_least(0)
+
+
 def _version(args: argparse.Namespace) -> int:
     print(crowdnav_dsrnn.__version__)
     return 0
@@ -99,11 +119,11 @@ def build_parser() -> argparse.ArgumentParser:
     sim.add_argument("--experiment", default="fov360",
                      help="experiment name (fov90, fov180, fov360, group10, group15, group20) or YAML path")
     sim.add_argument("--policy", default="orca", help="orca, sf, or the path of a trained model")
-    sim.add_argument("--episodes", type=int, default=1, help="number of test cases to run")
-    sim.add_argument("--first-case", type=int, default=0, help="first test case k (seed 1000 + k)")
+    sim.add_argument("--episodes", type=positive_int, default=1, help="number of test cases to run")
+    sim.add_argument("--first-case", type=nonnegative_int, default=0, help="first test case k (seed 1000 + k)")
     sim.add_argument("--out", default="outputs/sim", help="directory for PNG/GIF files")
     sim.add_argument("--gif", action="store_true", help="also write an animated GIF per episode")
-    sim.add_argument("--gif-stride", type=int, default=1, help="use every n-th step in GIFs")
+    sim.add_argument("--gif-stride", type=positive_int, default=1, help="use every n-th step in GIFs")
     sim.add_argument("--no-png", action="store_true", help="do not write the PNG of the final frame")
     sim.set_defaults(func=_sim)
 
@@ -155,8 +175,9 @@ def build_parser() -> argparse.ArgumentParser:
     export.set_defaults(func=main_export)
 
     demo = subparsers.add_parser("demo", help="the README's main job")
-    demo.add_argument("--episodes", type=int, default=20, help="test cases run through the ROS graph")
-    demo.add_argument("--sim-episodes", type=int, default=100, help="test cases per experiment in the batched simulator")
+    demo.add_argument("--episodes", type=positive_int, default=20, help="test cases run through the ROS graph")
+    demo.add_argument("--sim-episodes", type=positive_int, default=100,
+                      help="test cases per experiment in the batched simulator")
     demo.add_argument("--out", default="outputs/demo", help="output directory")
     demo.set_defaults(func=_demo)
     return parser

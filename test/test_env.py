@@ -371,3 +371,25 @@ def test_batch_of_16_equals_16_single_envs():
                 finished += 1
             single_obs[k] = obs
     assert finished >= 1 and running.sum() >= 1, "compare both finished and running episodes"
+
+
+@pytest.mark.parametrize("path, value, message", [
+    ("time_step", math.nan, r"time_step must be in \(0, inf\)"),
+    ("circle_radius", 0.0, r"circle_radius must be in \(0, inf\)"),
+    ("arena_half_width", -6.0, r"arena_half_width must be in \(0, inf\)"),
+    ("robot_goal_min_dist", 17.0, r"robot_goal_min_dist must be in \[0, 16.97"),  # the square's diagonal
+    ("robot.max_delta_v", -0.1, r"robot.max_delta_v must be in \[0, inf\)"),
+    ("humans.radius", -0.3, r"humans.radius must be in \(0, inf\)"),
+    ("humans.v_pref", -1.0, r"humans.v_pref must be in \(0, inf\)"),
+    ("humans.radius_range", (0.5, 0.3), r"humans.radius_range\[1\] must be in \[0.5, inf\)"),
+    ("humans.orca.time_horizon", 0.0, r"orca.time_horizon must be in \(0, inf\)"),
+])
+def test_impossible_configs_are_rejected_naming_the_field_and_range(path, value, message):
+    data = to_dict(load_sim_config("fov360"))
+    *parents, key = path.split(".")
+    node = data
+    for part in parents:
+        node = node[part]
+    node[key] = list(value) if isinstance(value, tuple) else value
+    with pytest.raises(ValueError, match=message):
+        from_dict(SimConfig, data)

@@ -143,6 +143,42 @@ def test_report_never_turns_a_measured_cell_into_not_yet(tmp_path, capsys):
     assert main(cli) == 0
 
 
+def test_user_errors_are_one_line_with_exit_code_2(tmp_path, capsys):
+    import yaml
+
+    from crowdnav_dsrnn.cli import main
+    from crowdnav_dsrnn.sim.config import load_sim_config, to_dict
+
+    data = to_dict(load_sim_config("fov360"))
+    data["time_step"] = float("nan")
+    bad = tmp_path / "bad.yaml"
+    bad.write_text(yaml.safe_dump(data))
+    malformed = tmp_path / "malformed.yaml"
+    malformed.write_text("humans: [1, 2\n  radius: : :\n")
+    not_a_dir = tmp_path / "file"
+    not_a_dir.write_text("")
+    for argv, expected in [
+        (["sim", "--experiment", str(bad), "--no-png"], f"{bad}: time_step must be in (0, inf), got nan"),
+        (["sim", "--experiment", str(malformed), "--no-png"], f"{malformed}:2: malformed YAML"),
+        (["sim", "--experiment", "nosuch", "--no-png"], "unknown experiment 'nosuch'"),
+        (["sim", "--policy", str(tmp_path / "none.pt"), "--no-png"], "none.pt"),
+        (["curve", str(tmp_path / "none.csv")], "none.csv: No such file or directory"),
+        (["sim", "--out", str(not_a_dir / "x")], "file/x: Not a directory"),
+    ]:
+        assert main(argv) == 2, argv
+        err = capsys.readouterr().err
+        assert err.count("\n") == 1 and expected in err and "Traceback" not in err, (argv, err)
+    with pytest.raises(ValueError, match="time_step"):  # the traceback, on demand
+        main(["--debug", "sim", "--experiment", str(bad), "--no-png"])
+    for argv in (["sim", "--episodes", "0"], ["sim", "--gif-stride", "-1"], ["report", "--fig7-cases", "1,a"],
+                 ["report", "--episodes", "0"], ["export", "run", "--out", "x.pt", "--num-envs", "0"]):
+        with pytest.raises(SystemExit) as stopped:
+            main(argv)
+        assert stopped.value.code == 2
+        err = capsys.readouterr().err
+        assert f"argument {argv[-2]}:" in err and ">= " in err and "Traceback" not in err, (argv, err)
+
+
 def test_every_documented_subcommand_is_registered():
     from crowdnav_dsrnn.cli import build_parser
 

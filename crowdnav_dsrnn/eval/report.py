@@ -573,7 +573,7 @@ def main_report(args) -> int:
     if not args.force:
         # Every file checked before any is written: a refusal leaves all of them as they were.
         check_no_losses(results_dir, top, results, shipped_models(mdir))
-    readme = build_report(results_dir, mdir, [int(c) for c in args.fig7_cases.split(",")])
+    readme = build_report(results_dir, mdir, args.fig7_cases)
     print(f"wrote {readme} and the figures beside it")
     if update_readme_table(top, results, shipped_models(mdir)):
         print(f"updated the results table in {top}")
@@ -586,7 +586,13 @@ def add_report_arguments(parser) -> None:
     parser.add_argument("--readme", default="README.md", help="README whose marked results block is regenerated")
     parser.add_argument("--evaluate", action="store_true",
                         help="first evaluate every shipped model whose results are missing or from another checkpoint")
-    parser.add_argument("--episodes", type=int, default=500, help="test cases per evaluation with --evaluate")
-    parser.add_argument("--fig7-cases", default="0,1,2", help="test cases shown in Fig. 7 (comma-separated)")
+    from crowdnav_dsrnn.cli import nonnegative_int, positive_int
+
+    def cases(text: str) -> list[int]:
+        return [nonnegative_int(c) for c in text.split(",")]
+
+    parser.add_argument("--episodes", type=positive_int, default=500, help="test cases per evaluation with --evaluate")
+    parser.add_argument("--fig7-cases", type=cases, default=[0, 1, 2],
+                        help="test cases shown in Fig. 7 (comma-separated integers >= 0)")
     parser.add_argument("--force", action="store_true",
                         help="write even where measured table cells would become 'not yet' or vanish")

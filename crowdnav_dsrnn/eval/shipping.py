@@ -192,9 +192,12 @@ def add_export_arguments(parser) -> None:
     parser.add_argument("--out", required=True, help="model file to write, e.g. models/dsrnn_fov90.pt")
     parser.add_argument("--checkpoint", default="best",
                         help="best (best validation success, default), last, or a checkpoint path")
-    parser.add_argument("--revalidate", type=int, default=0, metavar="N",
+    from crowdnav_dsrnn.cli import nonnegative_int, positive_int
+
+    parser.add_argument("--revalidate", type=nonnegative_int, default=0, metavar="N",
                         help="with best: pick among best.pt, the run's top checkpoints (checkpoints/top/) and last.pt by N "
                         f"fresh validation episodes (seeds {REVALIDATION_SEED0}..; e.g. 500); with last or a path: "
                         "only measure it. Writes <name>_selection.json. 0 = off (default)")
-    parser.add_argument("--num-envs", type=int, default=50, help="environments stepped together while re-validating")
+    parser.add_argument("--num-envs", type=positive_int, default=50,
+                        help="environments stepped together while re-validating")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")

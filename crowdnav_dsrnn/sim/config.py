@@ -19,6 +19,14 @@ import yaml
 T = TypeVar("T")
 
 
+def _require(where: str, value: float, low: float = 0.0, high: float = math.inf, *, open_low: bool = True) -> None:
+    """Raise a ValueError naming ``where`` and the valid range unless ``value`` lies in it (NaN never does)."""
+    inside = (value > low if open_low else value >= low) and value <= high
+    if not inside:
+        interval = f"{'(' if open_low else '['}{low:g}, {high:g}{')' if math.isinf(high) else ']'}"
+        raise ValueError(f"{where} must be in {interval}, got {value}")
+
+
 @dataclass(frozen=True)
 class OrcaParams:
     """ORCA parameters with RVO2 semantics (used by the humans and the ORCA robot baseline)."""
@@ -37,6 +45,14 @@ class OrcaParams:
     """Constant radius margin (m) the reference adds inside ORCA, on top of ``safety_space``."""
     responsibility: float = 0.5
     """Share of the avoidance each agent takes (RVO2: 0.5, reciprocal)."""
+
+    def __post_init__(self) -> None:
+        for name in ("neighbor_dist", "time_horizon", "time_horizon_obst"):
+            _require(f"orca.{name}", getattr(self, name))
+        _require("orca.max_neighbors", self.max_neighbors, 1, open_low=False)
+        for name in ("safety_space", "radius_margin"):
+            _require(f"orca.{name}", getattr(self, name), open_low=False)
+        _require("orca.responsibility", self.responsibility, 0.0, 1.0)
 
 
 @dataclass(frozen=True)
@@ -84,8 +100,10 @@ class RobotConfig:
             raise ValueError("robot.max_angular_speed must be positive and the acceleration limits >= 0")
         if not 0.0 < self.fov_deg <= 360.0:
             raise ValueError(f"robot.fov_deg must be in (0, 360], got {self.fov_deg}")
-        if self.radius <= 0 or self.v_pref <= 0:
-            raise ValueError("robot.radius and robot.v_pref must be positive")
+        for name in ("radius", "v_pref"):
+            _require(f"robot.{name}", getattr(self, name))
+        for name in ("max_delta_v", "max_delta_theta"):
+            _require(f"robot.{name}", getattr(self, name), open_low=False)
 
 
 @dataclass(frozen=True)
@@ -132,6 +150,15 @@ class HumanConfig:
                 raise ValueError(f"humans.num_humans_range must satisfy 0 <= lo <= hi, got {self.num_humans_range}")
         if self.num_humans < 0:
             raise ValueError("humans.num_humans must be >= 0")
+        for name in ("radius", "v_pref", "goal_change_interval"):
+            _require(f"humans.{name}", getattr(self, name))
+        for name in ("radius_range", "v_pref_range"):
+            lo, hi = getattr(self, name)
+            _require(f"humans.{name}[0]", lo)
+            _require(f"humans.{name}[1]", hi, lo, open_low=False)
+        _require("humans.start_noise", self.start_noise, open_low=False)
+        for name in ("goal_change_chance", "end_goal_change_chance"):
+            _require(f"humans.{name}", getattr(self, name), 0.0, 1.0, open_low=False)
 
 
 @dataclass(frozen=True)
@@ -281,8 +308,15 @@ class SimConfig:
             raise ValueError(f"scenario must be 'fov' or 'group', got {self.scenario!r}")
         if self.observation_frame not in ("world", "robot"):
             raise ValueError(f"observation_frame must be 'world' or 'robot', got {self.observation_frame!r}")
-        if self.time_step <= 0 or self.time_limit <= 0:
-            raise ValueError("time_step and time_limit must be positive")
+        for name in ("time_step", "time_limit", "circle_radius", "arena_half_width", "group_robot_circle_radius",
+                     "group_member_radius"):
+            _require(name, getattr(self, name))
+        _require("time_step", self.time_step, high=self.time_limit)
+        # Start and goal are resampled until this far apart: it must be below the square's diagonal.
+        _require("robot_goal_min_dist", self.robot_goal_min_dist, 0.0, 2.0 * math.sqrt(2.0) * self.arena_half_width
+                 * (1.0 - 1e-6), open_low=False)
+        _require("group_min_size", self.group_min_size, 1, open_low=False)
+        _require("group_max_size", self.group_max_size, self.group_min_size, open_low=False)
 
     @property
     def max_steps(self) -> int:
