@@ -462,3 +462,88 @@ def test_an_episode_through_the_nodes_matches_the_simulator_rollout(ros, model_p
         clipped = action / speed * v_pref if speed > v_pref else action
         np.testing.assert_allclose(executed, clipped, atol=1e-5, err_msg=f"step {k}")
     assert max(float(np.hypot(*a)) for a in expected) > 0.3  # the robot really moved
+
+
+def test_policy_node_message_callbacks_fuzzed(ros, model_path):
+    """Any sequence of odometry, humans, goal messages and control steps: no exception escapes a
+    callback, every cmd_vel is finite and within the limits, and once valid input returns (a
+    goal, then robot state and humans on a timeline of its own) the robot drives again."""
+    hypothesis = pytest.importorskip("hypothesis")
+    from hypothesis import strategies as st
+
+    make, _ = ros
+    node = make(PolicyNode, parameter_overrides=[Parameter("model", value=str(model_path)),
+                                                 Parameter("use_sim_time", value=True)])
+    sent = []
+
+    class Recorder:
+        def publish(self, msg):
+            sent.append(msg)
+
+    node._cmd_pub = Recorder()
+    config = node._params.config
+
+    def callback(name):
+        raw = getattr(PolicyNode, name)
+        return lambda msg: raw(node, msg)  # the node's callbacks, as the executor calls them
+
+    on_robot, on_humans, on_goal = callback("_on_robot_state"), callback("_on_humans"), callback("_on_goal")
+    special = st.sampled_from([math.nan, math.inf, -math.inf, 1e39, -1e39, 1e38, 0.0])
+    value = st.one_of(st.floats(-20.0, 20.0), special)
+    stamp_ns = st.one_of(st.integers(0, 30 * 10**9), st.sampled_from([10**15, (2**31 - 1) * 10**9]))
+    frame = st.sampled_from(["odom", "odom", "map", ""])
+
+    @st.composite
+    def odometry(draw):
+        msg = robot_state(draw(stamp_ns), (draw(value), draw(value)), draw(st.floats(-7.0, 7.0)),
+                          (draw(value), draw(value)), frame=draw(frame))
+        if draw(st.booleans()):  # any orientation, also no rotation at all
+            q = msg.pose.pose.orientation
+            q.x, q.y, q.z, q.w = (draw(value) for _ in range(4))
+        return msg
+
+    @st.composite
+    def marker_array(draw):
+        msg = MarkerArray()
+        for _ in range(draw(st.integers(0, 12))):
+            m = Marker(id=draw(st.integers(-3, 6)), type=draw(st.sampled_from([Marker.CYLINDER, Marker.SPHERE,
+                                                                                Marker.TEXT_VIEW_FACING])),
+                       action=draw(st.sampled_from([Marker.ADD, Marker.ADD, Marker.DELETE, Marker.DELETEALL])))
+            m.header.stamp, m.header.frame_id = ri.ns_to_stamp(draw(stamp_ns)), draw(frame)
+            m.pose.position.x, m.pose.position.y, m.scale.x = draw(value), draw(value), draw(value)
+            msg.markers.append(m)
+        return msg
+
+    goals = st.builds(lambda s, x, y, f: goal(s, x, y, frame=f), stamp_ns, value, value, frame)
+    event = st.one_of(st.tuples(st.just(on_robot), odometry()), st.tuples(st.just(on_humans), marker_array()),
+                      st.tuples(st.just(on_goal), goals), st.just((None, None)))
+
+    def check_commands():
+        for twist in sent:
+            v = (twist.linear.x, twist.linear.y, twist.angular.z)
+            assert ri.twist_is_finite(twist), v
+            assert math.hypot(v[0], v[1]) <= config.max_linear_speed + 1e-9, v
+            assert abs(v[2]) <= config.max_angular_speed + 1e-9, v
+        sent.clear()
+
+    @hypothesis.settings(max_examples=150, deadline=None, derandomize=True, database=None)
+    @hypothesis.given(st.lists(event, max_size=25))
+    def run(events):
+        for handler, msg in events:
+            if handler is None:
+                node._control()  # what the control timer does
+            else:
+                handler(msg)     # raises if a bad message escapes the node's own checks
+        check_commands()
+        on_goal(goal(50 * 10**9, 4.125, 0.375))
+        stamp = 40 * 10**9
+        for _ in range(12):      # 3 s: past any reorder window of the fuzzed stamps
+            stamp += 250_000_000
+            on_robot(robot_state(stamp))
+            on_humans(humans(stamp, [(2.0, 1.0)]))
+            node._control()
+        last = sent[-1]
+        check_commands()
+        assert math.hypot(last.linear.x, last.linear.y) > 0.0, "no recovery after valid input"
+
+    run()
