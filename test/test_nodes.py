@@ -162,6 +162,23 @@ def test_policy_node_fails_at_start_up_without_its_model(ros, tmp_path):
     assert policy_main(["--ros-args", "-p", f"model:={missing}"]) == 1
 
 
+def test_integer_for_a_float_parameter_and_a_malformed_params_file(ros, model_path, tmp_path, capfd):
+    make, _ = ros
+    node = make(PolicyNode, parameter_overrides=[Parameter("model", value=str(model_path)),
+                                                 Parameter("input_timeout", value=1)])
+    assert node._params.config.input_timeout == 1.0 and isinstance(node._params.config.input_timeout, float)
+    assert node.set_parameters([Parameter("max_linear_speed", value=2)])[0].successful
+    assert node._params.config.max_linear_speed == 2.0
+    rejected = node.set_parameters([Parameter("input_timeout", value="soon")])[0]
+    assert not rejected.successful and "input_timeout must be a number" in rejected.reason
+    malformed = tmp_path / "params.yaml"
+    malformed.write_text("policy_node:\n  ros__parameters: [1, 2\n  x: : :\n")
+    capfd.readouterr()
+    assert policy_main(["--ros-args", "--params-file", str(malformed)]) == 1
+    err = capfd.readouterr().err
+    assert "Traceback" not in err and "cannot start" in err and str(malformed) in err
+
+
 def test_policy_node_survives_bad_input_and_stops_safely(ros, model_path):
     make, executor = ros
     # Sim time without a /clock: "now" is the newest input stamp, the test's stamps are never stale.

@@ -66,10 +66,13 @@ class DataclassParameters:
         defaults = cls()
         self._names = [f.name for f in dataclasses.fields(cls)]
         for name in self._names:
-            descriptor = ParameterDescriptor(description=docs.get(name, ""), read_only=name in read_only)
+            # A float field takes an integer too (`-p input_timeout:=1`): typed dynamically, its
+            # value converted and checked by _convert.
+            descriptor = ParameterDescriptor(description=docs.get(name, ""), read_only=name in read_only,
+                                             dynamic_typing=self._hints[name] is float)
             node.declare_parameter(name, _to_parameter(getattr(defaults, name)), descriptor)
-        values = {name: self._convert(name, node.get_parameter(name).value) for name in self._names}
         try:
+            values = {name: self._convert(name, node.get_parameter(name).value) for name in self._names}
             self.config = cls(**values)
         except (TypeError, ValueError) as exc:
             raise ValueError(f"{node.get_name()}: invalid parameters: {exc}") from exc
@@ -79,6 +82,10 @@ class DataclassParameters:
     def _convert(self, name: str, value: Any) -> Any:
         if get_origin(self._hints[name]) is tuple:
             return tuple(float(v) for v in value)
+        if self._hints[name] is float:
+            if isinstance(value, bool) or not isinstance(value, (int, float)):
+                raise ValueError(f"{name} must be a number, got {value!r}")
+            return float(value)
         return value
 
     def _candidate(self, parameters: list[Parameter]):
@@ -144,7 +151,11 @@ def run_node(make_node: Callable[[], Any], name: str, startup_errors: tuple[type
     import rclpy
     from rclpy.executors import ExternalShutdownException
 
-    rclpy.init(args=args)
+    try:
+        rclpy.init(args=args)
+    except Exception as exc:  # noqa: BLE001 - rclpy reports a malformed --params-file so, as RCLError
+        rclpy.logging.get_logger(name).fatal(" ".join(f"cannot start: {exc}".split()))
+        return 1
     try:
         node = make_node()
     except startup_errors as exc:
