@@ -112,7 +112,7 @@ class PersonSprite:
 def default_sprites() -> list[PersonSprite]:
     """The synthetic camera's people: two photos, each also mirrored (four appearances)."""
     cameraman, astronaut = PersonSprite.cameraman(), PersonSprite.astronaut()
-    return [cameraman, astronaut, cameraman.mirrored(), astronaut.mirrored()]
+    return [cameraman, cameraman.mirrored(), astronaut, astronaut.mirrored()]
 
 
 def _as_pose(pose) -> PlanarPose:

@@ -183,3 +183,31 @@ def test_sensing_presets_and_files(tmp_path):
         load_sensing_config(path)
     with pytest.raises(FileNotFoundError, match="perfect, noisy or a YAML path"):
         load_sensing_config(tmp_path / "missing.yaml")
+
+
+def test_start_probability_calibration_reproduces_the_published_rates():
+    """Detections in runs: data made with start_prob below detection_prob. The fit takes
+    detection_prob from the continuations, then calibrates start_prob by simulation until the
+    model publishes as often as the data (start_prob itself is weakly identified: the published
+    rate depends on it much less than on detection_prob)."""
+    from crowdnav_dsrnn.eval.perception_fit import calibrate_start_prob, statistics
+
+    cfg = load_sim_config("turtlebot")
+    bins = (3.0, 6.0)
+    true = SensingConfig(range_bins=bins, detection_prob=(0.9, 0.85, 0.6), start_prob=(0.5, 0.3, 0.2),
+                         confirm_delay=0.5, max_age=2.0)
+    seeds = range(30_000, 30_150)
+    data = measure_model(dataclasses.replace(cfg, sensing=true), seeds)
+    fit, _ = fit_sensing(data, bins=bins)
+    assert fit.detection_prob[:2] == pytest.approx(true.detection_prob[:2], abs=0.05)
+    before = statistics(measure_model(dataclasses.replace(cfg, sensing=fit), seeds), bins)["bins"]
+    calibrated, history = calibrate_start_prob(fit, data, cfg, seeds, iterations=8, bins=bins)
+    after = statistics(measure_model(dataclasses.replace(cfg, sensing=calibrated), seeds), bins)["bins"]
+    target = statistics(data, bins)["bins"]
+    assert len(history) == 8
+    for k in (0, 1):
+        assert calibrated.start_prob[k] < calibrated.detection_prob[k]
+        assert calibrated.start_prob[k] == pytest.approx(true.start_prob[k], abs=0.15)
+        # Independent steps (start = detection) publish too often; the calibrated model does not.
+        assert before[k]["published_rate"] - target[k]["published_rate"] > 0.05
+        assert after[k]["published_rate"] == pytest.approx(target[k]["published_rate"], abs=0.03)

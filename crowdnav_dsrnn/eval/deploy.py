@@ -21,6 +21,8 @@ from pathlib import Path
 from typing import Any
 
 MODES = ("sim", "sim_noise", "closed_loop")
+FIT_FIGURE = "perception_fit/model_vs_measurement.png"
+"""Where :func:`plot_perception_fit` draws, relative to the results directory."""
 MODE_LABELS = {"sim": "simulator, perfect sensing", "sim_noise": "simulator, fitted sensing model",
                "closed_loop": "ROS graph, camera + yolov3-tiny, real time"}
 METHOD_LABELS = {"dsrnn_turtlebot": "DS-RNN TurtleBot (diff-drive, 69.4°)",
@@ -161,7 +163,7 @@ def plot_perception_fit(results_dir: Path) -> Path | None:
         ax.grid(alpha=0.3)
     axes[0].legend(fontsize=8)
     fig.tight_layout()
-    out = results_dir / "perception_fit" / "model_vs_measurement.png"
+    out = results_dir / FIT_FIGURE
     out.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(out, dpi=110)
     plt.close(fig)

@@ -22,7 +22,10 @@ Per frame: the ids of published tracks that match no human (false positives) and
 time. Estimators (``fit_sensing``):
 
 - detection probability per range bin: P(published at t | published at t-1, in view and not
-  occluded at t), which for a confirmed track is the per-step detection probability;
+  occluded at t), which for a confirmed track is the per-step detection probability; the
+  probability after a missed step (``start_prob``: detections come in runs) is then calibrated
+  by simulation so that the model publishes in-view people as often as measured
+  (:func:`calibrate_start_prob`);
 - occlusion: the same rate for occluded humans (reported); the model hides a person above 0.5;
 - confirmation delay: the most frequent number of steps from a human coming into view (after
   more than ``max_age`` unpublished) to its first publication;
@@ -314,7 +317,7 @@ def statistics(m: Measurements, bins: Sequence[float] = RANGE_BINS) -> dict[str,
 
 
 def fit_sensing(m: Measurements, bins: Sequence[float] = RANGE_BINS, max_age: float = 2.0,
-                min_samples: int = 20) -> tuple[SensingConfig, dict[str, Any]]:
+                min_samples: int = 10) -> tuple[SensingConfig, dict[str, Any]]:
     """Fit a :class:`SensingConfig` to measurements (module docstring); returns it and diagnostics.
 
     ``max_age`` is the tracker's (not identifiable from step-rate data; perception_node's default).
@@ -406,6 +409,32 @@ def fit_sensing(m: Measurements, bins: Sequence[float] = RANGE_BINS, max_age: fl
     return config, diagnostics
 
 
+def calibrate_start_prob(config: SensingConfig, measured: Measurements, sim_config: SimConfig,
+                         seeds: Sequence[int], iterations: int = 12, min_records: int = 100,
+                         bins: Sequence[float] = RANGE_BINS) -> tuple[SensingConfig, list[list[float]]]:
+    """Fit ``start_prob`` (the detection probability after a missed step) by simulated moments:
+    run the model on the measured episodes and scale each bin's start probability until the
+    model publishes in-view people as often as the measurement did. Returns the config and the
+    start probabilities of each iteration. Bins with fewer than ``min_records`` in-view records
+    take the nearest calibrated bin's value."""
+    target = statistics(measured, bins)["bins"]
+    start = list(config.detection_prob)
+    calibrated = [k for k, row in enumerate(target) if row["in_view"] >= min_records and row["published_rate"]]
+    history = []
+    for _ in range(iterations):
+        trial = dataclasses.replace(config, start_prob=tuple(start))
+        model = statistics(measure_model(dataclasses.replace(sim_config, sensing=trial), seeds), bins)["bins"]
+        for k in calibrated:
+            rate = model[k]["published_rate"]
+            if rate:
+                start[k] = float(np.clip(start[k] * target[k]["published_rate"] / rate, 0.01, 1.0))
+        history.append([round(x, 4) for x in start])
+    if calibrated:
+        start = [start[min(calibrated, key=lambda q: abs(q - k))] if k not in calibrated else start[k]
+                 for k in range(len(start))]
+    return dataclasses.replace(config, start_prob=tuple(round(x, 4) for x in start)), history
+
+
 def write_fit(config: SensingConfig, diagnostics: dict[str, Any], measurements: Measurements,
               params_path: Path, data_path: Path, command: str) -> None:
     """The fitted parameters (YAML, loadable with ``--sensing``) and the data they came from (JSON)."""
@@ -427,15 +456,20 @@ def main_perception_fit(args) -> int:
 
     sim_config = load_sim_config(args.experiment)
     seeds = [FIT_SEED_OFFSET + args.first_episode + k for k in range(args.episodes)]
-    measured = measure_pipeline(sim_config, seeds, progress=not args.quiet)
+    if args.from_data:
+        measured = Measurements.from_json(json.loads(Path(args.from_data).read_text())["measurements"])
+    else:
+        measured = measure_pipeline(sim_config, seeds, progress=not args.quiet)
     config, diagnostics = fit_sensing(measured)
+    config, history = calibrate_start_prob(config, measured, sim_config, seeds)
+    diagnostics["start_prob_iterations"] = history
     # The fitted model measured on the same episodes, for the per-bin comparison.
     model_data = measure_model(dataclasses.replace(sim_config, sensing=config), seeds)
     diagnostics["model_statistics"] = statistics(model_data)
     params = Path(args.out) if args.out else config_dir() / "sensing" / "d435_fitted.yaml"
     data = Path(args.data)
     command = (f"crowdnav perception-fit --experiment {args.experiment} --episodes {args.episodes} "
-               f"--first-episode {args.first_episode}")
+               f"--first-episode {args.first_episode}" + (f" --from-data {args.from_data}" if args.from_data else ""))
     write_fit(config, diagnostics, measured, params, data, command)
     print(f"fitted on {measured.frames} frames: detection {config.detection_prob}, noise {config.position_noise}, "
           f"confirm {config.confirm_delay} s, latency {config.latency} s, switches {config.id_switch_rate}/s, "
@@ -451,4 +485,6 @@ def add_perception_fit_arguments(parser) -> None:
     parser.add_argument("--out", help="fitted parameters (default config/sensing/d435_fitted.yaml)")
     parser.add_argument("--data", default="results/perception_fit/fit.json",
                         help="measurements and diagnostics (JSON)")
+    parser.add_argument("--from-data", help="refit from the measurements of an earlier fit.json instead of "
+                        "running the pipeline (same --episodes / --first-episode)")
     parser.add_argument("--quiet", action="store_true", help="no progress bar")

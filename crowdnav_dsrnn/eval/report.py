@@ -382,10 +382,22 @@ def build_report(results_dir: Path, models_dir: Path | None, fig7_cases: list[in
     fig7 = [plot_fig7(e, fig7_cases, results_dir / f"fig7_{e}.png", models_dir) for e in ("group20", "fov90")]
     models = shipped_models(models_dir)
     curves = plot_training_curves(models, results_dir / "training_curves.png")
+    from crowdnav_dsrnn.eval.deploy import plot_perception_fit
+
+    plot_perception_fit(results_dir)
     (results_dir / "table1.md").write_text(table1_markdown(results) + "\n")
     readme = results_dir / "README.md"
     readme.write_text(report_markdown(results_dir, results, models, [fig5, fig6, *fig7], curves))
     return readme
+
+
+def _deploy_sections(results_dir: Path) -> list[str]:
+    """The TurtleBot deployment table and the sensing-model fit (:mod:`crowdnav_dsrnn.eval.deploy`)."""
+    from crowdnav_dsrnn.eval.deploy import FIT_FIGURE, deploy_markdown, perception_fit_markdown
+
+    figure = results_dir / FIT_FIGURE
+    figure = figure if figure.is_file() else None
+    return [text + "\n" for text in (deploy_markdown(results_dir), perception_fit_markdown(results_dir, figure)) if text]
 
 
 def report_markdown(results_dir: Path, results, models: list[dict[str, Any]], figures: list[Path],
@@ -437,6 +449,7 @@ def report_markdown(results_dir: Path, results, models: list[dict[str, Any]], fi
         models_markdown(models, results),
         "",
         *([f"![Training curves]({curves.name})", ""] if curves else []),
+        *_deploy_sections(results_dir),
         *([f"## What we tried and noticed (hand-written: [{NOTES_FILE}]({NOTES_FILE}))", "",
            notes.read_text(encoding="utf-8").strip(), ""] if notes.is_file() else []),
         "## Not yet evaluated",

@@ -59,7 +59,7 @@ from crowdnav_dsrnn.rl.checkpoint import atomic_torch_save, checkpoint_payload, 
 from crowdnav_dsrnn.rl.networks import Hidden, NetworkConfig, Policy, build_network
 from crowdnav_dsrnn.rl.rollout import run_episodes, summarize_episodes
 from crowdnav_dsrnn.sim import kernels as K
-from crowdnav_dsrnn.sim.config import SimConfig, from_dict, load_sim_config, replace_path, to_dict
+from crowdnav_dsrnn.sim.config import SimConfig, from_dict, load_sim_config, replace_path, to_dict, with_sensing
 from crowdnav_dsrnn.sim.env import CrowdSimVectorEnv
 
 TRAIN_SEED_BASE = 2000
@@ -80,6 +80,10 @@ class TrainConfig:
     sim: dict[str, Any] = field(default_factory=dict)
     """Overrides of the simulator config, nested (``{robot: {fov_deg: 90}}``) or dotted
     (``{"robot.fov_deg": 90}``)."""
+    sensing: str | None = None
+    """The sensing model trained with: ``perfect``, ``noisy`` (fitted to perception_node,
+    ``config/sensing/d435_fitted.yaml``) or a YAML path; None keeps the experiment's. Applied
+    before ``sim``; the resolved model is stored in the run's ``sim_config.yaml``."""
     network: NetworkConfig = field(default_factory=NetworkConfig)
     """The actor-critic network (kind "dsrnn" or "rnn_attn" and its sizes)."""
     total_steps: int = 10_000_000
@@ -234,7 +238,7 @@ def load_train_config(path: str | os.PathLike | None = None, overrides: Sequence
 
 def sim_config_of(cfg: TrainConfig) -> SimConfig:
     """The simulator config of a training config: the experiment with ``cfg.sim`` applied."""
-    sim_config = load_sim_config(cfg.experiment)
+    sim_config = with_sensing(load_sim_config(cfg.experiment), cfg.sensing)
     for dotted, value in _flatten(cfg.sim).items():
         sim_config = replace_path(sim_config, dotted, value)
     return sim_config

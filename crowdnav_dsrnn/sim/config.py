@@ -204,6 +204,10 @@ class SensingConfig:
     detection_prob: tuple[float, ...] = ()
     """Per range bin (len(range_bins) + 1 values), probability that a visible, unoccluded person
     is detected in a step; empty = 1."""
+    start_prob: tuple[float, ...] = ()
+    """Per range bin, probability of a detection in a step that follows a step without one
+    (detections come in runs: a person the detector misses tends to stay missed); empty = the
+    bin's ``detection_prob``, i.e. independent steps."""
     position_noise: tuple[float, ...] = ()
     """Per range bin, standard deviation (m) of the position error per axis; empty = 0."""
     confirm_delay: float = 0.0
@@ -225,12 +229,13 @@ class SensingConfig:
         nb = len(self.range_bins) + 1
         if list(self.range_bins) != sorted(self.range_bins) or any(b <= 0 for b in self.range_bins):
             raise ValueError(f"sensing.range_bins must be positive and increasing, got {self.range_bins}")
-        for name in ("detection_prob", "position_noise"):
+        for name in ("detection_prob", "start_prob", "position_noise"):
             values = getattr(self, name)
             if values and len(values) != nb:
                 raise ValueError(f"sensing.{name} needs {nb} values (one per range bin), got {len(values)}")
-        if any(not 0.0 <= p <= 1.0 for p in self.detection_prob):
-            raise ValueError(f"sensing.detection_prob must lie in [0, 1], got {self.detection_prob}")
+        if any(not 0.0 <= p <= 1.0 for p in self.detection_prob + self.start_prob):
+            raise ValueError(f"sensing.detection_prob and start_prob must lie in [0, 1], got "
+                             f"{self.detection_prob}, {self.start_prob}")
         if any(s < 0 for s in self.position_noise):
             raise ValueError("sensing.position_noise must be >= 0")
         for name in ("max_range", "min_range", "confirm_delay", "max_age", "id_switch_rate",
@@ -247,7 +252,8 @@ class SensingConfig:
     def is_identity(self) -> bool:
         """Perfect sensing: the ground truth inside the FoV."""
         return (self.max_range == 0.0 and self.min_range == 0.0 and not self.occlusion
-                and all(p == 1.0 for p in self.detection_prob) and all(s == 0.0 for s in self.position_noise)
+                and all(p == 1.0 for p in self.detection_prob + self.start_prob)
+                and all(s == 0.0 for s in self.position_noise)
                 and self.confirm_delay == 0.0 and self.id_switch_rate == 0.0
                 and self.false_positive_rate == 0.0 and self.latency == 0.0)
 

@@ -9,7 +9,8 @@ Per step and per human slot, :func:`sense_batch` decides
    [``min_range``, ``max_range``] of the camera, and not **occluded**: a person is hidden when
    more than ``occlusion_threshold`` of its angular width, seen from the camera, is covered by
    nearer people (``occlusion_rays`` rays across its width);
-2. **detection**: with probability ``detection_prob`` of its range bin (``range_bins``);
+2. **detection**: with probability ``detection_prob`` of its range bin (``range_bins``) when it was
+   detected in the previous step, ``start_prob`` when it was not (detections come in runs);
 3. **tracking**: a new track is published only after ``confirm_delay`` seconds of detections in a
    row (the tracker's ``n_init``); a confirmed track missed for at most ``max_age`` seconds is
    published again at its next detection, a longer gap loses it (confirmation starts over);
@@ -50,7 +51,7 @@ from crowdnav_dsrnn.sim.kernels import rng_uniform
 
 
 def pack_sensing(config: SensingConfig, fov: float, camera_yaw: float, dt: float):
-    """The kernel's (params, bin edges, detection prob per bin, noise per bin) for ``config``."""
+    """The kernel's (params, bin edges, detection prob per bin, start prob per bin, noise per bin)."""
     nb = len(config.range_bins) + 1
     sp = np.zeros(NUM_SENSING_PARAMS)
     sp[S_FOV] = fov
@@ -69,8 +70,9 @@ def pack_sensing(config: SensingConfig, fov: float, camera_yaw: float, dt: float
     sp[S_FP_FAR] = config.max_range if config.max_range > 0 else 6.0
     edges = np.asarray(config.range_bins, dtype=np.float64)
     pdet = np.asarray(config.detection_prob or (1.0,) * nb, dtype=np.float64)
+    pstart = np.asarray(config.start_prob or tuple(pdet), dtype=np.float64)
     noise = np.asarray(config.position_noise or (0.0,) * nb, dtype=np.float64)
-    return sp, edges, pdet, noise
+    return sp, edges, pdet, pstart, noise
 
 
 def sensing_seed_state(seed: int) -> np.ndarray:
@@ -148,7 +150,7 @@ def occluded_fraction(cx, cy, px, py, radius, others_x, others_y, others_r, n_ra
 
 
 @njit(cache=True)
-def sense_batch(sp, edges, pdet, noise, mask, rng, r_pos, r_theta, h_pos, h_vel, h_radius, h_present,
+def sense_batch(sp, edges, pdet, pstart, noise, mask, rng, r_pos, r_theta, h_pos, h_vel, h_radius, h_present,
                 hits, misses, confirmed, fp_left, fp_pos, out_pos, out_vel, out_present, out_detected,
                 out_switch):
     """One step of the sensing model for every environment with ``mask[i]`` (module docstring).
@@ -236,8 +238,9 @@ def sense_batch(sp, edges, pdet, noise, mask, rng, r_pos, r_theta, h_pos, h_vel,
             while b < edges.shape[0] and dist >= edges[b]:
                 b += 1
             detected = visible
-            if detected and pdet[b] < 1.0:
-                detected = rng_uniform(rng, i) < pdet[b]
+            p_b = pdet[b] if (hits[i, j] > 0 and misses[i, j] == 0) else pstart[b]
+            if detected and p_b < 1.0:
+                detected = rng_uniform(rng, i) < p_b
             if detected:
                 hits[i, j] += 1
                 misses[i, j] = 0
