@@ -127,6 +127,10 @@ def test_node_limits_only_tighten_the_models(turtlebot):
 
 
 def test_gymnasium_env_and_episode_runner_use_normalised_actions(turtlebot):
+    import gymnasium as gym
+
+    registered = gym.make("CrowdNav-TurtleBot-v0")
+    assert registered.unwrapped.config.robot.kinematics == "diff_drive"
     env = CrowdSimEnv(turtlebot)
     assert env.action_space.low.tolist() == [-1.0, -1.0] and env.action_space.high.tolist() == [1.0, 1.0]
     env.reset(seed=5)

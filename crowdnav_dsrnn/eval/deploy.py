@@ -83,7 +83,8 @@ def deploy_markdown(results_dir: Path) -> str:
     if ours["sim"] is not None:
         s = ours["sim"]["success_rate"]
         check(s >= GOALS["sim_success"], f"sim success {s:.2f} (goal >= 0.90)")
-    return "\n".join(lines)
+    ablation = ablation_markdown(results_dir)
+    return "\n".join(lines + (["", ablation] if ablation else []))
 
 
 def load_fit(results_dir: Path) -> dict[str, Any] | None:
@@ -216,6 +217,10 @@ def main_deploy(args) -> int:
     """``crowdnav deploy``: the deployment table's evaluations (results/deploy/)."""
     from crowdnav_dsrnn.eval.evaluate import format_summary
 
+    if args.ablate:
+        run_ablation(args.ablate, args.episodes, args.first_case, Path(args.out_dir) / "ablation.json",
+                     progress=not args.quiet)
+        return 0
     modes = args.modes.split(",")
     unknown = sorted(set(modes) - set(MODES))
     if unknown:
@@ -239,4 +244,85 @@ def add_deploy_arguments(parser) -> None:
     parser.add_argument("--episodes", type=int, default=200, help="test cases (default 200)")
     parser.add_argument("--first-case", type=int, default=0, help="first test case K (seed 1000 + K)")
     parser.add_argument("--out-dir", default="results/deploy", help="where the JSON files go")
+    parser.add_argument("--ablate", metavar="MODEL",
+                        help="instead: MODEL under each part of the sensing model switched off (ablation.json)")
     parser.add_argument("--quiet", action="store_true", help="no progress bars")
+
+
+ABLATIONS = {
+    "perfect": "perfect sensing",
+    "noisy": "the fitted sensing model",
+    "no_misses": "fitted, but every visible person detected (detection and start probability 1)",
+    "no_noise": "fitted, but no position noise",
+    "no_delay": "fitted, but no confirmation delay",
+    "no_latency": "fitted, but no latency",
+    "no_occlusion": "fitted, but nobody hidden by nearer people",
+    "no_switches": "fitted, but no identity switches or false positives",
+    "perfect_fov360": "perfect sensing with a 360° view (the camera's limit, not the tracker's)",
+}
+"""Where the loss comes from: the model on the same cases with one part of the sensing model off."""
+
+
+def ablation_config(sim_config, name: str):
+    """``sim_config`` with the sensing of ablation ``name`` (:data:`ABLATIONS`)."""
+    import dataclasses
+
+    from crowdnav_dsrnn.sim.config import SensingConfig, load_sensing_config
+
+    if name in ("perfect", "perfect_fov360"):
+        cfg = dataclasses.replace(sim_config, sensing=SensingConfig())
+        if name == "perfect_fov360":
+            cfg = dataclasses.replace(cfg, robot=dataclasses.replace(cfg.robot, fov_deg=360.0))
+        return cfg
+    fitted = load_sensing_config("noisy")
+    changes = {"noisy": {}, "no_misses": {"detection_prob": (), "start_prob": ()},
+               "no_noise": {"position_noise": ()}, "no_delay": {"confirm_delay": 0.0},
+               "no_latency": {"latency": 0.0}, "no_occlusion": {"occlusion": False},
+               "no_switches": {"id_switch_rate": 0.0, "false_positive_rate": 0.0}}[name]
+    return dataclasses.replace(sim_config, sensing=dataclasses.replace(fitted, **changes))
+
+
+def run_ablation(model: str, episodes: int, first_case: int, out: Path, experiment: str = "turtlebot",
+                 progress: bool = True) -> dict[str, Any]:
+    """``model`` on the same cases under every :data:`ABLATIONS` variant; writes ``out``."""
+    from crowdnav_dsrnn.control.controller import resolve_model
+    from crowdnav_dsrnn.eval.evaluate import evaluate, write_summary
+    from crowdnav_dsrnn.rl.checkpoint import load_policy
+    from crowdnav_dsrnn.sim.config import load_sim_config
+
+    path = resolve_model(model)
+    network, meta = load_policy(path)
+    base = load_sim_config(experiment)
+    rows = {}
+    for name in ABLATIONS:
+        summary = evaluate(network, ablation_config(base, name), method=path.stem, experiment=experiment,
+                           episodes=episodes, first_case=first_case, progress=progress)
+        rows[name] = {k: summary[k] for k in ("success_rate", "collision_rate", "timeout_rate", "nav_time_s")}
+        print(f"{name:>15s}  success {rows[name]['success_rate']:.3f}  collision {rows[name]['collision_rate']:.3f}"
+              f"  timeout {rows[name]['timeout_rate']:.3f}", flush=True)
+    result = {"model": str(path), "model_global_step": int(meta["global_step"]), "experiment": experiment,
+              "episodes": episodes, "first_case": first_case, "ablations": rows,
+              "command": f"crowdnav deploy --ablate {path.name} --episodes {episodes} --first-case {first_case}"}
+    write_summary(result, out)
+    return result
+
+
+def ablation_markdown(results_dir: Path) -> str:
+    """The loss decomposition table ('' without ``results/deploy/ablation.json``)."""
+    path = results_dir / "deploy" / "ablation.json"
+    if not path.is_file():
+        return ""
+    data = json.loads(path.read_text())
+    rows = data["ablations"]
+    base = rows["noisy"]["success_rate"]
+    lines = ["### Where the loss comes from", "",
+             f"`{data['command']}`: {Path(data['model']).name} ({data['model_global_step'] / 1e6:.2f}M steps) on "
+             f"test cases {data['first_case']}..{data['first_case'] + data['episodes'] - 1} in the simulator, "
+             "with one part of the fitted sensing model switched off at a time.", "",
+             "| sensing | success | collision | timeout | success vs fitted |", "|---|---|---|---|---|"]
+    for name, label in ABLATIONS.items():
+        if name in rows:
+            r = rows[name]
+            lines.append(f"| {label} | {r['success_rate']:.3f} | {r['collision_rate']:.3f} | {r['timeout_rate']:.3f} | "
+                         f"{r['success_rate'] - base:+.3f} |")
+    return "\n".join(lines)
