@@ -14,6 +14,9 @@
 
   <exec_depend>rclpy</exec_depend>
   <exec_depend>ament_index_python</exec_depend>
+  <exec_depend>builtin_interfaces</exec_depend>
+  <exec_depend>rcl_interfaces</exec_depend>
+  <exec_depend>rosgraph_msgs</exec_depend>
   <exec_depend>geometry_msgs</exec_depend>
   <exec_depend>nav_msgs</exec_depend>
   <exec_depend>sensor_msgs</exec_depend>
@@ -26,6 +29,7 @@
   <exec_depend>python3-opencv</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
   <exec_depend>python3-skimage</exec_depend>
+  <exec_depend>python3-tqdm</exec_depend>
   <!-- torch, numba, filterpy and gymnasium have no reliable rosdep keys: pip installs them
        from requirements.txt (torch pinned to the CPU build). -->
 

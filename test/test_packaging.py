@@ -136,6 +136,22 @@ def test_manifest_declares_runtime_dependencies() -> None:
     assert "python3-pytest" in {e.text for e in root.findall("test_depend")}
 
 
+def test_manifest_declares_every_ros_interface_package_the_code_imports() -> None:
+    """Each `from <pkg>.msg/.srv import` in the installed code names an exec_depend (rosdep
+    would otherwise leave the package out of a robot's install)."""
+    import re
+
+    pattern = re.compile(r"^\s*from ([a-z_]+)\.(?:msg|srv|action) import", re.MULTILINE)
+    imported = set()
+    for folder in ("crowdnav_dsrnn", "perception", "sim_bridge"):
+        for path in (REPO / folder).rglob("*.py"):
+            imported |= set(pattern.findall(path.read_text(encoding="utf-8")))
+    assert {"geometry_msgs", "rosgraph_msgs", "builtin_interfaces", "rcl_interfaces"} <= imported
+    root = ET.parse(MANIFESTS["crowdnav_dsrnn"]).getroot()
+    exec_depends = {e.text for e in root.findall("exec_depend")}
+    assert sorted(imported - exec_depends) == []
+
+
 def test_versions_agree() -> None:
     version = ET.parse(MANIFESTS["crowdnav_dsrnn"]).getroot().findtext("version")
     assert crowdnav_dsrnn.__version__ == version

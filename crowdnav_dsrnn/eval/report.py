@@ -164,6 +164,7 @@ def plot_fig7(experiment: str, cases: list[int], out_png: Path, models_dir: Path
     import matplotlib.pyplot as plt
 
     from crowdnav_dsrnn.eval.record import record_episode
+    from crowdnav_dsrnn.seeds import case_seed
     from crowdnav_dsrnn.sim.env import CrowdSimEnv
     from crowdnav_dsrnn.sim.render import plot_trajectories
 
@@ -174,7 +175,7 @@ def plot_fig7(experiment: str, cases: list[int], out_png: Path, models_dir: Path
     for ax, case in zip(axes, cases):
         episodes = {}
         for label, policy in policies:
-            ep = record_episode(env, policy, 1000 + case)
+            ep = record_episode(env, policy, case_seed(case))
             episodes[f"{label}: {ep.outcome}"] = ep.frames
         plot_trajectories(ax, episodes, f"{EXPERIMENT_LABELS[experiment]}, test case {case}")
     fig.tight_layout()
@@ -182,6 +183,11 @@ def plot_fig7(experiment: str, cases: list[int], out_png: Path, models_dir: Path
     fig.savefig(out_png, dpi=100)
     plt.close(fig)
     return out_png
+
+
+DEPLOYMENT_MODEL_FILES = ("dsrnn_turtlebot.pt",)
+"""Shipped models of the deployment experiment (not a paper experiment: their results are the
+deployment table's, :mod:`crowdnav_dsrnn.eval.deploy`)."""
 
 
 def shipped_models(models_dir: Path | None) -> list[dict[str, Any]]:
@@ -196,7 +202,7 @@ def shipped_models(models_dir: Path | None) -> list[dict[str, Any]]:
     if models_dir is None:
         return []
     out = []
-    for name in dict.fromkeys(MODEL_FILES.values()):
+    for name in [*dict.fromkeys(MODEL_FILES.values()), *DEPLOYMENT_MODEL_FILES]:
         path = models_dir / name
         if not path.is_file():
             continue
@@ -247,6 +253,9 @@ def models_markdown(models: list[dict[str, Any]], results, link_prefix: str = ".
             tests.append(f"{EXPERIMENT_LABELS[e]}: " + (
                 f"{r['success_rate']:.3f} / {r['collision_rate']:.3f} / {r['timeout_rate']:.3f}, "
                 f"{_fmt(r['nav_time_s'])} s" if r else "not evaluated yet"))
+        if not m["experiments"]:
+            tests.append(f"[deployment table]({link_prefix}results/README.md"
+                         "#deployment-the-turtlebot-experiment-three-ways-of-sensing)")
         training = f"{m['train_experiment']}, PPO, {m['num_envs']} envs, lr {m['lr']:g}" if m["lr"] else m["train_experiment"]
         lines.append(f"| `models/{m['file']}` | {METHOD_LABELS[m['kind']]} ({m['parameters']:,} parameters) | "
                      f"{training} | {picked} | {'<br>'.join(tests)} |")
