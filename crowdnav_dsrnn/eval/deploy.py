@@ -187,10 +187,11 @@ def run_deploy(method: str, mode: str, episodes: int, first_case: int, out: Path
         if method in HOLONOMIC_MODELS:
             raise ValueError(f"{method} is holonomic: the policy node drives only its own robot "
                              "(closed loop: dsrnn_turtlebot and orca)")
-        from crowdnav_dsrnn.graph import run_graph
+        from crowdnav_dsrnn.graph import format_record, run_graph
 
         summary = run_graph(model or "orca", experiment=experiment, episodes=episodes, first_case=first_case,
-                            perception=True, realtime=True, timeout=max(900.0, 120.0 * episodes))
+                            perception=True, realtime=True, timeout=max(900.0, 120.0 * episodes),
+                            on_outcome=(lambda r: print(format_record(r), flush=True)) if progress else None)
         summary["mode"] = "closed_loop"
     else:
         sim_config = with_sensing(load_sim_config(experiment), "perfect" if mode == "sim" else "noisy")
