@@ -1,6 +1,6 @@
 """Perception throughput: frames/s of detect + track + fuse on 640x480 RGB-D frames.
 
-The frames are synthetic-camera renders (``perception.synthetic_camera``) of five humans
+The frames are synthetic-camera renders (``sim_bridge.synthetic_camera``) of five humans
 walking 1.5-6 m in front of the robot; each frame runs the full
 :class:`~perception.pipeline.PerceptionPipeline` (YOLO, HSV appearance, tracker, depth fusion)
 with OpenCV limited to one and to two threads. Two networks at the same input size:
@@ -43,7 +43,7 @@ from perception.config import PerceptionConfig
 from perception.depth_fusion import depth_to_metres
 from perception.fetch_weights import fetch
 from perception.pipeline import PerceptionPipeline
-from perception.synthetic_camera import SyntheticCamera
+from sim_bridge.synthetic_camera import SyntheticCamera
 
 GOALS = {"yolov3-tiny": 15.0, "yolov3": 2.0}
 

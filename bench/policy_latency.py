@@ -57,7 +57,8 @@ def network():
 
 def measure(net, num_humans: int, steps: int, warmup: int = 50) -> dict:
     from crowdnav_dsrnn import ros_interface as ri
-    from crowdnav_dsrnn.control.episodes import SimFrame
+    from sim_bridge import messages as sm
+    from sim_bridge.episodes import SimFrame
 
     base = load_sim_config("fov360")
     sim_config = dataclasses.replace(base, humans=dataclasses.replace(base.humans, num_humans=num_humans))
@@ -77,8 +78,8 @@ def measure(net, num_humans: int, steps: int, warmup: int = 50) -> dict:
         frame = SimFrame(stamp_ns, robot.copy(), np.array([0.0, 0.5]), np.pi / 2, 0.0, 0.3, np.array([0.0, 5.0]),
                          np.arange(num_humans), humans.copy(), np.full(num_humans, 0.3), np.ones(num_humans, bool),
                          2 * np.pi)
-        markers = ri.humans_to_markers(frame, "odom", only_visible=False)
-        odometry = ri.sim_frame_to_camera_odometry(frame)
+        markers = sm.humans_to_markers(frame, "odom", only_visible=False)
+        odometry = sm.sim_frame_to_camera_odometry(frame)
         odometry.header.frame_id = "odom"
         odometry.twist.twist.linear.x, odometry.twist.twist.linear.y = 0.0, 0.5  # world frame, as published
 

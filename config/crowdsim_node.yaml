@@ -1,5 +1,5 @@
 # Parameters of `ros2 run sim_bridge crowdsim_node --ros-args --params-file config/crowdsim_node.yaml`.
-# One entry per field of crowdnav_dsrnn.control.episodes.CrowdSimNodeConfig.
+# One entry per field of sim_bridge.episodes.CrowdSimNodeConfig.
 crowdsim_node:
   ros__parameters:
     experiment: fov360

@@ -67,6 +67,7 @@ def make_policy(spec: str, sim_config):
 
 def _sim(args: argparse.Namespace) -> int:
     from crowdnav_dsrnn.eval.record import record_episode
+    from crowdnav_dsrnn.seeds import case_seed
     from crowdnav_dsrnn.sim import render
     from crowdnav_dsrnn.sim.env import CrowdSimEnv
 
@@ -76,7 +77,7 @@ def _sim(args: argparse.Namespace) -> int:
     print(f"{'case':>6s} {'seed':>6s} {'outcome':>10s} {'time (s)':>9s} {'return':>8s}")
     for k in range(args.episodes):
         case = args.first_case + k
-        seed = 1000 + case
+        seed = case_seed(case)
         ep = record_episode(env, policy, seed)
         print(f"{case:6d} {seed:6d} {ep.outcome:>10s} {ep.time:9.2f} {ep.ret:8.2f}")
         title = f"{args.experiment} / {args.policy if args.policy in ('orca', 'sf') else Path(args.policy).stem}" \

@@ -34,6 +34,7 @@ def _shipped_model() -> Path | None:
 def main(args) -> int:
     from crowdnav_dsrnn.eval.evaluate import evaluate, format_summary
     from crowdnav_dsrnn.eval.record import record_episode
+    from crowdnav_dsrnn.seeds import case_seed
     from crowdnav_dsrnn.sim import render
     from crowdnav_dsrnn.sim.env import CrowdSimEnv
     from crowdnav_dsrnn.graph import add_graph_arguments, main_graph
@@ -67,7 +68,7 @@ def main(args) -> int:
     print(f"wrote {out / 'orca_experiments.json'}")
 
     env = CrowdSimEnv("group20")
-    episode = record_episode(env, make_baseline("orca", env.config), seed=1000)
+    episode = record_episode(env, make_baseline("orca", env.config), seed=case_seed(0))
     title = f"group20 / ORCA / test case 0: {episode.outcome}"
     print(f"wrote {render.save_png(episode.frames, out / 'group20_orca_case0.png', title)}")
     return 0

@@ -1,4 +1,5 @@
-"""Planar rigid-body helpers shared by the controller, the localizer and the sim bridge.
+"""Planar rigid-body helpers shared by the simulator's metrics, the controller, the localizer,
+perception and the sim bridge.
 
 Angles in radians, positions in metres, quaternions as ``(x, y, z, w)`` (the ROS order).
 """
@@ -10,8 +11,8 @@ import math
 import numpy as np
 
 
-def wrap_angle(angle: float) -> float:
-    """``angle`` wrapped to [-pi, pi)."""
+def wrap_angle(angle):
+    """``angle`` (rad; a float or an array) wrapped to [-pi, pi)."""
     return (angle + math.pi) % (2.0 * math.pi) - math.pi
 
 

@@ -45,6 +45,7 @@ import numpy as np
 import yaml
 
 from crowdnav_dsrnn.control.controller import BASELINE_NAMES, DEFAULT_MODEL, resolve_model
+from crowdnav_dsrnn.frames import wrap_angle
 from perception.camera import D435_HFOV_DEG
 
 NODES = {
@@ -56,6 +57,8 @@ NODES = {
 STOP_GRACE_S = 10.0
 DRAIN_S = 3.0
 """Wall seconds to wait, after the last outcome, for perception messages still on their way."""
+REALTIME_PERCEPTION_INPUT_TIMEOUT = 1.0
+"""policy_node's input_timeout (s) with perception in the real-time loop (see write_params)."""
 PERCEPTION_ANSWER_TIMEOUT = 30.0
 """crowdsim_node's lockstep answer timeout (s) when perception is in the loop."""
 RENDER_DEPTH_OFFSET = 0.3
@@ -137,6 +140,12 @@ def write_params(path: Path, *, model: str, experiment: str, first_case: int, ep
     if realtime and real_time_factor <= 0.0:
         real_time_factor = 1.0
     params["policy_node"].update(model=model, lockstep=lockstep, use_sim_time=True)
+    if realtime and perception:
+        # The synthetic camera gives one frame per simulator step (4 Hz at dt 0.25 s, a D435 runs
+        # at 15-30 Hz): its humans are up to a step plus the processing time old when the policy
+        # reads them, so the 0.5 s default would stop the robot on every slow frame.
+        params["policy_node"]["input_timeout"] = max(float(params["policy_node"]["input_timeout"]),
+                                                     REALTIME_PERCEPTION_INPUT_TIMEOUT)
     if model in BASELINE_NAMES:
         params["policy_node"]["experiment"] = experiment
     # The simulated T265's odometry frame is the world frame: keep it as the navigation frame.
@@ -196,7 +205,7 @@ def _monitor(domain_id: int, perception: bool = False):
     from visualization_msgs.msg import MarkerArray
 
     from crowdnav_dsrnn import ros_interface as ri
-    from crowdnav_dsrnn.control.frames import quaternion_to_yaw
+    from crowdnav_dsrnn.frames import quaternion_to_yaw
 
     context = rclpy.Context()
     saved = os.environ.get("ROS_AUTOMATIC_DISCOVERY_RANGE")
@@ -217,8 +226,6 @@ def _monitor(domain_id: int, perception: bool = False):
     node.create_subscription(String, ri.GOAL_STATUS, lambda m: seen["status"].append(json.loads(m.data)),
                              ri.LATCHED_QOS)
     if perception:
-        from perception.perception_node import STATUS_TOPIC
-
         seen.update(ground_truth={}, perceived={}, poses={}, perception_status=[])
 
         def store(key):
@@ -237,7 +244,7 @@ def _monitor(domain_id: int, perception: bool = False):
         # The robot pose from the localization node: a subscription to the simulator's odometry
         # would let crowdsim_node start before the localization node is connected.
         node.create_subscription(Odometry, ri.ROBOT_STATE, pose, ri.SENSOR_QOS)
-        node.create_subscription(String, STATUS_TOPIC,
+        node.create_subscription(String, ri.PERCEPTION_STATUS,
                                  lambda m: seen["perception_status"].append(json.loads(m.data)), ri.SENSOR_QOS)
     try:
         yield node, executor, seen
@@ -287,7 +294,7 @@ def perception_accuracy(ground_truth: dict[int, np.ndarray], perceived: dict[int
             x, y, yaw = poses[stamp]
             offset = truth - np.array([x, y])
             bearing = np.arctan2(offset[:, 1], offset[:, 0]) - yaw - camera_yaw
-            bearing = (bearing + math.pi) % (2.0 * math.pi) - math.pi
+            bearing = wrap_angle(bearing)
             in_view = (np.abs(bearing) <= 0.5 * hfov) & (np.linalg.norm(offset, axis=1) <= max_range)
             n_view += int(in_view.sum())
             n_found_view += int((found & in_view).sum())
@@ -403,7 +410,8 @@ def run_graph(model: str = DEFAULT_MODEL, *, experiment: str | None = None, epis
     GraphError
         A node died or the run took longer than ``timeout`` (with the logs' tails).
     """
-    from crowdnav_dsrnn.eval.evaluate import case_seeds, summarize
+    from crowdnav_dsrnn.eval.evaluate import summarize
+    from crowdnav_dsrnn.seeds import case_seeds
 
     case_seeds(first_case, episodes)  # validates the range
     policy_param, trained, label = _model_experiment(str(model))

@@ -27,17 +27,17 @@ from typing import Any
 
 import numpy as np
 from builtin_interfaces.msg import Time
-from geometry_msgs.msg import Point, PoseStamped, Twist
+from geometry_msgs.msg import PoseStamped, Twist
 from nav_msgs.msg import Odometry
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from std_msgs.msg import ColorRGBA, String
 from visualization_msgs.msg import Marker, MarkerArray
 
 from crowdnav_dsrnn.control.controller import Command, Goal, RobotState
-from crowdnav_dsrnn.control.episodes import SimFrame
-from crowdnav_dsrnn.control.frames import quaternion_to_yaw, world_to_base, yaw_to_quaternion
 from crowdnav_dsrnn.control.localization import CameraOdometry, PlanarState
 from crowdnav_dsrnn.control.tracks import HumanDetections
+from crowdnav_dsrnn.frames import quaternion_to_yaw, yaw_to_quaternion
+from crowdnav_dsrnn.strict_json import json_safe
 
 # -- topics ---------------------------------------------------------------------------------
 CAMERA_ODOM = "camera/odom/sample"
@@ -51,12 +51,17 @@ SIM_SCENE = "crowdsim/markers"
 SIM_EPISODE = "crowdsim/episode"
 CLOCK = "/clock"
 REZERO_SERVICE = "~/rezero"
+# The D435's streams (realsense-ros names), published by the camera driver or the sim bridge.
+COLOUR_IMAGE = "camera/color/image_raw"
+DEPTH_IMAGE = "camera/aligned_depth_to_color/image_raw"
+CAMERA_INFO = "camera/color/camera_info"
+CAMERA_FRAME = "camera_color_optical_frame"
+PERCEPTION_ANNOTATED = "crowdnav/perception/annotated"
+PERCEPTION_STATUS = "crowdnav/perception/status"
 
 # Frames of the simulated T265 (realsense-ros names).
 CAMERA_ODOM_FRAME = "camera_odom_frame"
 CAMERA_POSE_FRAME = "camera_pose_frame"
-# Pose variance the simulated T265 reports: realsense-ros gives 0.01 x 10^(3 - confidence), high = 3.
-SIM_POSE_VARIANCE = 0.01
 
 # -- QoS ------------------------------------------------------------------------------------
 SENSOR_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10, reliability=ReliabilityPolicy.RELIABLE,
@@ -72,6 +77,14 @@ LATCHED_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1, reliability=R
 EPISODE_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000, reliability=ReliabilityPolicy.RELIABLE,
                          durability=DurabilityPolicy.TRANSIENT_LOCAL)
 """Episode outcomes: every outcome of a run, also for a monitor that subscribes late."""
+IMAGE_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=2, reliability=ReliabilityPolicy.RELIABLE,
+                       durability=DurabilityPolicy.VOLATILE)
+"""Camera images (and the sim bridge's camera_info): RELIABLE (best effort lost about half of the
+640x480 frames across processes, and in lockstep a lost frame is a step without an answer); the
+newest 2 only, so a slow frame never builds a backlog."""
+CAMERA_INFO_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                             durability=DurabilityPolicy.VOLATILE)
+"""Camera info subscription: only the latest matters (realsense-ros publishes it with every frame)."""
 
 
 # -- time -----------------------------------------------------------------------------------
@@ -80,30 +93,24 @@ def stamp_to_ns(stamp: Time) -> int:
 
 
 def stamp_to_seconds(stamp: Time) -> float:
-    """Seconds; exact for stamps on a dt grid such as 0.25 s."""
-    return stamp_to_ns(stamp) / 1e9
+    """Seconds, correctly rounded from the integer nanoseconds (also for wall-clock stamps,
+    whose nanoseconds exceed a double's 53-bit mantissa)."""
+    return stamp_to_ns(stamp) / 1_000_000_000
 
 
 def ns_to_stamp(ns: int) -> Time:
     return Time(sec=int(ns // 1_000_000_000), nanosec=int(ns % 1_000_000_000))
 
 
+def seconds_to_stamp(seconds: float) -> Time:
+    """The stamp of ``seconds``, rounded to the nanosecond."""
+    return ns_to_stamp(int(round(seconds * 1e9)))
+
+
 # -- JSON payloads ------------------------------------------------------------------------------
-def _json_safe(value: Any) -> Any:
-    if isinstance(value, float) and not math.isfinite(value):
-        return None
-    if isinstance(value, dict):
-        return {k: _json_safe(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [_json_safe(v) for v in value]
-    if isinstance(value, np.generic):
-        return _json_safe(value.item())
-    return value
-
-
 def json_message(payload: dict[str, Any]) -> String:
     """A String holding ``payload`` as strict JSON (NaN and inf become null)."""
-    return String(data=json.dumps(_json_safe(payload), sort_keys=True))
+    return String(data=json.dumps(json_safe(payload), sort_keys=True))
 
 
 def parse_json_message(msg: String) -> dict[str, Any]:
@@ -167,6 +174,44 @@ def twist_is_finite(msg: Twist) -> bool:
                                           msg.angular.x, msg.angular.y, msg.angular.z))
 
 
+# -- tracked humans -------------------------------------------------------------------------------
+HUMANS_NS = "humans"
+HUMAN_COLOUR = ColorRGBA(r=0.12, g=0.47, b=0.71, a=0.9)
+
+
+def tracked_humans_to_markers(stamp: Time, frame_id: str, ids, positions, diameters, colours=None,
+                              ended_ids=()) -> MarkerArray:
+    """The tracked humans message (see the module docstring): DELETEALL, one CYLINDER per human,
+    then a DELETE per track that ended.
+
+    Parameters
+    ----------
+    ids : (K,) track ids.
+    positions : (K, 2) m, in ``frame_id``.
+    diameters : (K,) m.
+    colours : (K,) ColorRGBA, or None: all :data:`HUMAN_COLOUR`.
+    ended_ids : ids of tracks that ended.
+    """
+    def marker(action: int, track_id: int = 0) -> Marker:
+        m = Marker(ns=HUMANS_NS, id=int(track_id), action=action)
+        m.header.stamp, m.header.frame_id = stamp, frame_id
+        return m
+
+    markers = [marker(Marker.DELETEALL)]
+    for k, (track_id, position, diameter) in enumerate(zip(ids, positions, diameters)):
+        m = marker(Marker.ADD, track_id)
+        m.type = Marker.CYLINDER
+        m.pose.position.x, m.pose.position.y = float(position[0]), float(position[1])
+        m.pose.position.z = 0.85
+        m.pose.orientation.w = 1.0
+        m.scale.x = m.scale.y = float(diameter)
+        m.scale.z = 1.7
+        m.color = HUMAN_COLOUR if colours is None else colours[k]
+        markers.append(m)
+    markers += [marker(Marker.DELETE, track_id) for track_id in ended_ids]
+    return MarkerArray(markers=markers)
+
+
 # -- localization node ------------------------------------------------------------------------------
 def odometry_to_camera(msg: Odometry) -> CameraOdometry:
     """A T265 odometry message; the position variance is max(var x, var y) of the pose covariance."""
@@ -188,100 +233,13 @@ def planar_state_to_odometry(state: PlanarState, stamp: Time, nav_frame: str, ba
     msg.header.frame_id = nav_frame
     msg.child_frame_id = base_frame
     msg.pose.pose.position.x, msg.pose.pose.position.y = float(state.position[0]), float(state.position[1])
-    _set_yaw(msg.pose.pose.orientation, state.theta)
+    set_yaw(msg.pose.pose.orientation, state.theta)
     msg.pose.covariance = pose_covariance
     msg.twist.twist.linear.x, msg.twist.twist.linear.y = float(state.velocity[0]), float(state.velocity[1])
     msg.twist.twist.angular.z = float(state.yaw_rate)
     return msg
 
 
-def _set_yaw(orientation, yaw: float) -> None:
+def set_yaw(orientation, yaw: float) -> None:
+    """Set a geometry_msgs/Quaternion to a rotation by ``yaw`` about +z."""
     orientation.x, orientation.y, orientation.z, orientation.w = yaw_to_quaternion(yaw)
-
-
-# -- sim bridge outputs -----------------------------------------------------------------------------
-def sim_frame_to_camera_odometry(frame: SimFrame) -> Odometry:
-    """What a T265 mounted at the base origin would publish: pose in the world frame, twist in
-    the body frame."""
-    msg = Odometry()
-    msg.header.stamp = ns_to_stamp(frame.stamp_ns)
-    msg.header.frame_id = CAMERA_ODOM_FRAME
-    msg.child_frame_id = CAMERA_POSE_FRAME
-    msg.pose.pose.position.x = float(frame.robot_position[0])
-    msg.pose.pose.position.y = float(frame.robot_position[1])
-    _set_yaw(msg.pose.pose.orientation, frame.robot_theta)
-    covariance = np.zeros(36)
-    covariance[[0, 7, 14, 21, 28, 35]] = SIM_POSE_VARIANCE
-    msg.pose.covariance = covariance
-    body = world_to_base(frame.robot_velocity, frame.robot_theta)
-    msg.twist.twist.linear.x, msg.twist.twist.linear.y = float(body[0]), float(body[1])
-    msg.twist.twist.angular.z = float(frame.yaw_rate)
-    return msg
-
-
-def goal_to_pose(goal: np.ndarray, stamp_ns: int, frame_id: str) -> PoseStamped:
-    msg = PoseStamped()
-    msg.header.stamp = ns_to_stamp(stamp_ns)
-    msg.header.frame_id = frame_id
-    msg.pose.position.x, msg.pose.position.y = float(goal[0]), float(goal[1])
-    msg.pose.orientation.w = 1.0
-    return msg
-
-
-_VISIBLE = ColorRGBA(r=0.12, g=0.47, b=0.71, a=0.9)
-_HIDDEN = ColorRGBA(r=0.84, g=0.15, b=0.16, a=0.9)
-
-
-def humans_to_markers(frame: SimFrame, frame_id: str, only_visible: bool) -> MarkerArray:
-    """The humans of a sim frame as tracked humans: DELETEALL, then one cylinder per human."""
-    stamp = ns_to_stamp(frame.stamp_ns)
-    clear = Marker(action=Marker.DELETEALL, ns="humans")
-    clear.header.stamp, clear.header.frame_id = stamp, frame_id
-    markers = [clear]
-    for track, position, radius, visible in zip(frame.human_ids, frame.human_positions, frame.human_radii,
-                                                frame.human_visible):
-        if only_visible and not visible:
-            continue
-        marker = Marker(ns="humans", id=int(track), type=Marker.CYLINDER, action=Marker.ADD)
-        marker.header.stamp, marker.header.frame_id = stamp, frame_id
-        marker.pose.position.x, marker.pose.position.y = float(position[0]), float(position[1])
-        marker.pose.position.z = 0.85
-        marker.pose.orientation.w = 1.0
-        marker.scale.x = marker.scale.y = float(2.0 * radius)
-        marker.scale.z = 1.7
-        marker.color = _VISIBLE if visible else _HIDDEN
-        markers.append(marker)
-    return MarkerArray(markers=markers)
-
-
-def scene_markers(frame: SimFrame, frame_id: str) -> MarkerArray:
-    """RViz markers of the robot (body, heading), the goal and the FoV borders."""
-    stamp = ns_to_stamp(frame.stamp_ns)
-    x, y = float(frame.robot_position[0]), float(frame.robot_position[1])
-
-    def marker(id_: int, type_: int, color: ColorRGBA) -> Marker:
-        m = Marker(ns="crowdsim", id=id_, type=type_, action=Marker.ADD, color=color)
-        m.header.stamp, m.header.frame_id = stamp, frame_id
-        m.pose.orientation.w = 1.0
-        return m
-
-    body = marker(0, Marker.CYLINDER, ColorRGBA(r=1.0, g=0.84, b=0.0, a=1.0))
-    body.pose.position.x, body.pose.position.y, body.pose.position.z = x, y, 0.25
-    body.scale.x = body.scale.y = 2.0 * frame.robot_radius
-    body.scale.z = 0.5
-    heading = marker(1, Marker.ARROW, ColorRGBA(r=0.8, g=0.0, b=0.0, a=1.0))
-    heading.pose.position.x, heading.pose.position.y, heading.pose.position.z = x, y, 0.55
-    _set_yaw(heading.pose.orientation, frame.robot_theta)
-    heading.scale.x, heading.scale.y, heading.scale.z = 2.0 * frame.robot_radius, 0.06, 0.06
-    goal = marker(2, Marker.SPHERE, ColorRGBA(r=0.9, g=0.1, b=0.1, a=1.0))
-    goal.pose.position.x, goal.pose.position.y = float(frame.goal[0]), float(frame.goal[1])
-    goal.scale.x = goal.scale.y = goal.scale.z = 0.3
-    markers = [body, heading, goal]
-    if frame.fov < 2.0 * math.pi - 1e-9:
-        fov = marker(3, Marker.LINE_LIST, ColorRGBA(r=0.3, g=0.3, b=0.3, a=1.0))
-        fov.scale.x = 0.03
-        for side in (-0.5, 0.5):
-            angle = frame.robot_theta + side * frame.fov
-            fov.points.extend([Point(x=x, y=y), Point(x=x + 3.0 * math.cos(angle), y=y + 3.0 * math.sin(angle))])
-        markers.append(fov)
-    return MarkerArray(markers=markers)

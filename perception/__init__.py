@@ -11,10 +11,10 @@ Library (no rclpy; tested without ROS), one concept per module:
   positions in the navigation frame.
 - ``pipeline`` (detect + track + fuse per frame, configured by ``config.PerceptionConfig``) and
   ``annotate`` (the debugging image).
-- ``synthetic_camera``: renders simulated humans as an RGB-D image the real detector finds.
 - ``time_sync``: colour/depth pairing by stamp and the robot pose at a stamp.
 
 ROS side: ``messages`` (message <-> numpy conversions, message types only) and
 ``perception_node`` (``ros2 run crowdnav_dsrnn perception_node``), which publishes the tracked
-humans with their track ids.
+humans with their track ids. Topic names, QoS and stamp conversions are
+:mod:`crowdnav_dsrnn.ros_interface`'s; the synthetic RGB-D camera is :mod:`sim_bridge.synthetic_camera`.
 """

@@ -4,10 +4,11 @@ Images follow sensor_msgs/Image: ``step`` bytes per row (rows may be padded), ``
 for multi-byte pixels. Supported encodings: ``rgb8``, ``bgr8``, ``mono8`` (colour), ``16UC1`` /
 ``mono16`` (depth, mm), ``32FC1`` (depth, m). There is no cv_bridge on PyPI.
 
-Tracked humans follow the project's convention (``crowdnav_dsrnn.ros_interface``): one
-MarkerArray per frame, a DELETEALL first (clears RViz), one CYLINDER per located human with
-``id`` = track id, ``pose.position`` its position and ``scale.x`` its diameter, in the
-navigation frame and stamped with the image's time; then a DELETE per track that ended.
+Tracked humans follow the project's convention (:mod:`crowdnav_dsrnn.ros_interface`, which also
+holds the stamp conversions, topic names and QoS profiles): one MarkerArray per frame, a DELETEALL
+first (clears RViz), one CYLINDER per located human with ``id`` = track id, ``pose.position`` its
+position and ``scale.x`` its diameter, in the navigation frame and stamped with the image's time;
+then a DELETE per track that ended.
 """
 
 from __future__ import annotations
@@ -20,9 +21,9 @@ import numpy as np
 from builtin_interfaces.msg import Time
 from nav_msgs.msg import Odometry
 from sensor_msgs.msg import CameraInfo, Image
-from std_msgs.msg import ColorRGBA
-from visualization_msgs.msg import Marker, MarkerArray
+from visualization_msgs.msg import MarkerArray
 
+from crowdnav_dsrnn import ros_interface as ri
 from perception.camera import CameraIntrinsics, PlanarPose
 from perception.depth_fusion import depth_to_metres
 
@@ -37,17 +38,6 @@ ENCODINGS = {
 }
 COLOUR_ENCODINGS = ("rgb8", "bgr8", "mono8")
 DEPTH_ENCODINGS = ("16UC1", "mono16", "32FC1")
-HUMAN_NS = "humans"
-_HUMAN_COLOUR = ColorRGBA(r=0.12, g=0.47, b=0.71, a=0.9)
-
-
-def stamp_to_seconds(stamp: Time) -> float:
-    return int(stamp.sec) + int(stamp.nanosec) * 1e-9
-
-
-def seconds_to_stamp(seconds: float) -> Time:
-    ns = int(round(seconds * 1e9))
-    return Time(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
 
 
 def image_to_numpy(msg: Image) -> np.ndarray:
@@ -119,7 +109,7 @@ def camera_info_to_intrinsics(msg: CameraInfo) -> CameraIntrinsics:
 
 
 def intrinsics_to_camera_info(intrinsics: CameraIntrinsics, stamp: Time | None = None,
-                              frame_id: str = "camera_color_optical_frame") -> CameraInfo:
+                              frame_id: str = ri.CAMERA_FRAME) -> CameraInfo:
     """A distortion-free CameraInfo of ``intrinsics``."""
     k = intrinsics
     msg = CameraInfo(width=k.width, height=k.height, distortion_model="plumb_bob")
@@ -157,23 +147,7 @@ def humans_to_markers(humans, deleted_ids, stamp: Time, frame_id: str, radius: f
     humans : objects with ``track_id`` and ``position`` ((2,) m, or None: not published).
     deleted_ids : ids of tracks that ended.
     """
-    def marker(action: int, track_id: int = 0) -> Marker:
-        m = Marker(ns=HUMAN_NS, id=int(track_id), action=action)
-        m.header.stamp, m.header.frame_id = stamp, frame_id
-        return m
-
-    markers = [marker(Marker.DELETEALL)]
-    for human in humans:
-        if human.position is None:
-            continue
-        m = marker(Marker.ADD, human.track_id)
-        m.type = Marker.CYLINDER
-        m.pose.position.x, m.pose.position.y = float(human.position[0]), float(human.position[1])
-        m.pose.position.z = 0.85
-        m.pose.orientation.w = 1.0
-        m.scale.x = m.scale.y = 2.0 * radius
-        m.scale.z = 1.7
-        m.color = _HUMAN_COLOUR
-        markers.append(m)
-    markers += [marker(Marker.DELETE, track_id) for track_id in deleted_ids]
-    return MarkerArray(markers=markers)
+    located = [human for human in humans if human.position is not None]
+    return ri.tracked_humans_to_markers(stamp, frame_id, [human.track_id for human in located],
+                                        [human.position for human in located], [2.0 * radius] * len(located),
+                                        ended_ids=deleted_ids)

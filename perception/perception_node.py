@@ -32,11 +32,11 @@ import sys
 
 from nav_msgs.msg import Odometry
 from rclpy.node import Node
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import CameraInfo, Image
 from std_msgs.msg import String
 from visualization_msgs.msg import MarkerArray
 
+from crowdnav_dsrnn import ros_interface as ri
 from crowdnav_dsrnn.control import stamps
 from crowdnav_dsrnn.nodes.common import DataclassParameters, WarningThrottle, guarded, run_node
 from perception import messages
@@ -44,24 +44,6 @@ from perception.annotate import annotate
 from perception.config import PerceptionConfig
 from perception.pipeline import PerceptionPipeline
 from perception.time_sync import PoseBuffer, StampPairer
-
-COLOUR_TOPIC = "camera/color/image_raw"
-DEPTH_TOPIC = "camera/aligned_depth_to_color/image_raw"
-CAMERA_INFO_TOPIC = "camera/color/camera_info"
-HUMANS_TOPIC = "crowdnav/humans"
-ANNOTATED_TOPIC = "crowdnav/perception/annotated"
-STATUS_TOPIC = "crowdnav/perception/status"
-
-IMAGE_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=2, reliability=ReliabilityPolicy.RELIABLE,
-                       durability=DurabilityPolicy.VOLATILE)
-"""Camera images: RELIABLE (best effort lost about half of the 640x480 frames across processes);
-the newest 2 only, so a slow frame never builds a backlog."""
-CAMERA_INFO_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1, reliability=ReliabilityPolicy.RELIABLE,
-                             durability=DurabilityPolicy.VOLATILE)
-"""Camera info: only the latest matters (realsense-ros publishes it with every frame)."""
-STREAM_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10, reliability=ReliabilityPolicy.RELIABLE,
-                        durability=DurabilityPolicy.VOLATILE)
-"""Robot pose input, humans and status outputs: every message counts."""
 
 # Fields that need the network or the subscriptions rebuilt.
 READ_ONLY = ("model", "weights", "person_class", "input_width", "input_height", "onnx_objectness", "num_threads",
@@ -87,14 +69,14 @@ class PerceptionNode(Node):
         self._big_endian_depth = 0
         """Frames skipped, by reason."""
 
-        self._humans_pub = self.create_publisher(MarkerArray, HUMANS_TOPIC, STREAM_QOS)
-        self._annotated_pub = self.create_publisher(Image, ANNOTATED_TOPIC, IMAGE_QOS)
-        self._status_pub = self.create_publisher(String, STATUS_TOPIC, STREAM_QOS)
+        self._humans_pub = self.create_publisher(MarkerArray, ri.HUMANS, ri.SENSOR_QOS)
+        self._annotated_pub = self.create_publisher(Image, ri.PERCEPTION_ANNOTATED, ri.IMAGE_QOS)
+        self._status_pub = self.create_publisher(String, ri.PERCEPTION_STATUS, ri.SENSOR_QOS)
         guard = self._throttle
-        self.create_subscription(Image, COLOUR_TOPIC, guarded(guard, self._on_colour), IMAGE_QOS)
-        self.create_subscription(Image, DEPTH_TOPIC, guarded(guard, self._on_depth), IMAGE_QOS)
-        self.create_subscription(CameraInfo, CAMERA_INFO_TOPIC, guarded(guard, self._on_camera_info), CAMERA_INFO_QOS)
-        self.create_subscription(Odometry, config.odom_topic, guarded(guard, self._on_odometry), STREAM_QOS)
+        self.create_subscription(Image, ri.COLOUR_IMAGE, guarded(guard, self._on_colour), ri.IMAGE_QOS)
+        self.create_subscription(Image, ri.DEPTH_IMAGE, guarded(guard, self._on_depth), ri.IMAGE_QOS)
+        self.create_subscription(CameraInfo, ri.CAMERA_INFO, guarded(guard, self._on_camera_info), ri.CAMERA_INFO_QOS)
+        self.create_subscription(Odometry, config.odom_topic, guarded(guard, self._on_odometry), ri.SENSOR_QOS)
 
     @property
     def pipeline(self) -> PerceptionPipeline:
@@ -116,7 +98,7 @@ class PerceptionNode(Node):
         if msg.header.frame_id not in ("", nav_frame):
             self._throttle.warn("odom frame", f"robot pose in frame {msg.header.frame_id!r} ignored: expected {nav_frame!r}")
             return
-        self.poses.add(messages.stamp_to_seconds(msg.header.stamp), messages.odometry_to_pose(msg))
+        self.poses.add(ri.stamp_to_seconds(msg.header.stamp), messages.odometry_to_pose(msg))
         if self._pending is not None and self.poses.covers(self._pending[2]):
             pending, self._pending = self._pending, None
             self._process(*pending)
@@ -128,7 +110,7 @@ class PerceptionNode(Node):
         self._pair(1, msg)
 
     def _pair(self, stream: int, msg: Image) -> None:
-        pair = self._pairer.add(stream, messages.stamp_to_seconds(msg.header.stamp), msg)
+        pair = self._pairer.add(stream, ri.stamp_to_seconds(msg.header.stamp), msg)
         if pair is None:
             return
         if self._pending is not None:  # superseded: use whatever pose there is for it

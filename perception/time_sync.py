@@ -8,11 +8,11 @@ image's stamp in the stream of localization outputs (:class:`PoseBuffer`). Stamp
 from __future__ import annotations
 
 import bisect
-import math
 from collections import deque
 from typing import Any
 
 from crowdnav_dsrnn.control import stamps
+from crowdnav_dsrnn.frames import wrap_angle
 from perception.camera import PlanarPose
 
 
@@ -55,7 +55,7 @@ class StampPairer:
 
 
 def _lerp_angle(a: float, b: float, t: float) -> float:
-    return a + t * ((b - a + math.pi) % (2.0 * math.pi) - math.pi)
+    return a + t * wrap_angle(b - a)
 
 
 class PoseBuffer:

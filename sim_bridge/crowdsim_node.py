@@ -14,11 +14,11 @@ With ``camera: true`` it also publishes what a RealSense D435 on the robot (moun
 ``camera_rpy``) would, under realsense-ros's names: ``camera/color/image_raw`` (sensor_msgs/Image
 rgb8), ``camera/aligned_depth_to_color/image_raw`` (16UC1 mm) and ``camera/color/camera_info``,
 frame ``camera_color_optical_frame``, RELIABLE, rendered by
-:class:`perception.synthetic_camera.SyntheticCamera` (humans in slot order, so each keeps its
+:class:`sim_bridge.synthetic_camera.SyntheticCamera` (humans in slot order, so each keeps its
 coat colour through an episode). A frame goes out with each state, stamped like its odometry;
 camera_info also goes out with each goal, so a perception node has it before the first frame.
 
-The stepping scheme (lockstep or real time) is :class:`crowdnav_dsrnn.control.episodes.Stepper`.
+The stepping scheme (lockstep or real time) is :class:`sim_bridge.episodes.Stepper`.
 """
 
 from __future__ import annotations
@@ -30,29 +30,20 @@ import time
 from geometry_msgs.msg import PoseStamped, Twist
 from nav_msgs.msg import Odometry
 from rclpy.node import Node
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import CameraInfo, Image
 from std_msgs.msg import String
 from visualization_msgs.msg import MarkerArray
 
 from crowdnav_dsrnn import ros_interface as ri
-from crowdnav_dsrnn.control.episodes import CrowdSimNodeConfig, EpisodeRunner, Events, SimFrame, Stepper
-from crowdnav_dsrnn.eval.evaluate import case_seeds
 from crowdnav_dsrnn.nodes.common import DataclassParameters, WarningThrottle, guarded, run_node
+from crowdnav_dsrnn.seeds import case_seeds
 from crowdnav_dsrnn.sim.config import load_sim_config
 from perception import messages as camera_messages
 from perception.camera import CameraMount
-from perception.synthetic_camera import SyntheticCamera
-
-COLOUR_TOPIC = "camera/color/image_raw"
-DEPTH_TOPIC = "camera/aligned_depth_to_color/image_raw"
-CAMERA_INFO_TOPIC = "camera/color/camera_info"
-CAMERA_FRAME = "camera_color_optical_frame"
-CAMERA_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=2, reliability=ReliabilityPolicy.RELIABLE,
-                        durability=DurabilityPolicy.VOLATILE)
-"""Camera images and info: RELIABLE (best effort loses large images across processes, and in
-lockstep a lost frame is a step without an answer); the newest 2 only."""
+from sim_bridge import messages as sm
+from sim_bridge.episodes import CrowdSimNodeConfig, EpisodeRunner, Events, SimFrame, Stepper
+from sim_bridge.synthetic_camera import SyntheticCamera
 
 
 class CrowdSimNode(Node):
@@ -83,9 +74,9 @@ class CrowdSimNode(Node):
         self._camera = None
         if config.camera:
             self._camera = SyntheticCamera(mount=CameraMount(config.camera_xyz, config.camera_rpy))
-            self._colour_pub = self.create_publisher(Image, COLOUR_TOPIC, CAMERA_QOS)
-            self._depth_pub = self.create_publisher(Image, DEPTH_TOPIC, CAMERA_QOS)
-            self._info_pub = self.create_publisher(CameraInfo, CAMERA_INFO_TOPIC, CAMERA_QOS)
+            self._colour_pub = self.create_publisher(Image, ri.COLOUR_IMAGE, ri.IMAGE_QOS)
+            self._depth_pub = self.create_publisher(Image, ri.DEPTH_IMAGE, ri.IMAGE_QOS)
+            self._info_pub = self.create_publisher(CameraInfo, ri.CAMERA_INFO, ri.IMAGE_QOS)
         self._cmd_sub = self.create_subscription(Twist, ri.CMD_VEL, guarded(self._throttle, self._on_cmd),
                                                  ri.COMMAND_QOS)
         self.create_subscription(String, ri.GOAL_STATUS, guarded(self._throttle, self._on_goal_status),
@@ -133,15 +124,15 @@ class CrowdSimNode(Node):
             frame = self._runner.frame()
             nav_frame = self._params.config.nav_frame
             if events.publish_goal:
-                self._goal_pub.publish(ri.goal_to_pose(frame.goal, self._stepper.goal_stamp_ns, nav_frame))
+                self._goal_pub.publish(sm.goal_to_pose(frame.goal, self._stepper.goal_stamp_ns, nav_frame))
                 if self._camera is not None:
                     self._info_pub.publish(self._camera_info(frame.stamp_ns))
             if events.publish_state:
-                self._odom_pub.publish(ri.sim_frame_to_camera_odometry(frame))
+                self._odom_pub.publish(sm.sim_frame_to_camera_odometry(frame))
                 if self._camera is not None:
                     self._publish_camera(frame)
-                self._humans_pub.publish(ri.humans_to_markers(frame, nav_frame, self._params.config.apply_fov))
-                self._scene_pub.publish(ri.scene_markers(frame, nav_frame))
+                self._humans_pub.publish(sm.humans_to_markers(frame, nav_frame, self._params.config.apply_fov))
+                self._scene_pub.publish(sm.scene_markers(frame, nav_frame))
             # Time t starts once its data is out: a policy timer on sim time then finds it waiting.
             self._clock_pub.publish(Clock(clock=ri.ns_to_stamp(frame.stamp_ns)))
         if events.clock_ns is not None:
@@ -152,7 +143,7 @@ class CrowdSimNode(Node):
 
     def _camera_info(self, stamp_ns: int) -> CameraInfo:
         return camera_messages.intrinsics_to_camera_info(self._camera.intrinsics, ri.ns_to_stamp(stamp_ns),
-                                                         CAMERA_FRAME)
+                                                         ri.CAMERA_FRAME)
 
     def _publish_camera(self, frame: SimFrame) -> None:
         """The synthetic camera's view of ``frame``, stamped like its odometry."""
@@ -160,8 +151,8 @@ class CrowdSimNode(Node):
         rgb, depth = self._camera.render(pose, frame.human_positions, frame.human_radii)
         stamp = ri.ns_to_stamp(frame.stamp_ns)
         self._info_pub.publish(self._camera_info(frame.stamp_ns))
-        self._colour_pub.publish(camera_messages.numpy_to_image(rgb, "rgb8", stamp, CAMERA_FRAME))
-        self._depth_pub.publish(camera_messages.numpy_to_image(depth, "16UC1", stamp, CAMERA_FRAME))
+        self._colour_pub.publish(camera_messages.numpy_to_image(rgb, "rgb8", stamp, ri.CAMERA_FRAME))
+        self._depth_pub.publish(camera_messages.numpy_to_image(depth, "16UC1", stamp, ri.CAMERA_FRAME))
 
 
 def main(args=None) -> int:

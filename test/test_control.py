@@ -12,8 +12,8 @@ from crowdnav_dsrnn.control.controller import (
     BaselinePolicy, Goal, ModelNotFoundError, NetworkPolicy, PolicyController, PolicyNodeConfig, RobotState,
     load_policy_for_node, resolve_model,
 )
-from crowdnav_dsrnn.control.episodes import CrowdSimNodeConfig, EpisodeRunner, Stepper
-from crowdnav_dsrnn.control.frames import (
+from sim_bridge.episodes import CrowdSimNodeConfig, EpisodeRunner, Stepper
+from crowdnav_dsrnn.frames import (
     base_to_world, quaternion_to_yaw, rpy_to_matrix, world_to_base, yaw_to_quaternion,
 )
 from crowdnav_dsrnn.control.localization import CameraOdometry, LocalizationConfig, Localizer

@@ -7,7 +7,8 @@ import pytest
 
 from crowdnav_dsrnn.cli import main
 from crowdnav_dsrnn.eval import report
-from crowdnav_dsrnn.eval.evaluate import evaluate, summarize, case_seeds
+from crowdnav_dsrnn.eval.evaluate import evaluate, summarize
+from crowdnav_dsrnn.seeds import case_seeds
 from crowdnav_dsrnn.policies import make_baseline
 from crowdnav_dsrnn.sim.config import load_sim_config
 

@@ -26,7 +26,7 @@ from visualization_msgs.msg import Marker, MarkerArray  # noqa: E402
 
 from crowdnav_dsrnn import ros_interface as ri  # noqa: E402
 from crowdnav_dsrnn.control.controller import ModelNotFoundError  # noqa: E402
-from crowdnav_dsrnn.control.frames import base_to_world, yaw_to_quaternion  # noqa: E402
+from crowdnav_dsrnn.frames import base_to_world, yaw_to_quaternion  # noqa: E402
 from crowdnav_dsrnn.nodes.localization_node import LocalizationNode  # noqa: E402
 from crowdnav_dsrnn.nodes.policy_node import PolicyNode  # noqa: E402
 from crowdnav_dsrnn.nodes.policy_node import main as policy_main  # noqa: E402
@@ -142,7 +142,7 @@ def test_policy_node_reads_a_params_file_and_validates_changes(ros, model_path, 
 
 def test_shipped_config_files_declare_every_parameter():
     from crowdnav_dsrnn.control.controller import PolicyNodeConfig
-    from crowdnav_dsrnn.control.episodes import CrowdSimNodeConfig
+    from sim_bridge.episodes import CrowdSimNodeConfig
     from crowdnav_dsrnn.control.localization import LocalizationConfig
     from crowdnav_dsrnn.paths import config_dir
 
@@ -382,8 +382,7 @@ def test_crowdsim_node_publishes_its_camera_with_each_state(ros, tmp_path):
 
     from perception import messages
     from perception.camera import CameraMount, d435_intrinsics
-    from perception.synthetic_camera import SyntheticCamera
-    from sim_bridge.crowdsim_node import CAMERA_INFO_TOPIC, CAMERA_QOS, COLOUR_TOPIC, DEPTH_TOPIC
+    from sim_bridge.synthetic_camera import SyntheticCamera
 
     make, executor = ros
     short = dataclasses.replace(SHORT_FOV360, time_limit=1.0)
@@ -401,20 +400,20 @@ def test_crowdsim_node_publishes_its_camera_with_each_state(ros, tmp_path):
     probe.record(PoseStamped, ri.GOAL, ri.COMMAND_QOS,
                  lambda g: status_pub.publish(ri.json_message({"goal_stamp_ns": ri.stamp_to_ns(g.header.stamp)})))
     # The fake policy answers once the state's depth image (the last of the camera) is in.
-    probe.record(Image, DEPTH_TOPIC, CAMERA_QOS, callback=lambda _: cmd_pub.publish(Twist()))
-    probe.record(Image, COLOUR_TOPIC, CAMERA_QOS)
-    probe.record(CameraInfo, CAMERA_INFO_TOPIC, CAMERA_QOS)
+    probe.record(Image, ri.DEPTH_IMAGE, ri.IMAGE_QOS, callback=lambda _: cmd_pub.publish(Twist()))
+    probe.record(Image, ri.COLOUR_IMAGE, ri.IMAGE_QOS)
+    probe.record(CameraInfo, ri.CAMERA_INFO, ri.IMAGE_QOS)
     probe.record(Odometry, ri.CAMERA_ODOM)
     probe.record(MarkerArray, ri.SIM_HUMANS)
     probe.record(String, ri.SIM_EPISODE, ri.EPISODE_QOS)
     spin_until(executor, lambda: probe.received[ri.SIM_EPISODE], timeout=60.0)
 
-    odometry, colour, depth = (probe.received[t] for t in (ri.CAMERA_ODOM, COLOUR_TOPIC, DEPTH_TOPIC))
+    odometry, colour, depth = (probe.received[t] for t in (ri.CAMERA_ODOM, ri.COLOUR_IMAGE, ri.DEPTH_IMAGE))
     stamps = [ri.stamp_to_ns(m.header.stamp) for m in odometry]
     assert len(stamps) == 4
     assert [ri.stamp_to_ns(m.header.stamp) for m in colour] == stamps
     assert [ri.stamp_to_ns(m.header.stamp) for m in depth] == stamps
-    infos = probe.received[CAMERA_INFO_TOPIC]
+    infos = probe.received[ri.CAMERA_INFO]
     assert {ri.stamp_to_ns(m.header.stamp) for m in infos} == set(stamps)  # with the goal and each state
     assert messages.camera_info_to_intrinsics(infos[-1]) == d435_intrinsics()
     assert {m.header.frame_id for m in (*colour, *depth, *infos)} == {"camera_color_optical_frame"}

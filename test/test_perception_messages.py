@@ -11,6 +11,7 @@ from nav_msgs.msg import Odometry
 from sensor_msgs.msg import Image
 from visualization_msgs.msg import Marker
 
+from crowdnav_dsrnn import ros_interface as ri
 from perception import messages
 from perception.camera import PlanarPose, d435_intrinsics
 from perception.time_sync import PoseBuffer, StampPairer
@@ -87,13 +88,13 @@ def test_odometry_to_pose():
 
 def test_humans_to_markers():
     humans = [SimpleNamespace(track_id=4, position=np.array([1.0, 2.0])), SimpleNamespace(track_id=7, position=None)]
-    stamp = messages.seconds_to_stamp(12.25)
+    stamp = ri.seconds_to_stamp(12.25)
     array = messages.humans_to_markers(humans, [2], stamp, "odom", 0.3)
     actions = [(m.action, m.id) for m in array.markers]
     assert actions == [(Marker.DELETEALL, 0), (Marker.ADD, 4), (Marker.DELETE, 2)]
     human = array.markers[1]
     assert (human.pose.position.x, human.pose.position.y, human.scale.x) == pytest.approx((1.0, 2.0, 0.6))
-    assert human.header.frame_id == "odom" and messages.stamp_to_seconds(human.header.stamp) == 12.25
+    assert human.header.frame_id == "odom" and ri.stamp_to_seconds(human.header.stamp) == 12.25
 
 
 # -- time alignment ------------------------------------------------------------------------------------

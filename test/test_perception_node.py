@@ -25,10 +25,11 @@ from sensor_msgs.msg import CameraInfo, Image  # noqa: E402
 from std_msgs.msg import String  # noqa: E402
 from visualization_msgs.msg import Marker, MarkerArray  # noqa: E402
 
+from crowdnav_dsrnn import ros_interface as ri  # noqa: E402
 from perception import messages  # noqa: E402
 from perception import perception_node as pn  # noqa: E402
 from perception.camera import PlanarPose  # noqa: E402
-from perception.synthetic_camera import SyntheticCamera  # noqa: E402
+from sim_bridge.synthetic_camera import SyntheticCamera  # noqa: E402
 
 pytestmark = pytest.mark.ros
 
@@ -67,17 +68,17 @@ class Feeder:
     def __init__(self, make, executor, camera: SyntheticCamera):
         self.node = make(lambda **kw: rclpy.create_node("feeder", **kw))
         self.executor, self.camera = executor, camera
-        self.colour = self.node.create_publisher(Image, pn.COLOUR_TOPIC, pn.IMAGE_QOS)
-        self.depth = self.node.create_publisher(Image, pn.DEPTH_TOPIC, pn.IMAGE_QOS)
-        self.info = self.node.create_publisher(CameraInfo, pn.CAMERA_INFO_TOPIC, pn.CAMERA_INFO_QOS)
-        self.odom = self.node.create_publisher(Odometry, "/crowdnav/odom", pn.STREAM_QOS)
+        self.colour = self.node.create_publisher(Image, ri.COLOUR_IMAGE, ri.IMAGE_QOS)
+        self.depth = self.node.create_publisher(Image, ri.DEPTH_IMAGE, ri.IMAGE_QOS)
+        self.info = self.node.create_publisher(CameraInfo, ri.CAMERA_INFO, ri.CAMERA_INFO_QOS)
+        self.odom = self.node.create_publisher(Odometry, "/crowdnav/odom", ri.SENSOR_QOS)
         self.humans: list[MarkerArray] = []
         self.status: list[dict] = []
         self.annotated: list[Image] = []
-        self.node.create_subscription(MarkerArray, pn.HUMANS_TOPIC, self.humans.append, pn.STREAM_QOS)
-        self.node.create_subscription(String, pn.STATUS_TOPIC, lambda m: self.status.append(json.loads(m.data)),
-                                      pn.STREAM_QOS)
-        self.node.create_subscription(Image, pn.ANNOTATED_TOPIC, self.annotated.append, pn.IMAGE_QOS)
+        self.node.create_subscription(MarkerArray, ri.HUMANS, self.humans.append, ri.SENSOR_QOS)
+        self.node.create_subscription(String, ri.PERCEPTION_STATUS, lambda m: self.status.append(json.loads(m.data)),
+                                      ri.SENSOR_QOS)
+        self.node.create_subscription(Image, ri.PERCEPTION_ANNOTATED, self.annotated.append, ri.IMAGE_QOS)
 
     def wait_for_subscribers(self) -> None:
         spin_until(self.executor, lambda: all(p.get_subscription_count() > 0
@@ -90,7 +91,7 @@ class Feeder:
 
     def publish_pose(self, t: float, pose: PlanarPose = ROBOT) -> None:
         msg = Odometry()
-        msg.header.stamp, msg.header.frame_id = messages.seconds_to_stamp(t), "odom"
+        msg.header.stamp, msg.header.frame_id = ri.seconds_to_stamp(t), "odom"
         msg.pose.pose.position.x, msg.pose.pose.position.y = pose.x, pose.y
         msg.pose.pose.orientation.z, msg.pose.pose.orientation.w = math.sin(pose.yaw / 2), math.cos(pose.yaw / 2)
         self.odom.publish(msg)
@@ -98,14 +99,14 @@ class Feeder:
     def publish_frame(self, t: float, info: bool = True, colour_encoding: str = "rgb8",
                       depth_encoding: str = "16UC1", depth_size=None, depth_fill=None,
                       big_endian: bool = False) -> None:
-        stamp = messages.seconds_to_stamp(t)
+        stamp = ri.seconds_to_stamp(t)
         rgb, depth_mm = self.camera.render(ROBOT, humans_at(t), 0.3)
         if info:
             self.info.publish(messages.intrinsics_to_camera_info(self.camera.intrinsics, stamp))
         if colour_encoding == "bgr8":
-            colour = messages.numpy_to_image(rgb[..., ::-1], "bgr8", stamp, "camera_color_optical_frame")
+            colour = messages.numpy_to_image(rgb[..., ::-1], "bgr8", stamp, ri.CAMERA_FRAME)
         else:
-            colour = messages.numpy_to_image(rgb, "rgb8", stamp, "camera_color_optical_frame")
+            colour = messages.numpy_to_image(rgb, "rgb8", stamp, ri.CAMERA_FRAME)
             colour.encoding = colour_encoding  # a wrong label on rgb8 bytes
         if depth_size is not None:
             depth_mm = np.ascontiguousarray(depth_mm[:depth_size[1], :depth_size[0]])
@@ -150,7 +151,7 @@ def test_frames_give_humans_with_stable_ids(ros, camera):
     make, executor = ros
     node, feeder = start(make, executor, camera)
     feeder.send_camera_info()
-    spin_until(executor, lambda: node.count_subscribers(pn.ANNOTATED_TOPIC) > 0)
+    spin_until(executor, lambda: node.count_subscribers(ri.PERCEPTION_ANNOTATED) > 0)
     ids_per_frame = []
     for i in range(12):
         t = 100.0 + i / FPS
@@ -160,7 +161,7 @@ def test_frames_give_humans_with_stable_ids(ros, camera):
         humans = [m for m in markers if m.action == Marker.ADD]
         ids_per_frame.append(sorted(m.id for m in humans))
         for m in humans:
-            assert m.header.frame_id == "odom" and messages.stamp_to_seconds(m.header.stamp) == pytest.approx(t)
+            assert m.header.frame_id == "odom" and ri.stamp_to_seconds(m.header.stamp) == pytest.approx(t)
             error = np.linalg.norm(humans_at(t) - [m.pose.position.x, m.pose.position.y], axis=1).min()
             assert error < 0.2
     # Tracks are confirmed at the third frame and keep their ids.
@@ -218,9 +219,9 @@ def test_dead_depth_is_no_depth_not_an_empty_room(ros, camera):
     status = feeder.frame(100.0 + 8 / FPS, big_endian=True)
     assert status["depth"] == "ok" and status["located"] >= 1 and status["big_endian_depth_frames"] == 1
     assert status["totals"]["without_depth_frames"] == 4
-    spin_until(executor, lambda: feeder.humans and messages.stamp_to_seconds(
+    spin_until(executor, lambda: feeder.humans and ri.stamp_to_seconds(
         feeder.humans[-1].markers[0].header.stamp) == pytest.approx(100.0 + 8 / FPS))
-    published = [messages.stamp_to_seconds(m.markers[0].header.stamp) for m in feeder.humans]
+    published = [ri.stamp_to_seconds(m.markers[0].header.stamp) for m in feeder.humans]
     assert not any(t == pytest.approx(d) for t in published for d in dead)
 
 

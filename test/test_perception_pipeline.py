@@ -19,7 +19,7 @@ from perception.camera import PlanarPose
 from perception.config import PerceptionConfig
 from perception.depth_fusion import depth_to_metres
 from perception.pipeline import PerceptionPipeline
-from perception.synthetic_camera import PersonSprite, SyntheticCamera
+from sim_bridge.synthetic_camera import PersonSprite, SyntheticCamera
 
 FPS = 15.0
 ROBOT = PlanarPose(0.0, 0.0, 0.0)

@@ -10,7 +10,7 @@ import pytest
 from perception.camera import CameraMount, PlanarPose, d435_intrinsics
 from perception.detection import iou
 from perception.detector import DetectorConfig, PersonDetector
-from perception.synthetic_camera import HUMAN_HEIGHT, PALETTE, SyntheticCamera
+from sim_bridge.synthetic_camera import HUMAN_HEIGHT, PALETTE, SyntheticCamera
 
 ORIGIN = PlanarPose(0.0, 0.0, 0.0)
 

@@ -10,7 +10,8 @@ import yaml
 from crowdnav_dsrnn.cli import main
 from crowdnav_dsrnn.eval import report
 from crowdnav_dsrnn.eval.curves import read_progress
-from crowdnav_dsrnn.eval.shipping import REVALIDATION_SEED0, export_run, revalidate, validation_at
+from crowdnav_dsrnn.eval.shipping import export_run, revalidate, validation_at
+from crowdnav_dsrnn.seeds import REVALIDATION_SEED0
 from crowdnav_dsrnn.rl.checkpoint import load_checkpoint, load_policy
 from crowdnav_dsrnn.rl.networks import NetworkConfig
 from crowdnav_dsrnn.rl.ppo import TrainConfig, _trim_top, keep_top, read_top_index, train

@@ -37,7 +37,7 @@ from typing import Any
 import numpy as np
 
 from crowdnav_dsrnn.control import stamps
-from crowdnav_dsrnn.control.frames import world_to_base
+from crowdnav_dsrnn.frames import world_to_base
 from crowdnav_dsrnn.control.tracks import HumanDetections, TrackSlots, fits_float32, nearest
 from crowdnav_dsrnn.sim.config import SimConfig
 from crowdnav_dsrnn.sim.kernels import diff_drive_command

@@ -29,7 +29,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from crowdnav_dsrnn.control import stamps
-from crowdnav_dsrnn.control.frames import matrix_to_yaw, quaternion_to_matrix, rotate, rpy_to_matrix, wrap_angle
+from crowdnav_dsrnn.frames import matrix_to_yaw, quaternion_to_matrix, rotate, rpy_to_matrix, wrap_angle
 
 
 @dataclass(frozen=True)

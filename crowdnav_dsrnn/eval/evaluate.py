@@ -1,6 +1,6 @@
 """The paper's evaluation protocol: a method on an experiment's test cases.
 
-Test case k is the episode of seed ``1000 + k`` (the reference code's convention), so every
+Test case k is the episode of seed ``TEST_SEED_OFFSET + k`` (:mod:`crowdnav_dsrnn.seeds`), so every
 method starts from the same state in case k and trajectories can be compared. The summary JSON
 holds the paper's metrics (success / collision / timeout rates, navigation time as the mean over
 successes) and the reference code's extra ones (path length, time in discomfort, minimum
@@ -17,21 +17,9 @@ from typing import Any
 
 import numpy as np
 
+from crowdnav_dsrnn.seeds import case_seeds
 from crowdnav_dsrnn.sim.config import SimConfig, load_sim_config, to_dict, with_sensing
-
-TEST_SEED_OFFSET = 1000
-MAX_TEST_CASES = 1000  # seeds 1000..1999; 2000+ belong to training
-
-
-def case_seeds(first_case: int, episodes: int) -> list[int]:
-    """Seeds of test cases ``first_case .. first_case + episodes - 1``."""
-    if first_case < 0 or episodes < 1:
-        raise ValueError(f"need first_case >= 0 and episodes >= 1, got {first_case}, {episodes}")
-    if first_case + episodes > MAX_TEST_CASES:
-        raise ValueError(f"test cases stop at {MAX_TEST_CASES - 1} (seeds {TEST_SEED_OFFSET}.."
-                         f"{TEST_SEED_OFFSET + MAX_TEST_CASES - 1}); seeds from 2000 are training seeds")
-    return [TEST_SEED_OFFSET + first_case + k for k in range(episodes)]
-
+from crowdnav_dsrnn.strict_json import json_safe
 
 def _nanmean(values) -> float:
     values = [v for v in values if v is not None and not math.isnan(v)]
@@ -54,16 +42,6 @@ def summarize(records: list[dict[str, Any]]) -> dict[str, float]:
         "discounted_return": _nanmean(r["discounted_return"] for r in records),
         "heading_change_rad": _nanmean(r["heading_change"] for r in success),
     }
-
-
-def _json_safe(value):
-    if isinstance(value, float) and (math.isnan(value) or math.isinf(value)):
-        return None
-    if isinstance(value, dict):
-        return {k: _json_safe(v) for k, v in value.items()}
-    if isinstance(value, list):
-        return [_json_safe(v) for v in value]
-    return value
 
 
 def evaluate(policy, sim_config: SimConfig, *, method: str, experiment: str, episodes: int = 500,
@@ -89,7 +67,7 @@ def evaluate(policy, sim_config: SimConfig, *, method: str, experiment: str, epi
         **(extra or {}),
         "records": records,
     }
-    return _json_safe(summary)
+    return json_safe(summary)
 
 
 def write_summary(summary: dict[str, Any], path: str | Path) -> Path:

@@ -2,7 +2,7 @@
 
 The pipeline of ``perception_node`` (YOLO detector, appearance tracker, depth fusion:
 :class:`perception.pipeline.PerceptionPipeline`) runs on the synthetic RGB-D camera
-(:class:`perception.synthetic_camera.SyntheticCamera`) while a robot drives through episodes of an
+(:class:`sim_bridge.synthetic_camera.SyntheticCamera`) while a robot drives through episodes of an
 experiment; every frame is compared with the ground truth. The same measurements are taken of the
 sensing model itself (:func:`measure_model`), so one estimator (:func:`fit_sensing`) serves both:
 fitted on model data it must give back the model's parameters (tested), fitted on pipeline data it
@@ -233,7 +233,7 @@ def measure_pipeline(sim_config: SimConfig, seeds: Sequence[int], perception_con
     from perception.camera import PlanarPose
     from perception.config import PerceptionConfig
     from perception.pipeline import PerceptionPipeline
-    from perception.synthetic_camera import SyntheticCamera
+    from sim_bridge.synthetic_camera import SyntheticCamera
 
     sim_config = dataclasses.replace(sim_config, sensing=SensingConfig())
     pconfig = perception_config or PerceptionConfig(depth_offset=0.3)  # the renders' cylinders (graph.py)

@@ -30,10 +30,7 @@ from typing import Any
 
 import yaml
 
-REVALIDATION_SEED0 = 100
-"""First seed of the re-validation episodes (seeds 0..99 are training-time validation)."""
-MAX_REVALIDATION = 1000 - REVALIDATION_SEED0
-"""Re-validation seeds stay below the first test seed (1000)."""
+from crowdnav_dsrnn.seeds import MAX_REVALIDATION, REVALIDATION_SEED0
 
 
 def selected_checkpoint(run_dir: Path, which: str) -> Path:

@@ -58,12 +58,10 @@ from tqdm import tqdm
 from crowdnav_dsrnn.rl.checkpoint import atomic_torch_save, checkpoint_payload, load_checkpoint
 from crowdnav_dsrnn.rl.networks import Hidden, NetworkConfig, Policy, build_network
 from crowdnav_dsrnn.rl.rollout import run_episodes, summarize_episodes
+from crowdnav_dsrnn.seeds import TRAIN_SEED_BASE
 from crowdnav_dsrnn.sim import kernels as K
 from crowdnav_dsrnn.sim.config import SimConfig, from_dict, load_sim_config, replace_path, to_dict, with_sensing
 from crowdnav_dsrnn.sim.env import CrowdSimVectorEnv
-
-TRAIN_SEED_BASE = 2000
-"""Training env i starts from seed TRAIN_SEED_BASE + i (validation uses 0..999, test 1000..1999)."""
 
 
 # ---------------------------------------------------------------------------------------------
@@ -909,5 +907,5 @@ def main_train(argv: Sequence[str] | None = None) -> int:
 
 __all__ = [
     "TrainConfig", "load_train_config", "sim_config_of", "make_env", "RolloutBuffer", "collect_rollout",
-    "compute_gae", "ppo_update", "validate", "train", "main_train", "CSV_COLUMNS", "TRAIN_SEED_BASE",
+    "compute_gae", "ppo_update", "validate", "train", "main_train", "CSV_COLUMNS",
 ]

@@ -25,9 +25,9 @@ import numpy as np
 import torch
 
 from crowdnav_dsrnn.rl.networks import Policy
-from crowdnav_dsrnn.sim import kernels as K
 from crowdnav_dsrnn.sim.batch import BatchCrowdSim
 from crowdnav_dsrnn.sim.config import SimConfig
+from crowdnav_dsrnn.sim.metrics import EpisodeMeter
 
 
 class EpisodePolicy(Protocol):
@@ -90,10 +90,6 @@ def _as_episode_policy(policy: Any, deterministic: bool) -> EpisodePolicy:
                     f"got {type(policy).__name__}")
 
 
-def _wrap_angle(a: np.ndarray) -> np.ndarray:
-    return (a + np.pi) % (2.0 * np.pi) - np.pi
-
-
 def run_episodes(
     policy: EpisodePolicy | Policy | Callable[[], EpisodePolicy],
     sim_config: SimConfig,
@@ -119,25 +115,8 @@ def run_episodes(
 
     Returns
     -------
-    One dict per seed, in the order of ``seeds``:
-
-    ======================  ================================================================
-    key                     meaning
-    ======================  ================================================================
-    seed                    the episode's seed
-    outcome                 "success", "collision" or "timeout"
-    time                    episode duration (s)
-    nav_time                ``time`` for a success, NaN otherwise (the paper's navigation time)
-    steps                   number of steps
-    return                  sum of rewards
-    discounted_return       sum of gamma ** (t dt v_pref) r_t
-    path_length             distance the robot travelled (m)
-    min_dist                smallest robot-human surface distance over the episode (m; inf if
-                            no human)
-    time_in_discomfort      fraction of steps with min distance < the reward's discomfort_dist
-    mean_dist_in_discomfort mean min distance over those steps (NaN if none)
-    heading_change          sum of |change of heading| (rad)
-    ======================  ================================================================
+    One record per seed, in the order of ``seeds``, with the keys of
+    :class:`~crowdnav_dsrnn.sim.metrics.EpisodeMeter`.
     """
     seeds = [int(s) for s in seeds]
     if not seeds:
@@ -145,8 +124,7 @@ def run_episodes(
     agent = _as_episode_policy(policy, deterministic)
     b = max(1, min(int(num_envs), len(seeds)))
     sim = BatchCrowdSim(sim_config, b)
-    discomfort = sim_config.reward.discomfort_dist
-    discount = gamma ** (sim_config.time_step * sim_config.robot.v_pref)
+    meter = EpisodeMeter(sim, gamma)
 
     slot_seed_idx = np.arange(b)  # index into seeds of the episode each slot plays
     next_idx = b
@@ -154,9 +132,6 @@ def run_episodes(
     agent.reset(b)
     done_mask = np.ones(b, bool)
     active = np.ones(b, bool)
-    zeros = np.zeros(b)
-    ret, disc_ret, path, heading = zeros.copy(), zeros.copy(), zeros.copy(), zeros.copy()
-    min_dist, disc_steps, disc_dist = np.full(b, np.inf), zeros.copy(), zeros.copy()
     results: list[dict[str, Any] | None] = [None] * len(seeds)
 
     bar = None
@@ -166,45 +141,15 @@ def run_episodes(
         bar = tqdm(total=len(seeds), desc="episodes", unit="ep")
     while active.any():
         actions = agent.act(obs, done_mask)
-        prev_pos = sim.state.robot_pos.copy()
-        prev_theta = sim.state.robot_theta.copy()
-        steps_before = sim.state.steps.copy()
+        meter.before_step()
         obs, reward, terminated, truncated, outcome = sim.step(actions, active)
-        s = sim.state
-        a = active
-        ret[a] += reward[a]
-        disc_ret[a] += discount ** steps_before[a] * reward[a]
-        path[a] += np.linalg.norm(s.robot_pos[a] - prev_pos[a], axis=-1)
-        heading[a] += np.abs(_wrap_angle(s.robot_theta[a] - prev_theta[a]))
-        d = sim.min_dist
-        min_dist[a] = np.minimum(min_dist[a], d[a])
-        close = a & (d < discomfort)
-        disc_steps[close] += 1
-        disc_dist[close] += d[close]
+        meter.after_step(reward, active)
 
         finished = (terminated | truncated) & active
         reset_mask = np.zeros(b, bool)
         new_seeds = []
         for i in np.flatnonzero(finished):
-            steps = int(s.steps[i])
-            code = int(outcome[i])
-            results[slot_seed_idx[i]] = {
-                "seed": seeds[slot_seed_idx[i]],
-                "outcome": K.OUTCOME_NAMES[code],
-                "time": float(s.time[i]),
-                "nav_time": float(s.time[i]) if code == K.SUCCESS else math.nan,
-                "steps": steps,
-                "return": float(ret[i]),
-                "discounted_return": float(disc_ret[i]),
-                "path_length": float(path[i]),
-                "min_dist": float(min_dist[i]),
-                "time_in_discomfort": float(disc_steps[i] / max(steps, 1)),
-                "mean_dist_in_discomfort": float(disc_dist[i] / disc_steps[i]) if disc_steps[i] else math.nan,
-                "heading_change": float(heading[i]),
-            }
-            for acc in (ret, disc_ret, path, heading, disc_steps, disc_dist):
-                acc[i] = 0.0
-            min_dist[i] = np.inf
+            results[slot_seed_idx[i]] = meter.record(i, seeds[slot_seed_idx[i]], int(outcome[i]))
             if next_idx < len(seeds):
                 slot_seed_idx[i] = next_idx
                 new_seeds.append(seeds[next_idx])

@@ -1,9 +1,9 @@
 """The sim bridge's logic without ROS: CrowdSim episodes one after another, and when to step.
 
 :class:`EpisodeRunner` plays the test cases ``first_case .. first_case + num_episodes - 1``
-(seed 1000 + k) in a one-environment :class:`~crowdnav_dsrnn.sim.batch.BatchCrowdSim` and
-measures each episode exactly as :func:`crowdnav_dsrnn.rl.rollout.run_episodes` does (same record
-keys), so the ROS graph's results compare one to one with the pure-simulator evaluation.
+(seeds :func:`crowdnav_dsrnn.seeds.case_seeds`) in a one-environment
+:class:`~crowdnav_dsrnn.sim.batch.BatchCrowdSim` and measures each episode with the
+:class:`~crowdnav_dsrnn.sim.metrics.EpisodeMeter` of :func:`crowdnav_dsrnn.rl.rollout.run_episodes`, so the ROS graph's results compare one to one with the pure-simulator evaluation.
 
 :class:`Stepper` decides when to publish and step. Sim time advances by dt per step and per
 episode start, from dt (never 0, which a ROS clock reads as "no time yet"); stamps are integer
@@ -39,10 +39,12 @@ from typing import Any
 
 import numpy as np
 
-from crowdnav_dsrnn.control.frames import base_to_world, wrap_angle
+from crowdnav_dsrnn.frames import base_to_world
+from crowdnav_dsrnn.seeds import MAX_TEST_CASES
 from crowdnav_dsrnn.sim import kernels as K
 from crowdnav_dsrnn.sim.batch import BatchCrowdSim
 from crowdnav_dsrnn.sim.config import SimConfig
+from crowdnav_dsrnn.sim.metrics import EpisodeMeter
 from perception.camera import CameraMount
 
 GOAL_REPUBLISH_PERIOD = 1.0  # s (wall) between goal re-publications while waiting for the ack
@@ -56,7 +58,7 @@ class CrowdSimNodeConfig:
     experiment: str = "fov360"
     """Experiment name (fov90 ... group20) or YAML path."""
     first_case: int = 0
-    """First test case k (seed 1000 + k)."""
+    """First test case k (seed ``TEST_SEED_OFFSET + k``, :mod:`crowdnav_dsrnn.seeds`)."""
     num_episodes: int = 10
     """Number of test cases to run, k .. k + num_episodes - 1."""
     real_time_factor: float = 1.0
@@ -89,8 +91,8 @@ class CrowdSimNodeConfig:
     def __post_init__(self) -> None:
         if not self.experiment or not self.nav_frame:
             raise ValueError("experiment and nav_frame must not be empty")
-        if self.first_case < 0 or self.num_episodes < 1 or self.first_case + self.num_episodes > 1000:
-            raise ValueError(f"test cases must lie in 0..999, got first_case={self.first_case}, "
+        if self.first_case < 0 or self.num_episodes < 1 or self.first_case + self.num_episodes > MAX_TEST_CASES:
+            raise ValueError(f"test cases must lie in 0..{MAX_TEST_CASES - 1}, got first_case={self.first_case}, "
                              f"num_episodes={self.num_episodes}")
         if not (math.isfinite(self.real_time_factor) and self.real_time_factor >= 0.0):
             raise ValueError(f"real_time_factor must be >= 0, got {self.real_time_factor}")
@@ -161,7 +163,7 @@ class EpisodeRunner:
         self.gif_path = Path(gif_path) if gif_path else None
         self.gif_index = gif_index
         self.title = title
-        self.discount = gamma ** (sim_config.time_step * sim_config.robot.v_pref)
+        self.meter = EpisodeMeter(self.sim, gamma)
         self.frames: list[dict] = []
         self.yaw_rate = 0.0
 
@@ -181,8 +183,7 @@ class EpisodeRunner:
             return False
         self.sim.reset(seeds=[self.seeds[self.index]])
         self.clock_steps += 1
-        self._ret = self._disc_ret = self._path = self._heading = 0.0
-        self._min_dist, self._disc_steps, self._disc_dist = math.inf, 0, 0.0
+        self.meter.clear(0)
         self.yaw_rate = 0.0
         self.frames = [self.sim.snapshot(0)] if self._recording else []
         return True
@@ -219,24 +220,11 @@ class EpisodeRunner:
 
     def step(self, action) -> dict[str, Any] | None:
         """Advance by dt with ``action`` (2,); the episode's record when it ends, else None."""
-        s = self.sim.state
-        prev_pos = s.robot_pos[0].copy()
-        prev_theta = float(s.robot_theta[0])
-        steps_before = int(s.steps[0])
+        self.meter.before_step()
         _, reward, terminated, truncated, outcome = self.sim.step(np.asarray(action, dtype=np.float64).reshape(1, 2))
+        self.meter.after_step(reward)
         self.clock_steps += 1
-        r = float(reward[0])
-        self._ret += r
-        self._disc_ret += self.discount ** steps_before * r
-        self._path += float(np.linalg.norm(s.robot_pos[0] - prev_pos))
-        turn = wrap_angle(float(s.robot_theta[0]) - prev_theta)
-        self._heading += abs(turn)
-        self.yaw_rate = turn / self.dt
-        d = float(self.sim.min_dist[0])
-        self._min_dist = min(self._min_dist, d)
-        if d < self.config.reward.discomfort_dist:
-            self._disc_steps += 1
-            self._disc_dist += d
+        self.yaw_rate = float(self.meter.turn[0]) / self.dt
         if self._recording:
             self.frames.append(self.sim.snapshot(0))
         if not (terminated[0] or truncated[0]):
@@ -244,25 +232,8 @@ class EpisodeRunner:
         return self._record(int(outcome[0]))
 
     def _record(self, code: int) -> dict[str, Any]:
-        s = self.sim.state
-        steps = int(s.steps[0])
-        time = float(s.time[0])
-        record = {
-            "episode": self.index,
-            "case": self.cases[self.index],
-            "seed": self.seeds[self.index],
-            "outcome": K.OUTCOME_NAMES[code],
-            "time": time,
-            "nav_time": time if code == K.SUCCESS else math.nan,
-            "steps": steps,
-            "return": self._ret,
-            "discounted_return": self._disc_ret,
-            "path_length": self._path,
-            "min_dist": self._min_dist,
-            "time_in_discomfort": self._disc_steps / max(steps, 1),
-            "mean_dist_in_discomfort": self._disc_dist / self._disc_steps if self._disc_steps else math.nan,
-            "heading_change": self._heading,
-        }
+        record = {"episode": self.index, "case": self.cases[self.index],
+                  **self.meter.record(0, self.seeds[self.index], code)}
         if self._recording:
             from crowdnav_dsrnn.sim import render
 
