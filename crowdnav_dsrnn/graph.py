@@ -56,7 +56,8 @@ NODES = {
 }
 STOP_GRACE_S = 10.0
 DRAIN_S = 3.0
-"""Wall seconds to wait, after the last outcome, for perception messages still on their way."""
+"""Wall seconds the monitor waits at most, once the perception node has reported its frames, for
+its own copies of the last messages still on their way."""
 REALTIME_PERCEPTION_INPUT_TIMEOUT = 1.0
 """policy_node's input_timeout (s) with perception in the real-time loop (see write_params)."""
 PERCEPTION_ANSWER_TIMEOUT = 30.0
@@ -314,11 +315,16 @@ def perception_accuracy(ground_truth: dict[int, np.ndarray], perceived: dict[int
     }
 
 
+def _perception_frames(seen: dict[str, Any]) -> int:
+    """Frames the perception node has reported processing (its latest status)."""
+    statuses = seen["perception_status"]
+    return statuses[-1].get("totals", {}).get("frames", 0) if statuses else 0
+
+
 def _perception_complete(seen: dict[str, Any], states: int) -> bool:
     """The monitor has every state's ground truth, pose, perceived humans and perception status."""
-    statuses = seen["perception_status"]
     return (min(len(seen["ground_truth"]), len(seen["poses"]), len(seen["perceived"])) >= states
-            and bool(statuses) and statuses[-1].get("totals", {}).get("frames", 0) >= states)
+            and _perception_frames(seen) >= states)
 
 
 def _perception_summary(seen: dict[str, Any], camera_yaw: float) -> dict[str, Any]:
@@ -461,9 +467,14 @@ def run_graph(model: str = DEFAULT_MODEL, *, experiment: str | None = None, epis
                 records = sorted(seen["outcomes"], key=lambda r: r["episode"])
                 if perception:
                     # The last frame's humans and status can come in after the last outcome (other
-                    # topics): wait for one of each per state (one per step; the terminal state is
-                    # not published).
+                    # topics). In lockstep every answered state (one per step; the terminal state is
+                    # not published) had its frame processed: wait for the node to report them all.
+                    # Then give the monitor's own copies a moment (it may have missed some while it
+                    # connected, and in real time frames are dropped by design).
                     states = sum(r["steps"] for r in records)
+                    answered = states - sum(r.get("answer_timeouts", 0) for r in records)
+                    while not realtime and _perception_frames(seen) < answered:
+                        _spin(executor, processes, t0, timeout)
                     deadline = time.monotonic() + DRAIN_S
                     while time.monotonic() < deadline and not _perception_complete(seen, states):
                         _spin(executor, processes, t0, timeout)

@@ -22,7 +22,9 @@ from crowdnav_dsrnn.graph import perception_accuracy, run_graph  # noqa: E402
 from crowdnav_dsrnn.policies import make_baseline  # noqa: E402
 from crowdnav_dsrnn.rl.checkpoint import save_checkpoint  # noqa: E402
 from crowdnav_dsrnn.rl.rollout import run_episodes  # noqa: E402
+from crowdnav_dsrnn.seeds import case_seeds  # noqa: E402
 from crowdnav_dsrnn.sim.config import load_sim_config  # noqa: E402
+from ros_helpers import HANG_BOUND_S, PATIENT_SIM_BRIDGE  # noqa: E402
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow]
 
@@ -33,7 +35,7 @@ SHORT_FOV360 = dataclasses.replace(load_sim_config("fov360"), time_limit=15.0)
 
 @pytest.mark.parametrize("method", ["dsrnn", "orca"])
 def test_graph_reproduces_the_simulator_evaluation(method, tmp_path, tiny_network):
-    seeds = evaluate.case_seeds(0, EPISODES)
+    seeds = case_seeds(0, EPISODES)
     if method == "dsrnn":
         model = str(save_checkpoint(tmp_path / "tiny.pt", tiny_network(), SHORT_FOV360, kind="model"))
         reference = run_episodes(tiny_network(), SHORT_FOV360, seeds, num_envs=1)
@@ -42,9 +44,11 @@ def test_graph_reproduces_the_simulator_evaluation(method, tmp_path, tiny_networ
         sim_config = load_sim_config("fov360")
         reference = run_episodes(make_baseline("orca", sim_config), sim_config, seeds, num_envs=1)
 
-    summary = run_graph(model, episodes=EPISODES, log_dir=tmp_path / "logs", timeout=240.0)
+    summary = run_graph(model, episodes=EPISODES, log_dir=tmp_path / "logs", timeout=HANG_BOUND_S,
+                        overrides={"crowdsim_node": PATIENT_SIM_BRIDGE})
 
     got = [(r["seed"], r["outcome"], r["steps"]) for r in summary["records"]]
+    assert all(r["answer_timeouts"] == 0 for r in summary["records"])
     assert got == [(r["seed"], r["outcome"], r["steps"]) for r in reference]
     expected = evaluate.summarize(reference)
     assert summary["episodes"] == EPISODES
@@ -62,7 +66,8 @@ def test_graph_with_perception_in_the_loop(tmp_path, yolo_files):
     """crowdsim_node's synthetic camera -> perception_node (the real yolov3-tiny) -> policy_node:
     lockstep holds end to end (every state's frame is processed and answered, no timeout) and
     the perceived humans lie where the ground-truth humans are."""
-    summary = run_graph("orca", episodes=3, perception=True, log_dir=tmp_path / "logs", timeout=150.0)
+    summary = run_graph("orca", episodes=3, perception=True, log_dir=tmp_path / "logs", timeout=HANG_BOUND_S,
+                        overrides={"crowdsim_node": PATIENT_SIM_BRIDGE})
 
     records = summary["records"]
     assert summary["humans"] == "perception" and summary["episodes"] == 3

@@ -1,7 +1,8 @@
 """The ROS nodes in-process: each alone with fake publishers, then the three together (parity).
 
-Every test spins a SingleThreadedExecutor until the messages it waits for have arrived (a wall
-clock deadline only bounds a failing test); nothing sleeps to synchronise.
+Every test spins a SingleThreadedExecutor until the messages it waits for have arrived
+(``ros_helpers.spin_until``); time that matters is sim time the test sets itself; nothing sleeps
+to synchronise.
 """
 
 from __future__ import annotations
@@ -9,7 +10,6 @@ from __future__ import annotations
 import dataclasses
 import json
 import math
-import time
 
 import numpy as np
 import pytest
@@ -32,13 +32,17 @@ from crowdnav_dsrnn.nodes.policy_node import PolicyNode  # noqa: E402
 from crowdnav_dsrnn.nodes.policy_node import main as policy_main  # noqa: E402
 from crowdnav_dsrnn.rl.checkpoint import save_checkpoint  # noqa: E402
 from crowdnav_dsrnn.rl.rollout import TorchPolicyAdapter  # noqa: E402
+from crowdnav_dsrnn.seeds import case_seed  # noqa: E402
 from crowdnav_dsrnn.sim.batch import BatchCrowdSim  # noqa: E402
 from crowdnav_dsrnn.sim.config import load_sim_config, to_dict  # noqa: E402
 from sim_bridge.crowdsim_node import CrowdSimNode  # noqa: E402
+from ros_helpers import PATIENT_SIM_BRIDGE, Probe, spin_until  # noqa: E402
 
 pytestmark = pytest.mark.ros
 
 PARITY_CASE = 3
+PATIENT = [Parameter(name, value=value) for name, value in PATIENT_SIM_BRIDGE.items()]
+"""crowdsim_node waits for every answer: the tests depend on outcomes, not on the machine's load."""
 SHORT_FOV360 = dataclasses.replace(load_sim_config("fov360"), time_limit=15.0)
 
 
@@ -58,34 +62,6 @@ def short_experiment(tmp_path_factory):
     path = tmp_path_factory.mktemp("experiment") / "fov360_short.yaml"
     path.write_text(yaml.safe_dump(to_dict(SHORT_FOV360)))
     return path
-
-
-def spin_until(executor, predicate, timeout: float = 20.0) -> None:
-    deadline = time.monotonic() + timeout
-    while not predicate():
-        assert time.monotonic() < deadline, "timed out waiting for the nodes"
-        executor.spin_once(timeout_sec=0.05)
-
-
-class Probe:
-    """A test node: publishers and recording subscriptions on the nodes' topics."""
-
-    def __init__(self, make, name="probe"):
-        self.node = make(lambda **kw: rclpy.create_node(name, **kw))
-        self.received: dict[str, list] = {}
-
-    def publisher(self, msg_type, topic, qos=ri.SENSOR_QOS):
-        return self.node.create_publisher(msg_type, topic, qos)
-
-    def record(self, msg_type, topic, qos=ri.SENSOR_QOS, callback=None):
-        self.received[topic] = []
-
-        def on_message(msg):
-            self.received[topic].append(msg)
-            if callback is not None:
-                callback(msg)
-
-        return self.node.create_subscription(msg_type, topic, on_message, qos)
 
 
 def robot_state(stamp_ns, position=(0.0, 0.0), theta=0.0, velocity=(0.0, 0.0), frame="odom"):
@@ -229,25 +205,40 @@ def test_policy_node_survives_bad_input_and_stops_safely(ros, model_path):
 
 
 def test_policy_node_stops_on_stale_input(ros, model_path):
+    """Timer mode on sim time: inputs older than input_timeout at a control step give a stop, step
+    after step (the test moves the clock a control period at a time)."""
+    from rosgraph_msgs.msg import Clock
+
     make, executor = ros
-    make(PolicyNode, parameter_overrides=[Parameter("model", value=str(model_path))])  # timer mode, wall clock
+    node = make(PolicyNode, parameter_overrides=[Parameter("model", value=str(model_path)),
+                                                 Parameter("use_sim_time", value=True)])
     probe = Probe(make)
     state_pub, humans_pub = probe.publisher(Odometry, ri.ROBOT_STATE), probe.publisher(MarkerArray, ri.HUMANS)
     goal_pub = probe.publisher(PoseStamped, ri.GOAL, ri.COMMAND_QOS)
+    clock_pub = probe.publisher(Clock, ri.CLOCK)
     probe.record(Twist, ri.CMD_VEL, ri.COMMAND_QOS)
     probe.record(String, ri.GOAL_STATUS, ri.LATCHED_QOS)
     cmds, statuses = probe.received[ri.CMD_VEL], probe.received[ri.GOAL_STATUS]
-    spin_until(executor, lambda: state_pub.get_subscription_count() and humans_pub.get_subscription_count()
-               and goal_pub.get_subscription_count())
-    now_ns = probe.node.get_clock().now().nanoseconds
+    spin_until(executor, lambda: all(p.get_subscription_count() for p in (state_pub, humans_pub, goal_pub, clock_pub)))
+    period_ns = int(round(SHORT_FOV360.time_step * 1e9))
+    now_ns = 10_000_000_000
+
+    def set_clock(ns):
+        clock_pub.publish(Clock(clock=ri.ns_to_stamp(ns)))
+        spin_until(executor, lambda: node.get_clock().now().nanoseconds == ns)
+
+    set_clock(now_ns)
     goal_pub.publish(goal(now_ns, 4.0, 0.0))
     spin_until(executor, lambda: statuses and json.loads(statuses[-1].data)["status"] == "active")
-    old = now_ns - 2_000_000_000
+    old = now_ns - 2_000_000_000  # four times input_timeout
     state_pub.publish(robot_state(old))
     humans_pub.publish(humans(old, [(3.0, 1.0)]))
+    spin_until(executor, lambda: node._controller.robot is not None and node._controller.humans_stamp == old / 1e9)
     count = len(cmds)
-    spin_until(executor, lambda: len(cmds) > count + 1)  # two timer periods
-    assert all((c.linear.x, c.linear.y) == (0.0, 0.0) for c in cmds[count:])
+    for k in range(1, 3):  # two control periods
+        set_clock(now_ns + k * period_ns)
+        spin_until(executor, lambda: len(cmds) >= count + k)
+    assert len(cmds) > count and all((c.linear.x, c.linear.y) == (0.0, 0.0) for c in cmds[count:])
 
 
 def test_policy_node_watchdog_stops_within_input_timeout(ros, model_path):
@@ -341,7 +332,7 @@ def test_crowdsim_node_plays_episodes_in_lockstep(ros, tmp_path):
     experiment.write_text(yaml.safe_dump(to_dict(short)))
     gif = tmp_path / "episode.gif"
     make(CrowdSimNode, parameter_overrides=[
-        Parameter("experiment", value=str(experiment)), Parameter("first_case", value=5),
+        *PATIENT, Parameter("experiment", value=str(experiment)), Parameter("first_case", value=5),
         Parameter("num_episodes", value=2), Parameter("real_time_factor", value=0.0),
         Parameter("gif_path", value=str(gif)), Parameter("gif_episode", value=1)])
 
@@ -357,7 +348,7 @@ def test_crowdsim_node_plays_episodes_in_lockstep(ros, tmp_path):
     probe.record(MarkerArray, ri.SIM_HUMANS)
     probe.record(String, ri.SIM_EPISODE, ri.EPISODE_QOS)
     outcomes = probe.received[ri.SIM_EPISODE]
-    spin_until(executor, lambda: len(outcomes) == 2, timeout=60.0)
+    spin_until(executor, lambda: len(outcomes) == 2)
 
     records = [json.loads(m.data) for m in outcomes]
     assert [(r["case"], r["seed"], r["outcome"], r["steps"]) for r in records] == \
@@ -390,7 +381,7 @@ def test_crowdsim_node_publishes_its_camera_with_each_state(ros, tmp_path):
     experiment.write_text(yaml.safe_dump(to_dict(short)))
     mount = CameraMount((0.1, 0.0, 1.2), (0.0, 0.1, 0.0))
     make(CrowdSimNode, parameter_overrides=[
-        Parameter("experiment", value=str(experiment)), Parameter("first_case", value=1),
+        *PATIENT, Parameter("experiment", value=str(experiment)), Parameter("first_case", value=1),
         Parameter("num_episodes", value=1), Parameter("real_time_factor", value=0.0),
         Parameter("camera", value=True), Parameter("camera_xyz", value=list(mount.xyz)),
         Parameter("camera_rpy", value=list(mount.rpy))])
@@ -406,7 +397,7 @@ def test_crowdsim_node_publishes_its_camera_with_each_state(ros, tmp_path):
     probe.record(Odometry, ri.CAMERA_ODOM)
     probe.record(MarkerArray, ri.SIM_HUMANS)
     probe.record(String, ri.SIM_EPISODE, ri.EPISODE_QOS)
-    spin_until(executor, lambda: probe.received[ri.SIM_EPISODE], timeout=60.0)
+    spin_until(executor, lambda: probe.received[ri.SIM_EPISODE])
 
     odometry, colour, depth = (probe.received[t] for t in (ri.CAMERA_ODOM, ri.COLOUR_IMAGE, ri.DEPTH_IMAGE))
     stamps = [ri.stamp_to_ns(m.header.stamp) for m in odometry]
@@ -438,7 +429,7 @@ def test_an_episode_through_the_nodes_matches_the_simulator_rollout(ros, model_p
     """crowdsim_node -> localization_node -> policy_node -> crowdsim_node in lockstep gives the
     in-simulator rollout's actions (within 1e-5) and outcome for the same model and seed."""
     make, executor = ros
-    seed = 1000 + PARITY_CASE
+    seed = case_seed(PARITY_CASE)
     sim = BatchCrowdSim(SHORT_FOV360, 1)
     obs = sim.reset(seeds=[seed])
     adapter = TorchPolicyAdapter(tiny_network())
@@ -454,7 +445,7 @@ def test_an_episode_through_the_nodes_matches_the_simulator_rollout(ros, model_p
 
     sim_time = Parameter("use_sim_time", value=True)
     make(CrowdSimNode, parameter_overrides=[
-        Parameter("experiment", value=str(short_experiment)), Parameter("first_case", value=PARITY_CASE),
+        *PATIENT, Parameter("experiment", value=str(short_experiment)), Parameter("first_case", value=PARITY_CASE),
         Parameter("num_episodes", value=1), Parameter("real_time_factor", value=0.0)])
     make(LocalizationNode, parameter_overrides=[Parameter("zero_on_start", value=False), sim_time])
     make(PolicyNode, parameter_overrides=[Parameter("model", value=str(model_path)),
@@ -464,10 +455,11 @@ def test_an_episode_through_the_nodes_matches_the_simulator_rollout(ros, model_p
     probe.record(Odometry, ri.CAMERA_ODOM)
     probe.record(Twist, ri.CMD_VEL, ri.COMMAND_QOS)
     probe.record(String, ri.SIM_EPISODE, ri.EPISODE_QOS)
-    spin_until(executor, lambda: probe.received[ri.SIM_EPISODE], timeout=120.0)
+    spin_until(executor, lambda: probe.received[ri.SIM_EPISODE])
 
     record = json.loads(probe.received[ri.SIM_EPISODE][0].data)
     assert (record["seed"], record["outcome"], record["steps"]) == (seed, expected_outcome, len(expected))
+    assert record["answer_timeouts"] == 0
     odometry, cmds = probe.received[ri.CAMERA_ODOM], probe.received[ri.CMD_VEL]
     assert len(odometry) == len(cmds) == len(expected)
     v_pref = SHORT_FOV360.robot.v_pref

@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import json
 import math
-import time
 
 import numpy as np
 import pytest
@@ -30,8 +29,10 @@ from perception import messages  # noqa: E402
 from perception import perception_node as pn  # noqa: E402
 from perception.camera import PlanarPose  # noqa: E402
 from sim_bridge.synthetic_camera import SyntheticCamera  # noqa: E402
+from ros_helpers import Probe, spin_until  # noqa: E402
 
-pytestmark = pytest.mark.ros
+# Every perception node loads the real yolov3-tiny: skipped without it.
+pytestmark = [pytest.mark.ros, pytest.mark.usefixtures("yolo_files")]
 
 FPS = 15.0
 ROBOT = PlanarPose(1.0, 0.5, 0.3)
@@ -49,36 +50,22 @@ def camera():
     return SyntheticCamera()
 
 
-@pytest.fixture
-def ros(ros, yolo_files):
-    """conftest's ros, skipped without the real yolov3-tiny that every perception node loads."""
-    return ros
-
-
-def spin_until(executor, predicate, timeout: float = 30.0) -> None:
-    deadline = time.monotonic() + timeout
-    while not predicate():
-        assert time.monotonic() < deadline, "timed out waiting for the perception node"
-        executor.spin_once(timeout_sec=0.05)
-
-
-class Feeder:
+class Feeder(Probe):
     """Fake camera and localization publishers, and recorders of the node's outputs."""
 
     def __init__(self, make, executor, camera: SyntheticCamera):
-        self.node = make(lambda **kw: rclpy.create_node("feeder", **kw))
+        super().__init__(make, "feeder")
         self.executor, self.camera = executor, camera
-        self.colour = self.node.create_publisher(Image, ri.COLOUR_IMAGE, ri.IMAGE_QOS)
-        self.depth = self.node.create_publisher(Image, ri.DEPTH_IMAGE, ri.IMAGE_QOS)
-        self.info = self.node.create_publisher(CameraInfo, ri.CAMERA_INFO, ri.CAMERA_INFO_QOS)
-        self.odom = self.node.create_publisher(Odometry, "/crowdnav/odom", ri.SENSOR_QOS)
-        self.humans: list[MarkerArray] = []
+        self.colour = self.publisher(Image, ri.COLOUR_IMAGE, ri.IMAGE_QOS)
+        self.depth = self.publisher(Image, ri.DEPTH_IMAGE, ri.IMAGE_QOS)
+        self.info = self.publisher(CameraInfo, ri.CAMERA_INFO, ri.CAMERA_INFO_QOS)
+        self.odom = self.publisher(Odometry, "/" + ri.ROBOT_STATE)
         self.status: list[dict] = []
-        self.annotated: list[Image] = []
-        self.node.create_subscription(MarkerArray, ri.HUMANS, self.humans.append, ri.SENSOR_QOS)
-        self.node.create_subscription(String, ri.PERCEPTION_STATUS, lambda m: self.status.append(json.loads(m.data)),
-                                      ri.SENSOR_QOS)
-        self.node.create_subscription(Image, ri.PERCEPTION_ANNOTATED, self.annotated.append, ri.IMAGE_QOS)
+        self.record(MarkerArray, ri.HUMANS)
+        self.record(String, ri.PERCEPTION_STATUS, callback=lambda m: self.status.append(json.loads(m.data)))
+        self.record(Image, ri.PERCEPTION_ANNOTATED, ri.IMAGE_QOS)
+        self.humans: list[MarkerArray] = self.received[ri.HUMANS]
+        self.annotated: list[Image] = self.received[ri.PERCEPTION_ANNOTATED]
 
     def wait_for_subscribers(self) -> None:
         spin_until(self.executor, lambda: all(p.get_subscription_count() > 0

@@ -1,0 +1,57 @@
+"""Helpers of the in-process ROS tests: wait on outcomes, and a probe node on the nodes' topics.
+
+A test waits for what it expects to happen (a message, a count, a state), never for a time. The
+only wall-clock number here, :data:`HANG_BOUND_S`, ends a test that would otherwise hang; it is
+minutes above any wait measured on two loaded cores, so reaching it means the outcome never came.
+"""
+
+from __future__ import annotations
+
+import time
+
+import rclpy
+
+from crowdnav_dsrnn import ros_interface as ri
+
+HANG_BOUND_S = 600.0
+"""Wall seconds after which a wait gives up: the outcome is not coming (not: it is slow)."""
+
+PATIENT_SIM_BRIDGE = {"answer_timeout": HANG_BOUND_S, "goal_ack_timeout": HANG_BOUND_S}
+"""crowdsim_node parameters that make lockstep wait for every answer and acknowledgement, however
+loaded the machine: a test then depends on outcomes only (a timeout would step with a zero action)."""
+
+
+def spin_until(executor, predicate, what: str = "the nodes") -> None:
+    """Spin ``executor`` until ``predicate()`` holds."""
+    start = time.monotonic()
+    while not predicate():
+        assert time.monotonic() - start < HANG_BOUND_S, f"{what}: the awaited outcome never came"
+        executor.spin_once(timeout_sec=0.05)
+
+
+class Probe:
+    """A test node: publishers and recording subscriptions on the nodes' topics.
+
+    Parameters
+    ----------
+    make : conftest's ``ros`` node factory.
+    name : the node name.
+    """
+
+    def __init__(self, make, name: str = "probe"):
+        self.node = make(lambda **kw: rclpy.create_node(name, **kw))
+        self.received: dict[str, list] = {}
+
+    def publisher(self, msg_type, topic, qos=ri.SENSOR_QOS):
+        return self.node.create_publisher(msg_type, topic, qos)
+
+    def record(self, msg_type, topic, qos=ri.SENSOR_QOS, callback=None):
+        """Append every message on ``topic`` to ``received[topic]`` (then call ``callback``)."""
+        self.received[topic] = []
+
+        def on_message(msg):
+            self.received[topic].append(msg)
+            if callback is not None:
+                callback(msg)
+
+        return self.node.create_subscription(msg_type, topic, on_message, qos)
