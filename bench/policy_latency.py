@@ -35,8 +35,10 @@ import numpy as np  # noqa: E402
 import torch  # noqa: E402
 
 from crowdnav_dsrnn.control.controller import (  # noqa: E402
-    Goal, ModelNotFoundError, NetworkPolicy, PolicyController, PolicyNodeConfig, resolve_model,
+    Goal, PolicyController, PolicyNodeConfig,
 )
+from crowdnav_dsrnn.paths import ModelNotFoundError, resolve_model  # noqa: E402
+from crowdnav_dsrnn.rl.rollout import TorchPolicyAdapter  # noqa: E402
 from crowdnav_dsrnn.rl.networks import NetworkConfig, build_network, count_parameters  # noqa: E402
 from crowdnav_dsrnn.sim.config import load_sim_config  # noqa: E402
 
@@ -62,7 +64,7 @@ def measure(net, num_humans: int, steps: int, warmup: int = 50) -> dict:
 
     base = load_sim_config("fov360")
     sim_config = dataclasses.replace(base, humans=dataclasses.replace(base.humans, num_humans=num_humans))
-    controller = PolicyController(NetworkPolicy(net), sim_config, PolicyNodeConfig())
+    controller = PolicyController(TorchPolicyAdapter(net), sim_config, PolicyNodeConfig())
     controller.set_goal(Goal(0.0, (0.0, 5.0)))
     rng = np.random.default_rng(0)
     # Humans walk circles of 1-3 m around random centres; the robot sways in place.

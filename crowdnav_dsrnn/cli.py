@@ -49,20 +49,16 @@ def _version(args: argparse.Namespace) -> int:
 
 
 def make_policy(spec: str, sim_config):
-    """A policy object from ``orca``, ``sf`` or the path of a trained checkpoint."""
-    from crowdnav_dsrnn.policies import BASELINES, make_baseline
+    """The policy of ``orca``, ``sf`` or a trained checkpoint, driving ``sim_config``'s robot
+    (:func:`crowdnav_dsrnn.methods.load_method`)."""
+    from crowdnav_dsrnn.methods import load_method
+    from crowdnav_dsrnn.paths import ModelNotFoundError
 
-    if spec in BASELINES:
-        return make_baseline(spec, sim_config)
-    path = Path(spec)
-    if not path.exists():
-        raise SystemExit(f"error: policy {spec!r} is neither a baseline ({', '.join(sorted(BASELINES))}) "
-                         f"nor an existing checkpoint file")
-    from crowdnav_dsrnn.rl.checkpoint import load_policy
-    from crowdnav_dsrnn.rl.rollout import TorchPolicyAdapter
-
-    network, _meta = load_policy(path)
-    return TorchPolicyAdapter(network)
+    try:
+        return load_method(spec, sim_config).policy
+    except ModelNotFoundError:
+        raise SystemExit(f"error: policy {spec!r} is neither a baseline (orca, sf) nor an existing checkpoint "
+                         f"file") from None
 
 
 def _sim(args: argparse.Namespace) -> int:

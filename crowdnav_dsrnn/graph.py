@@ -44,7 +44,8 @@ from typing import Any, Callable
 import numpy as np
 import yaml
 
-from crowdnav_dsrnn.control.controller import BASELINE_NAMES, DEFAULT_MODEL, resolve_model
+from crowdnav_dsrnn.methods import BASELINE_NAMES, load_method
+from crowdnav_dsrnn.paths import DEFAULT_MODEL, resolve_model
 from crowdnav_dsrnn.frames import wrap_angle
 from perception.camera import D435_HFOV_DEG
 
@@ -511,21 +512,12 @@ def simulator_summary(model: str, *, experiment: str | None = None, episodes: in
                       first_case: int = 0) -> dict[str, Any]:
     """The same test cases in the batched simulator (``run_episodes``), for comparison."""
     from crowdnav_dsrnn.eval.evaluate import evaluate
-    from crowdnav_dsrnn.sim.config import load_sim_config
 
     _, _, label = _model_experiment(model)
-    if model in BASELINE_NAMES:
-        from crowdnav_dsrnn.policies import make_baseline
-
-        sim_config = load_sim_config(experiment or label)
-        policy = make_baseline(model, sim_config)
-    else:
-        from crowdnav_dsrnn.rl.checkpoint import load_policy
-
-        policy, meta = load_policy(resolve_model(model))
-        sim_config = load_sim_config(experiment) if experiment else meta["sim_config"]
-    summary = evaluate(policy, sim_config, method=Path(model).stem, experiment=Path(experiment).stem if experiment
-                       else label, episodes=episodes, first_case=first_case, num_envs=1, progress=False)
+    method = load_method(model, experiment)
+    summary = evaluate(method.policy, method.sim_config, method=Path(model).stem,
+                       experiment=Path(experiment).stem if experiment else label, episodes=episodes,
+                       first_case=first_case, num_envs=1, progress=False)
     summary["runner"] = "simulator"
     summary.pop("sim_config", None)
     return summary

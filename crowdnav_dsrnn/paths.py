@@ -56,3 +56,39 @@ def experiment_config_path(name_or_path: str | os.PathLike) -> Path:
         known = sorted(p.stem for p in (config_dir() / "experiments").glob("*.yaml"))
         raise FileNotFoundError(f"unknown experiment {str(name_or_path)!r}; known: {known}")
     return candidate
+
+
+DEFAULT_MODEL = "dsrnn_fov360.pt"
+"""The shipped model the policy node and ``crowdnav graph`` run by default."""
+
+
+class ModelNotFoundError(FileNotFoundError):
+    """A model (checkpoint) name that names no file."""
+
+
+def resolve_model(model: str | os.PathLike) -> Path:
+    """The checkpoint file named by ``model``: as given if it exists, else under models/.
+
+    Raises
+    ------
+    ModelNotFoundError
+        Naming every place looked at and how to get a model.
+    """
+    path = Path(model).expanduser()
+    tried = [path.resolve()]
+    if path.is_file():
+        return path
+    if not path.is_absolute():
+        try:
+            candidate = models_dir() / path
+        except FileNotFoundError:
+            candidate = None
+        if candidate is not None:
+            if candidate.is_file():
+                return candidate
+            tried.append(candidate)
+    raise ModelNotFoundError(
+        f"model file not found: {' or '.join(str(p) for p in tried)}. Train a model (`crowdnav train`) "
+        f"and export it to models/{DEFAULT_MODEL}, or set the policy node's `model` parameter to a "
+        f"checkpoint path or to a baseline name."
+    )

@@ -9,18 +9,19 @@ import numpy as np
 import pytest
 
 from crowdnav_dsrnn.control.controller import (
-    BaselinePolicy, Goal, ModelNotFoundError, NetworkPolicy, PolicyController, PolicyNodeConfig, RobotState,
-    load_policy_for_node, resolve_model,
-)
-from sim_bridge.episodes import CrowdSimNodeConfig, EpisodeRunner, Stepper
-from crowdnav_dsrnn.frames import (
-    base_to_world, quaternion_to_yaw, rpy_to_matrix, world_to_base, yaw_to_quaternion,
+    Goal, PolicyController, PolicyNodeConfig, RobotState, load_policy_for_node,
 )
 from crowdnav_dsrnn.control.localization import CameraOdometry, LocalizationConfig, Localizer
 from crowdnav_dsrnn.control.tracks import HumanDetections, TrackSlots
+from crowdnav_dsrnn.frames import (
+    base_to_world, quaternion_to_yaw, rpy_to_matrix, world_to_base, yaw_to_quaternion,
+)
+from crowdnav_dsrnn.paths import ModelNotFoundError, resolve_model
+from crowdnav_dsrnn.policies.orca import OrcaPolicy
 from crowdnav_dsrnn.rl.rollout import TorchPolicyAdapter, run_episodes
 from crowdnav_dsrnn.sim.batch import BatchCrowdSim
 from crowdnav_dsrnn.sim.config import load_sim_config
+from sim_bridge.episodes import CrowdSimNodeConfig, EpisodeRunner, Stepper
 
 def detections(stamp, ids, positions, radius=0.3, ended=()):
     positions = np.asarray(positions, dtype=float).reshape(-1, 2)
@@ -95,13 +96,13 @@ class RecordingPolicy:
         self.action = np.asarray(action, dtype=float)
         self.observations, self.forgotten, self.resets = [], [], 0
 
-    def reset(self):
+    def reset(self, num_envs):
         self.resets += 1
 
     def forget_slots(self, slots):
         self.forgotten.append(list(slots))
 
-    def act(self, obs):
+    def act(self, obs, done_mask):
         self.observations.append({k: v.copy() for k, v in obs.items()})
         return self.action
 
@@ -157,7 +158,7 @@ def test_controller_reproduces_the_simulator_rollout(experiment, tiny_network):
 
     sim = BatchCrowdSim(cfg, 1)
     sim.reset(seeds=[seed])
-    ctl = PolicyController(NetworkPolicy(network), cfg, PolicyNodeConfig(max_angular_speed=10.0))
+    ctl = PolicyController(TorchPolicyAdapter(network), cfg, PolicyNodeConfig(max_angular_speed=10.0))
     stamp = cfg.time_step
     ctl.set_goal(Goal(stamp, sim.state.robot_goal[0]))
     for k, action in enumerate(reference):
@@ -181,7 +182,7 @@ def test_controller_reproduces_the_simulator_rollout(experiment, tiny_network):
 
 def test_a_new_goal_resets_hidden_state_memory_and_slots(tiny_network):
     network = tiny_network()
-    ctl = PolicyController(NetworkPolicy(network), load_sim_config("fov360"), PolicyNodeConfig())
+    ctl = PolicyController(TorchPolicyAdapter(network), load_sim_config("fov360"), PolicyNodeConfig())
     ctl.set_goal(Goal(0.0, (4.0, 4.0)))
     for k in range(5):
         feed(ctl, 0.25 * k, robot=(0.1 * k, 0.0), humans=((2.0, 1.0 + 0.1 * k),))
@@ -193,7 +194,7 @@ def test_a_new_goal_resets_hidden_state_memory_and_slots(tiny_network):
     feed(ctl, 2.0, robot=(0.5, 0.0), humans=((2.0, 1.5),))
     after_reset = ctl.step(2.0).action
 
-    fresh = PolicyController(NetworkPolicy(network), load_sim_config("fov360"), PolicyNodeConfig())
+    fresh = PolicyController(TorchPolicyAdapter(network), load_sim_config("fov360"), PolicyNodeConfig())
     fresh.set_goal(Goal(2.0, (-4.0, 4.0)))
     feed(fresh, 2.0, robot=(0.5, 0.0), humans=((2.0, 1.5),))
     np.testing.assert_array_equal(after_reset, fresh.step(2.0).action)
@@ -201,7 +202,7 @@ def test_a_new_goal_resets_hidden_state_memory_and_slots(tiny_network):
 
 def test_a_reassigned_slot_starts_from_a_zero_hidden_state(tiny_network):
     network = tiny_network()
-    ctl = PolicyController(NetworkPolicy(network), load_sim_config("fov360"), PolicyNodeConfig())
+    ctl = PolicyController(TorchPolicyAdapter(network), load_sim_config("fov360"), PolicyNodeConfig())
     ctl.set_goal(Goal(0.0, (4.0, 4.0)))
     for k in range(3):
         feed(ctl, 0.25 * k, humans=((2.0, 1.0),), ids=[11])
@@ -322,7 +323,7 @@ def test_inputs_beyond_float32_are_rejected_and_a_poisoned_policy_recovers(tiny_
     assert "observation is not finite" in ctl.step(0.0).stop_reason and ctl.policy.observations == []
     # A non-finite output (the hidden state went non-finite with it): the state starts afresh,
     # so the policy drives again at the next valid step.
-    ctl = PolicyController(NetworkPolicy(tiny_network()), load_sim_config("fov360"), PolicyNodeConfig())
+    ctl = PolicyController(TorchPolicyAdapter(tiny_network()), load_sim_config("fov360"), PolicyNodeConfig())
     ctl.set_goal(Goal(0.0, (4.0, 4.0)))
     feed(ctl, 0.0, humans=((2.0, 1.0),))
     assert ctl.step(0.0).stop_reason is None
@@ -416,7 +417,7 @@ def test_model_resolution_fails_clearly(tmp_path):
     with pytest.raises(ModelNotFoundError, match="dsrnn_fov360.pt"):
         load_policy_for_node(PolicyNodeConfig(model="dsrnn_fov360.pt" if not _shipped() else str(missing)))
     policy, sim_config, description = load_policy_for_node(PolicyNodeConfig(model="orca", experiment="fov90"))
-    assert isinstance(policy, BaselinePolicy) and sim_config.robot.fov_deg == 90.0 and "orca" in description
+    assert isinstance(policy, OrcaPolicy) and sim_config.robot.fov_deg == 90.0 and "orca" in description
 
 
 def _shipped() -> bool:

@@ -25,11 +25,11 @@ from std_srvs.srv import Trigger  # noqa: E402
 from visualization_msgs.msg import Marker, MarkerArray  # noqa: E402
 
 from crowdnav_dsrnn import ros_interface as ri  # noqa: E402
-from crowdnav_dsrnn.control.controller import ModelNotFoundError  # noqa: E402
 from crowdnav_dsrnn.frames import base_to_world, yaw_to_quaternion  # noqa: E402
 from crowdnav_dsrnn.nodes.localization_node import LocalizationNode  # noqa: E402
 from crowdnav_dsrnn.nodes.policy_node import PolicyNode  # noqa: E402
 from crowdnav_dsrnn.nodes.policy_node import main as policy_main  # noqa: E402
+from crowdnav_dsrnn.paths import ModelNotFoundError  # noqa: E402
 from crowdnav_dsrnn.rl.checkpoint import save_checkpoint  # noqa: E402
 from crowdnav_dsrnn.rl.rollout import TorchPolicyAdapter  # noqa: E402
 from crowdnav_dsrnn.seeds import case_seed  # noqa: E402

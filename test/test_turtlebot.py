@@ -73,13 +73,10 @@ class ScriptedPolicy:
     def __init__(self, actions):
         self.actions = list(actions)
 
-    def reset(self):
+    def reset(self, num_envs):
         pass
 
-    def forget_slots(self, slots):
-        pass
-
-    def act(self, obs):
+    def act(self, obs, done_mask):
         return self.actions.pop(0)
 
 
@@ -195,3 +192,23 @@ def test_closed_loop_graph_in_real_time_mode(tmp_path, yolo_files):
     assert record["outcome"] in ("success", "collision", "timeout") and record["steps"] > 0
     node = summary["perception"]["node"]
     assert 0 < node["frames"] <= record["steps"] + 1
+
+
+def test_realtime_graph_params_turn_lockstep_off(tmp_path):
+    import yaml
+
+    from crowdnav_dsrnn.graph import REALTIME_PERCEPTION_INPUT_TIMEOUT, write_params
+
+    def params(**kwargs):
+        path = write_params(tmp_path / "p.yaml", model="orca", experiment="turtlebot", first_case=0, episodes=1,
+                            real_time_factor=0.0, gif_path=None, **kwargs)
+        return {k: v["ros__parameters"] for k, v in yaml.safe_load(path.read_text()).items()}
+
+    lockstep = params(perception=True)
+    assert lockstep["crowdsim_node"]["lockstep"] and lockstep["policy_node"]["lockstep"]
+    assert lockstep["crowdsim_node"]["real_time_factor"] == 0.0
+    realtime = params(perception=True, realtime=True)
+    assert not realtime["crowdsim_node"]["lockstep"] and not realtime["policy_node"]["lockstep"]
+    assert realtime["crowdsim_node"]["real_time_factor"] == 1.0
+    assert realtime["policy_node"]["input_timeout"] == REALTIME_PERCEPTION_INPUT_TIMEOUT
+    assert params(realtime=True)["policy_node"]["input_timeout"] == lockstep["policy_node"]["input_timeout"]

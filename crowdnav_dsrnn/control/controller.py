@@ -31,7 +31,6 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -39,12 +38,11 @@ import numpy as np
 from crowdnav_dsrnn.control import stamps
 from crowdnav_dsrnn.frames import world_to_base
 from crowdnav_dsrnn.control.tracks import HumanDetections, TrackSlots, fits_float32, nearest
+from crowdnav_dsrnn.paths import DEFAULT_MODEL
 from crowdnav_dsrnn.sim.config import SimConfig
 from crowdnav_dsrnn.sim.kernels import diff_drive_command
 from crowdnav_dsrnn.sim.observation import DEFAULT_HUMAN_RADIUS, HumanMemory, build_observation
 
-DEFAULT_MODEL = "dsrnn_fov360.pt"
-BASELINE_NAMES = ("orca", "sf")
 HUMANS_PER_SLOT = 4
 """A humans message is cut to the nearest ``HUMANS_PER_SLOT`` x (number of human slots) humans
 before slot assignment: the slots keep the nearest anyway, and the cut bounds the work per message."""
@@ -111,115 +109,18 @@ def _tighter(a: float, b: float) -> float:
     return min(a, b)
 
 
-class ModelNotFoundError(FileNotFoundError):
-    """The policy node's ``model`` names no file."""
-
-
-def resolve_model(model: str) -> Path:
-    """The checkpoint file named by ``model``: as given if it exists, else under models/.
-
-    Raises
-    ------
-    ModelNotFoundError
-        Naming every place looked at and how to get a model.
-    """
-    path = Path(model).expanduser()
-    tried = [path.resolve()]
-    if path.is_file():
-        return path
-    if not path.is_absolute():
-        from crowdnav_dsrnn.paths import models_dir
-
-        try:
-            candidate = models_dir() / path
-        except FileNotFoundError:
-            candidate = None
-        if candidate is not None:
-            if candidate.is_file():
-                return candidate
-            tried.append(candidate)
-    raise ModelNotFoundError(
-        f"model file not found: {' or '.join(str(p) for p in tried)}. Train a model (`crowdnav train`) "
-        f"and export it to models/{DEFAULT_MODEL}, or set the policy node's `model` parameter to a "
-        f"checkpoint path or to a baseline ({', '.join(BASELINE_NAMES)})."
-    )
-
-
-class NetworkPolicy:
-    """A recurrent DS-RNN / RNN+Attn network driving one robot, hidden state kept across steps.
-
-    The action is the Gaussian's mean (the paper's test-time behaviour), from
-    ``Policy.act_mean``: ``Policy.act(deterministic=True)``'s action without the critic and the
-    distribution, which the node never uses. The hidden state of human slot i is row
-    ``hidden["spatial"][0, i]``; :meth:`forget_slots` zeroes the rows of slots whose human changed.
-    """
-
-    def __init__(self, network):
-        import torch
-
-        self._torch = torch
-        self.network = network
-        self.device = next(network.parameters()).device
-        self.reset()
-
-    def reset(self) -> None:
-        """Start a new episode: the next step begins from a zero hidden state."""
-        self.hidden = None
-        self._done = self._torch.ones(1, device=self.device)
-
-    def forget_slots(self, slots: list[int]) -> None:
-        if slots and self.hidden is not None and "spatial" in self.hidden:
-            self.hidden["spatial"][:, slots] = 0.0
-
-    def act(self, obs: dict[str, np.ndarray]) -> np.ndarray:
-        """(2,) action for a batch-of-one observation."""
-        torch = self._torch
-        with torch.no_grad():
-            obs_t = {k: torch.as_tensor(obs[k], dtype=torch.float32, device=self.device)
-                     for k in self.network.obs_keys}
-            if self.hidden is None:
-                self.hidden = self.network.initial_hidden(1, obs_t["spatial_edges"].shape[1], self.device)
-            mean, self.hidden = self.network.act_mean(obs_t, self.hidden, self._done)
-        self._done = torch.zeros(1, device=self.device)
-        return mean[0].cpu().numpy().astype(np.float64)
-
-
-class BaselinePolicy:
-    """A memoryless baseline (ORCA, social force) with the same interface as :class:`NetworkPolicy`."""
-
-    def __init__(self, policy):
-        self.policy = policy
-
-    def reset(self) -> None:
-        self.policy.reset(1)
-
-    def forget_slots(self, slots: list[int]) -> None:
-        """Baselines keep nothing per slot."""
-
-    def act(self, obs: dict[str, np.ndarray]) -> np.ndarray:
-        return np.asarray(self.policy.act(obs), dtype=np.float64).reshape(-1, 2)[0]
-
-
 def load_policy_for_node(config: PolicyNodeConfig) -> tuple[Any, SimConfig, str]:
-    """The policy, the experiment it drives and a description, from ``config.model``.
+    """The policy, the experiment it drives and a description, from ``config.model`` (a baseline
+    plays ``config.experiment``; a checkpoint its training experiment).
 
     Raises
     ------
     ModelNotFoundError, crowdnav_dsrnn.rl.checkpoint.CheckpointError, ValueError
     """
-    from crowdnav_dsrnn.sim.config import load_sim_config
+    from crowdnav_dsrnn.methods import BASELINE_NAMES, load_method
 
-    if config.model in BASELINE_NAMES:
-        from crowdnav_dsrnn.policies import make_baseline
-
-        sim_config = load_sim_config(config.experiment)
-        return BaselinePolicy(make_baseline(config.model, sim_config)), sim_config, \
-            f"{config.model} baseline on {config.experiment}"
-    from crowdnav_dsrnn.rl.checkpoint import load_policy
-
-    path = resolve_model(config.model)
-    network, meta = load_policy(path)
-    return NetworkPolicy(network), meta["sim_config"], f"{meta['network_config'].kind} model {path}"
+    method = load_method(config.model, config.experiment if config.model in BASELINE_NAMES else None)
+    return method.policy, method.sim_config, method.description
 
 
 @dataclass
@@ -285,7 +186,9 @@ class PolicyController:
 
     Parameters
     ----------
-    policy : :class:`NetworkPolicy` or :class:`BaselinePolicy` (``reset``, ``forget_slots``, ``act``).
+    policy : an :class:`~crowdnav_dsrnn.rl.rollout.EpisodePolicy` driving one environment: a
+        baseline, or a network in a :class:`~crowdnav_dsrnn.rl.rollout.TorchPolicyAdapter` (whose
+        ``forget_slots`` is called for the slots whose human changed).
     sim_config : the experiment the policy was trained for / configured with: dt, robot radius,
         v_pref, kinematics, FoV, number of human slots, dummy position.
     config : the node parameters.
@@ -401,11 +304,13 @@ class PolicyController:
             obs = self._observe(robot)
         if not all(np.all(np.isfinite(v)) for v in obs.values()):
             return self._stop("observation is not finite in float32 (inputs too far apart)")
-        action = np.asarray(self.policy.act(obs), dtype=np.float64)
+        action = np.asarray(self.policy.act(obs, np.array([self._episode_start])), dtype=np.float64)
+        self._episode_start = False
+        action = action.reshape(2) if action.size == 2 else action
         if action.shape != (2,) or not np.all(np.isfinite(action)):
             # The recurrent state is as non-finite as the output by now: without a fresh start
             # the policy would never recover once the inputs are valid again.
-            self.policy.reset()
+            self._reset_policy()
             return self._stop("policy output is not a finite 2-vector (policy state reset)")
         command = self._command(action, robot)
         command.action = action
@@ -437,7 +342,9 @@ class PolicyController:
         freed = self.slots.pop_freed()
         if freed:
             self.memory.clear((0, freed))
-            self.policy.forget_slots(freed)
+            forget_slots = getattr(self.policy, "forget_slots", None)  # baselines keep nothing per slot
+            if forget_slots is not None:
+                forget_slots(freed)
         elapsed = 0.0 if self._memory_stamp is None else max(0.0, robot.stamp - self._memory_stamp)
         self._memory_stamp = robot.stamp
 
@@ -510,8 +417,12 @@ class PolicyController:
         self._last_velocity = np.zeros(2)
         return Command(stop_reason=reason)
 
+    def _reset_policy(self) -> None:
+        self.policy.reset(1)
+        self._episode_start = True
+
     def _reset_episode(self) -> None:
-        self.policy.reset()
+        self._reset_policy()
         self.slots.reset()
         self.slots.pop_freed()
         self.memory = HumanMemory.empty((1, self.slots.num_slots))

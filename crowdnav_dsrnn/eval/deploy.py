@@ -200,7 +200,7 @@ def run_deploy(method: str, mode: str, episodes: int, first_case: int, out: Path
 
             policy, extra = make_baseline("orca", sim_config), {}
         else:
-            from crowdnav_dsrnn.control.controller import resolve_model
+            from crowdnav_dsrnn.paths import resolve_model
             from crowdnav_dsrnn.rl.checkpoint import load_policy
 
             path = resolve_model(model)
@@ -286,7 +286,7 @@ def ablation_config(sim_config, name: str):
 def run_ablation(model: str, episodes: int, first_case: int, out: Path, experiment: str = "turtlebot",
                  progress: bool = True) -> dict[str, Any]:
     """``model`` on the same cases under every :data:`ABLATIONS` variant; writes ``out``."""
-    from crowdnav_dsrnn.control.controller import resolve_model
+    from crowdnav_dsrnn.paths import resolve_model
     from crowdnav_dsrnn.eval.evaluate import evaluate, write_summary
     from crowdnav_dsrnn.rl.checkpoint import load_policy
     from crowdnav_dsrnn.sim.config import load_sim_config

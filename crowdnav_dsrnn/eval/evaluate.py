@@ -17,8 +17,9 @@ from typing import Any
 
 import numpy as np
 
+from crowdnav_dsrnn.methods import check_model_fits, load_method, model_policy  # noqa: F401 (deploy)
 from crowdnav_dsrnn.seeds import case_seeds
-from crowdnav_dsrnn.sim.config import SimConfig, load_sim_config, to_dict, with_sensing
+from crowdnav_dsrnn.sim.config import SimConfig, to_dict
 from crowdnav_dsrnn.strict_json import json_safe
 
 def _nanmean(values) -> float:
@@ -85,67 +86,20 @@ def format_summary(summary: dict[str, Any]) -> str:
             f"timeout {summary['timeout_rate']:.3f}  nav time {'n/a' if nav is None else f'{nav:.2f} s'}")
 
 
-def check_model_fits(path, trained: SimConfig, target: SimConfig) -> None:
-    """A model trained with one robot cannot drive another: same kinematics and dt required
-    (a holonomic model may drive a differential-drive robot through
-    :class:`~crowdnav_dsrnn.policies.DiffDriveAdapter`)."""
-    adaptable = trained.robot.kinematics == "holonomic" and target.robot.kinematics == "diff_drive"
-    if trained.robot.kinematics != target.robot.kinematics and not adaptable:
-        raise SystemExit(f"error: {path} was trained with {trained.robot.kinematics} kinematics, "
-                         f"the experiment uses {target.robot.kinematics}")
-    if abs(trained.time_step - target.time_step) > 1e-9:
-        raise SystemExit(f"error: {path} was trained with dt = {trained.time_step} s, the experiment uses "
-                         f"dt = {target.time_step} s")
-
-
-def model_policy(network, trained: SimConfig, sim_config: SimConfig):
-    """The policy that runs ``network`` (trained on ``trained``) on ``sim_config``'s robot, the
-    experiment it then plays, and notes for the summary. A holonomic model on a differential-drive
-    robot goes through :class:`~crowdnav_dsrnn.policies.DiffDriveAdapter` and keeps the observation
-    frame it was trained with."""
-    if trained.robot.kinematics == sim_config.robot.kinematics:
-        return network, sim_config, {}
-    import dataclasses
-
-    from crowdnav_dsrnn.policies import DiffDriveAdapter
-    from crowdnav_dsrnn.rl.rollout import TorchPolicyAdapter
-
-    sim_config = dataclasses.replace(sim_config, observation_frame=trained.observation_frame)
-    return (DiffDriveAdapter(TorchPolicyAdapter(network, "cpu", True), sim_config), sim_config,
-            {"adapter": "holonomic model on a diff-drive robot (DiffDriveAdapter)"})
-
-
 def main_evaluate(args) -> int:
     """``crowdnav evaluate``: a baseline (``--method``) or a trained model (``--model``)."""
-    from crowdnav_dsrnn.policies import make_baseline
-
     if (args.method is None) == (args.model is None):
         raise SystemExit("error: give exactly one of --method (orca, sf) or --model PATH")
-    extra: dict[str, Any] = {}
+    resolved = load_method(args.model or args.method, args.experiment, args.sensing)
     if args.model is not None:
-        from crowdnav_dsrnn.rl.checkpoint import load_policy
-
-        network, meta = load_policy(args.model)
-        trained = meta["sim_config"]
-        if args.experiment:
-            experiment = args.experiment
-            sim_config = load_sim_config(experiment)
-        else:
-            experiment = (meta.get("config") or {}).get("experiment") or "model"
-            sim_config = trained
-        sim_config = with_sensing(sim_config, args.sensing)
-        check_model_fits(args.model, trained, sim_config)
-        policy, sim_config, adapted = model_policy(network, trained, sim_config)
-        extra.update(adapted)
-        method = args.label or meta["network_config"].kind
-        extra["model"] = str(args.model)
-        extra["model_global_step"] = int(meta["global_step"])
+        experiment = args.experiment or (resolved.meta.get("config") or {}).get("experiment") or "model"
+        method = args.label or resolved.label
+        extra: dict[str, Any] = {**resolved.extra, "model": str(args.model),
+                                 "model_global_step": int(resolved.meta["global_step"])}
     else:
         experiment = args.experiment or "fov360"
-        sim_config = with_sensing(load_sim_config(experiment), args.sensing)
-        policy = make_baseline(args.method, sim_config)
-        method = args.method
-    summary = evaluate(policy, sim_config, method=method, experiment=Path(experiment).stem, episodes=args.episodes,
+        method, extra = args.method, {}
+    summary = evaluate(resolved.policy, resolved.sim_config, method=method, experiment=Path(experiment).stem, episodes=args.episodes,
                        first_case=args.first_case, num_envs=args.num_envs, progress=not args.quiet, extra=extra)
     print(format_summary(summary))
     if args.out:

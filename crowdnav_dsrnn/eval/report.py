@@ -145,14 +145,12 @@ def available_policies(experiment: str, models_dir: Path | None):
     cfg = load_sim_config(experiment)
     out = [(METHOD_LABELS[m], make_baseline(m, cfg)) for m in ("orca", "sf")]
     if models_dir is not None:
-        from crowdnav_dsrnn.rl.checkpoint import load_policy
-        from crowdnav_dsrnn.rl.rollout import TorchPolicyAdapter
+        from crowdnav_dsrnn.methods import load_method
 
         for method in ("rnn_attn", "dsrnn"):
             path = models_dir / MODEL_FILES[(method, experiment)]
             if path.is_file():
-                network, _ = load_policy(path)
-                out.append((METHOD_LABELS[method], TorchPolicyAdapter(network)))
+                out.append((METHOD_LABELS[method], load_method(path, cfg).policy))
     return cfg, out
 
 

@@ -662,7 +662,7 @@ def _trim_top(top_dir: Path, global_step: int) -> None:
 def warm_start(policy: Policy, source: str | os.PathLike, skip: Sequence[str], device: torch.device) -> list[str]:
     """Copy the weights of checkpoint or model ``source`` into ``policy``, except names starting
     with a prefix in ``skip``; returns the names copied. Shapes must match (same network config)."""
-    from crowdnav_dsrnn.control.controller import resolve_model
+    from crowdnav_dsrnn.paths import resolve_model
 
     path = resolve_model(str(source))
     weights = load_checkpoint(path, device)["model"]

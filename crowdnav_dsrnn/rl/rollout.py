@@ -39,21 +39,25 @@ class EpisodePolicy(Protocol):
 
 
 class TorchPolicyAdapter:
-    """A recurrent :class:`Policy` network as an :class:`EpisodePolicy`.
+    """A recurrent :class:`Policy` network as an :class:`EpisodePolicy`: the one stateful wrapper
+    of a network, for the evaluation (B environments) and the policy node (one robot).
 
     Holds the hidden state of ``num_envs`` environments; ``act`` zeroes the rows whose
-    ``done_mask`` is set (the network does it from its ``done`` input) and keeps the rest.
+    ``done_mask`` is set (the network does it from its ``done`` input) and keeps the rest. The
+    deterministic action is ``Policy.act_mean``: ``Policy.act(deterministic=True)``'s action
+    without the critic and the distribution. The hidden state of human slot i is
+    ``hidden["spatial"][:, i]``; :meth:`forget_slots` zeroes the rows of slots whose human changed.
 
     Parameters
     ----------
     policy : the network (put in eval mode by the caller if it matters; ours has no dropout).
-    device : where inference runs.
+    device : where inference runs; default the network's.
     deterministic : take the mean action (the paper's test-time behaviour) instead of sampling.
     """
 
-    def __init__(self, policy: Policy, device: torch.device | str = "cpu", deterministic: bool = True):
+    def __init__(self, policy: Policy, device: torch.device | str | None = None, deterministic: bool = True):
         self.policy = policy
-        self.device = torch.device(device)
+        self.device = next(policy.parameters()).device if device is None else torch.device(device)
         self.deterministic = deterministic
         self.hidden: dict[str, torch.Tensor] | None = None
         self.num_envs = 0
@@ -62,6 +66,11 @@ class TorchPolicyAdapter:
         """Start over with ``num_envs`` environments (the hidden state is built on the first act)."""
         self.num_envs = int(num_envs)
         self.hidden = None
+
+    def forget_slots(self, slots: list[int]) -> None:
+        """Zero the hidden state of human slots ``slots`` (in every environment)."""
+        if slots and self.hidden is not None and "spatial" in self.hidden:
+            self.hidden["spatial"][:, slots] = 0.0
 
     @torch.no_grad()
     def act(self, obs: dict[str, np.ndarray], done_mask: np.ndarray) -> np.ndarray:
@@ -81,7 +90,7 @@ class TorchPolicyAdapter:
 
 def _as_episode_policy(policy: Any, deterministic: bool) -> EpisodePolicy:
     if isinstance(policy, Policy):
-        return TorchPolicyAdapter(policy, next(policy.parameters()).device, deterministic)
+        return TorchPolicyAdapter(policy, deterministic=deterministic)
     if hasattr(policy, "act") and hasattr(policy, "reset") and not isinstance(policy, type):
         return policy
     if callable(policy):  # a factory (a class counts)

@@ -1,0 +1,117 @@
+"""The one resolver of a method: a baseline name or a checkpoint -> the policy and the experiment.
+
+Every entry point that runs "orca, sf or a model file" (``crowdnav sim``, ``crowdnav evaluate``,
+the policy node, ``crowdnav graph``'s simulator comparison, the report's figures) resolves it
+here, so they all drive the same policy on the same experiment.
+
+A model plays its training experiment unless another one is given; then it must fit that robot
+(:func:`check_model_fits`), and a holonomic model on a differential-drive robot goes through
+:class:`~crowdnav_dsrnn.policies.DiffDriveAdapter` (:func:`model_policy`). Networks are wrapped in
+:class:`~crowdnav_dsrnn.rl.rollout.TorchPolicyAdapter` (the mean action, hidden state kept).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import os
+from dataclasses import dataclass, field
+from typing import Any
+
+from crowdnav_dsrnn.paths import resolve_model
+from crowdnav_dsrnn.policies import BASELINES, make_baseline
+from crowdnav_dsrnn.sim.config import SimConfig, load_sim_config, with_sensing
+
+BASELINE_NAMES = tuple(BASELINES)
+
+
+@dataclass
+class Method:
+    """A resolved method: what :func:`~crowdnav_dsrnn.rl.rollout.run_episodes` and the policy
+    node run."""
+
+    policy: Any
+    """An EpisodePolicy (``reset(num_envs)``, ``act(obs, done_mask)``)."""
+    sim_config: SimConfig
+    """The experiment it plays."""
+    label: str
+    """The baseline's name or the network's kind (``dsrnn``, ``rnn_attn``)."""
+    description: str
+    """One line for logs."""
+    meta: dict[str, Any] | None = None
+    """The checkpoint's metadata (:func:`~crowdnav_dsrnn.rl.checkpoint.load_policy`); None for a baseline."""
+    extra: dict[str, Any] = field(default_factory=dict)
+    """Notes for an evaluation summary (the adapter used)."""
+
+
+def check_model_fits(path, trained: SimConfig, target: SimConfig) -> None:
+    """A model trained with one robot cannot drive another: same kinematics and dt required
+    (a holonomic model may drive a differential-drive robot through
+    :class:`~crowdnav_dsrnn.policies.DiffDriveAdapter`).
+
+    Raises
+    ------
+    SystemExit
+        Naming the file and the mismatch (a user error of the command line).
+    """
+    adaptable = trained.robot.kinematics == "holonomic" and target.robot.kinematics == "diff_drive"
+    if trained.robot.kinematics != target.robot.kinematics and not adaptable:
+        raise SystemExit(f"error: {path} was trained with {trained.robot.kinematics} kinematics, "
+                         f"the experiment uses {target.robot.kinematics}")
+    if abs(trained.time_step - target.time_step) > 1e-9:
+        raise SystemExit(f"error: {path} was trained with dt = {trained.time_step} s, the experiment uses "
+                         f"dt = {target.time_step} s")
+
+
+def model_policy(network, trained: SimConfig, sim_config: SimConfig):
+    """The policy that runs ``network`` (trained on ``trained``) on ``sim_config``'s robot, the
+    experiment it then plays, and notes for the summary. A holonomic model on a differential-drive
+    robot goes through :class:`~crowdnav_dsrnn.policies.DiffDriveAdapter` and keeps the observation
+    frame it was trained with."""
+    from crowdnav_dsrnn.rl.rollout import TorchPolicyAdapter
+
+    if trained.robot.kinematics == sim_config.robot.kinematics:
+        return TorchPolicyAdapter(network), sim_config, {}
+    from crowdnav_dsrnn.policies import DiffDriveAdapter
+
+    sim_config = dataclasses.replace(sim_config, observation_frame=trained.observation_frame)
+    return (DiffDriveAdapter(TorchPolicyAdapter(network, "cpu", True), sim_config), sim_config,
+            {"adapter": "holonomic model on a diff-drive robot (DiffDriveAdapter)"})
+
+
+def load_method(spec: str | os.PathLike, experiment: str | os.PathLike | SimConfig | None = None,
+                sensing: str | os.PathLike | None = None) -> Method:
+    """The method ``spec`` names: ``orca``, ``sf``, or a checkpoint (a path, or a file in models/).
+
+    Parameters
+    ----------
+    spec : the baseline name or the checkpoint.
+    experiment : what it plays (a name, a YAML path or a SimConfig); default: a model's training
+        experiment, fov360 for a baseline.
+    sensing : a sensing model (name or YAML path) replacing the experiment's (None: keep it).
+
+    Raises
+    ------
+    crowdnav_dsrnn.paths.ModelNotFoundError, crowdnav_dsrnn.rl.checkpoint.CheckpointError
+        No such model file; not a checkpoint.
+    SystemExit
+        A model that does not fit the given experiment's robot (:func:`check_model_fits`).
+    """
+    def as_config(value) -> SimConfig:
+        return value if isinstance(value, SimConfig) else load_sim_config(value)
+
+    if str(spec) in BASELINE_NAMES:
+        name = str(spec)
+        sim_config = with_sensing(as_config(experiment if experiment is not None else "fov360"), sensing)
+        where = experiment if isinstance(experiment, (str, os.PathLike)) else "the given experiment"
+        return Method(make_baseline(name, sim_config), sim_config, name, f"{name} baseline on {where or 'fov360'}")
+    from crowdnav_dsrnn.rl.checkpoint import load_policy
+
+    path = resolve_model(spec)
+    network, meta = load_policy(path)
+    trained = meta["sim_config"]
+    target = with_sensing(trained if experiment is None else as_config(experiment), sensing)
+    check_model_fits(path, trained, target)
+    policy, sim_config, extra = model_policy(network, trained, target)
+    kind = meta["network_config"].kind
+    return Method(policy, sim_config, kind, f"{kind} model {path}", meta, extra)
+
