@@ -21,26 +21,7 @@ from collections.abc import Sequence
 from pathlib import Path
 
 import crowdnav_dsrnn
-
-
-def int_at_least(low: int):
-    """An argparse ``type``: an int >= ``low``; argparse names the option in its one-line error."""
-
-    def parse(text: str) -> int:
-        try:
-            value = int(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"expected an integer >= {low}, got {text!r}") from None
-        if value < low:
-            raise argparse.ArgumentTypeError(f"must be >= {low}, got {value}")
-        return value
-
-    parse.__name__ = f"int >= {low}"
-    return parse
-
-
-positive_int = int_at_least(1)
-nonnegative_int = int_at_least(0)
+from crowdnav_dsrnn.argtypes import nonnegative_int, positive_int
 
 
 def _version(args: argparse.Namespace) -> int:

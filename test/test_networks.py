@@ -7,12 +7,12 @@ import torch
 
 from torch.distributions import Normal
 
+from crowdnav_dsrnn.rl.gru import gru_sequence
 from crowdnav_dsrnn.rl.networks import (
     NetworkConfig,
     Policy,
     build_network,
     count_parameters,
-    gru_sequence,
     masked_softmax,
 )
 

@@ -14,7 +14,8 @@ from crowdnav_dsrnn.eval.shipping import export_run, revalidate, validation_at
 from crowdnav_dsrnn.seeds import REVALIDATION_SEED0
 from crowdnav_dsrnn.rl.checkpoint import load_checkpoint, load_policy
 from crowdnav_dsrnn.rl.networks import NetworkConfig
-from crowdnav_dsrnn.rl.ppo import TrainConfig, _trim_top, keep_top, read_top_index, train
+from crowdnav_dsrnn.rl.checkpoint import keep_top, read_top_index, trim_top
+from crowdnav_dsrnn.rl.ppo import TrainConfig, train
 
 SMALL = dict(edge_rnn_size=8, node_rnn_size=8, output_size=8, head_hidden_size=8, edge_input_embedding_size=8,
              edge_embedding_size=8, attention_size=4, robot_embedding_size=8)
@@ -82,7 +83,7 @@ def test_keep_top_keeps_the_k_best_validations_and_trims_on_resume(tmp_path):
     assert sorted(p.name for p in top.glob("*.pt")) == ["step_000000020.pt", "step_000000030.pt"]
     saved = torch.load(top / "step_000000030.pt")
     assert saved["kind"] == "model" and "state" not in saved and saved["model"] == {"w": 30}
-    _trim_top(top, 25)                                                # resumed at step 25: step 30 is gone
+    trim_top(top, 25)                                                # resumed at step 25: step 30 is gone
     assert [e["global_step"] for e in read_top_index(top)] == [20]
     assert sorted(p.name for p in top.glob("*.pt")) == ["step_000000020.pt"]
 

@@ -606,7 +606,7 @@ def add_report_arguments(parser) -> None:
     parser.add_argument("--readme", default="README.md", help="README whose marked results block is regenerated")
     parser.add_argument("--evaluate", action="store_true",
                         help="first evaluate every shipped model whose results are missing or from another checkpoint")
-    from crowdnav_dsrnn.cli import nonnegative_int, positive_int
+    from crowdnav_dsrnn.argtypes import nonnegative_int, positive_int
 
     def cases(text: str) -> list[int]:
         return [nonnegative_int(c) for c in text.split(",")]

@@ -59,7 +59,7 @@ def revalidation_candidates(run_dir: Path, checkpoint: str) -> list[dict[str, An
     """What ``--revalidate`` compares: with ``best``, ``best.pt``, the kept top checkpoints of the
     run and ``last.pt`` (one entry per step); otherwise the one selected checkpoint."""
     from crowdnav_dsrnn.rl.checkpoint import load_checkpoint
-    from crowdnav_dsrnn.rl.ppo import read_top_index
+    from crowdnav_dsrnn.rl.checkpoint import read_top_index
 
     chosen = selected_checkpoint(run_dir, checkpoint)
     candidates = [{"path": chosen, "global_step": int(load_checkpoint(chosen)["global_step"])}]
@@ -84,7 +84,7 @@ def revalidate(candidates: list[dict[str, Any]], episodes: int, num_envs: int = 
     from tqdm import tqdm
 
     from crowdnav_dsrnn.rl.checkpoint import load_policy
-    from crowdnav_dsrnn.rl.ppo import top_rank
+    from crowdnav_dsrnn.rl.checkpoint import top_rank
     from crowdnav_dsrnn.rl.rollout import run_episodes, summarize_episodes
 
     if not 1 <= episodes <= MAX_REVALIDATION:
@@ -189,7 +189,7 @@ def add_export_arguments(parser) -> None:
     parser.add_argument("--out", required=True, help="model file to write, e.g. models/dsrnn_fov90.pt")
     parser.add_argument("--checkpoint", default="best",
                         help="best (best validation success, default), last, or a checkpoint path")
-    from crowdnav_dsrnn.cli import nonnegative_int, positive_int
+    from crowdnav_dsrnn.argtypes import nonnegative_int, positive_int
 
     parser.add_argument("--revalidate", type=nonnegative_int, default=0, metavar="N",
                         help="with best: pick among best.pt, the run's top checkpoints (checkpoints/top/) and last.pt by N "

@@ -24,6 +24,8 @@ A DS-RNN export (weights + configs) is about 4 MB; a training checkpoint adds th
 
 from __future__ import annotations
 
+import json
+import math
 import os
 from pathlib import Path
 from typing import Any
@@ -223,3 +225,63 @@ __all__ = [
     "FORMAT", "VERSION", "CheckpointError", "atomic_torch_save", "checkpoint_payload", "save_checkpoint",
     "load_checkpoint", "load_policy", "export_model",
 ]
+
+
+# -- the kept top checkpoints of a run ---------------------------------------------------------
+TOP_INDEX = "index.json"
+"""The list of kept top checkpoints in ``checkpoints/top/`` (see :func:`keep_top`)."""
+
+
+def top_rank(entry: dict[str, Any]) -> tuple[float, float, int]:
+    """Sort key of a validated checkpoint, best first: higher success, then lower collision,
+    then the earlier step."""
+    return (-float(entry["success_rate"]), float(entry["collision_rate"]), int(entry["global_step"]))
+
+
+def read_top_index(top_dir: Path) -> list[dict[str, Any]]:
+    """The kept top checkpoints of a run, best first (empty if the run keeps none)."""
+    path = Path(top_dir) / TOP_INDEX
+    if not path.is_file():
+        return []
+    return sorted(json.loads(path.read_text(encoding="utf-8")), key=top_rank)
+
+
+def _write_top_index(top_dir: Path, entries: list[dict[str, Any]]) -> None:
+    tmp = top_dir / (TOP_INDEX + ".tmp")
+    tmp.write_text(json.dumps(sorted(entries, key=top_rank), indent=1) + "\n", encoding="utf-8")
+    os.replace(tmp, top_dir / TOP_INDEX)
+
+
+def keep_top(top_dir: Path, payload: dict[str, Any], val: dict[str, float], k: int) -> bool:
+    """Add one validated checkpoint to ``top_dir`` if it ranks among the ``k`` best; drop the one
+    that falls out. Files hold the weights only (kind "model", no optimizer). Returns whether it
+    was kept."""
+    if k <= 0:
+        return False
+    top_dir.mkdir(parents=True, exist_ok=True)
+    entries = read_top_index(top_dir)
+    step = int(payload["global_step"])
+    entry = {"global_step": step, "update": int(payload["update"]), "file": f"step_{step:09d}.pt",
+             **{key: float(val[key]) for key in ("success_rate", "collision_rate", "timeout_rate")},
+             "nav_time": None if math.isnan(val["nav_time"]) else float(val["nav_time"])}
+    ranked = sorted(entries + [entry], key=top_rank)
+    kept, dropped = ranked[:k], ranked[k:]
+    if entry not in kept:
+        return False
+    model = {key: value for key, value in payload.items() if key != "state"}
+    atomic_torch_save({**model, "kind": "model"}, top_dir / entry["file"])
+    _write_top_index(top_dir, kept)
+    for old in dropped:
+        (top_dir / old["file"]).unlink(missing_ok=True)
+    return True
+
+
+def trim_top(top_dir: Path, global_step: int) -> None:
+    """On resume: forget top checkpoints written after the resumed step (a later run of those
+    updates replaces them)."""
+    entries = read_top_index(top_dir)
+    stale = [e for e in entries if int(e["global_step"]) > global_step]
+    if stale:
+        _write_top_index(top_dir, [e for e in entries if e not in stale])
+        for e in stale:
+            (top_dir / e["file"]).unlink(missing_ok=True)

@@ -34,7 +34,6 @@ import argparse
 import copy
 import csv
 import dataclasses
-import json
 import math
 import os
 import random
@@ -55,7 +54,7 @@ import torch
 import yaml
 from tqdm import tqdm
 
-from crowdnav_dsrnn.rl.checkpoint import atomic_torch_save, checkpoint_payload, load_checkpoint
+from crowdnav_dsrnn.rl.checkpoint import atomic_torch_save, checkpoint_payload, keep_top, load_checkpoint, trim_top
 from crowdnav_dsrnn.rl.networks import Hidden, NetworkConfig, Policy, build_network
 from crowdnav_dsrnn.rl.rollout import run_episodes, summarize_episodes
 from crowdnav_dsrnn.seeds import TRAIN_SEED_BASE
@@ -259,39 +258,20 @@ def make_env(cfg: TrainConfig, sim_config: SimConfig) -> CrowdSimVectorEnv:
 
 
 def env_state(vec: CrowdSimVectorEnv) -> dict[str, Any]:
-    """Everything that determines the env's future, as tensors (copies)."""
-    sim = vec.sim
+    """The env's :meth:`~crowdnav_dsrnn.sim.env.CrowdSimVectorEnv.state_dict` as tensors, the
+    checkpoint's format."""
+    def to_torch(tree):
+        return {k: to_torch(v) for k, v in tree.items()} if isinstance(tree, dict) else torch.from_numpy(tree)
 
-    def t(a: np.ndarray) -> torch.Tensor:
-        return torch.from_numpy(np.array(a, copy=True))
-
-    return {
-        "state": {f.name: t(getattr(sim.state, f.name)) for f in dataclasses.fields(sim.state)},
-        "memory": {f.name: t(getattr(sim.memory, f.name)) for f in dataclasses.fields(sim.memory)},
-        "sensing": {f.name: t(getattr(sim.sensing, f.name)) for f in dataclasses.fields(sim.sensing)},
-        "outcome": t(sim.outcome), "min_dist": t(sim.min_dist), "reward_terms": t(sim.reward_terms),
-        "reward": t(sim._reward), "obs": {k: t(v) for k, v in sim.observation.items()},
-        "returns": t(vec._returns),
-    }
+    return to_torch(vec.state_dict())
 
 
 def restore_env_state(vec: CrowdSimVectorEnv, saved: dict[str, Any]) -> None:
     """Inverse of :func:`env_state`."""
-    sim = vec.sim
+    def to_numpy(tree):
+        return {k: to_numpy(v) for k, v in tree.items()} if isinstance(tree, dict) else tree.cpu().numpy()
 
-    def a(x: torch.Tensor) -> np.ndarray:
-        return x.cpu().numpy().copy()
-
-    for name, value in saved["state"].items():
-        setattr(sim.state, name, a(value))
-    for name, value in saved["memory"].items():
-        setattr(sim.memory, name, a(value))
-    for name, value in saved.get("sensing", {}).items():  # absent in runs from before the sensing model
-        setattr(sim.sensing, name, a(value))
-    sim.outcome, sim.min_dist, sim.reward_terms = a(saved["outcome"]), a(saved["min_dist"]), a(saved["reward_terms"])
-    sim._reward = a(saved["reward"])
-    sim._obs = {k: a(v) for k, v in saved["obs"].items()}
-    vec._returns = a(saved["returns"])
+    vec.load_state_dict(to_numpy(saved))
 
 
 # ---------------------------------------------------------------------------------------------
@@ -596,65 +576,6 @@ def _check_resume_config(cfg: TrainConfig, stored: dict[str, Any], path: Path) -
                          + "; ".join(diffs) + f" (only {', '.join(RESUME_MUTABLE)} may change)")
 
 
-TOP_INDEX = "index.json"
-"""The list of kept top checkpoints in ``checkpoints/top/`` (see :func:`keep_top`)."""
-
-
-def top_rank(entry: dict[str, Any]) -> tuple[float, float, int]:
-    """Sort key of a validated checkpoint, best first: higher success, then lower collision,
-    then the earlier step."""
-    return (-float(entry["success_rate"]), float(entry["collision_rate"]), int(entry["global_step"]))
-
-
-def read_top_index(top_dir: Path) -> list[dict[str, Any]]:
-    """The kept top checkpoints of a run, best first (empty if the run keeps none)."""
-    path = Path(top_dir) / TOP_INDEX
-    if not path.is_file():
-        return []
-    return sorted(json.loads(path.read_text(encoding="utf-8")), key=top_rank)
-
-
-def _write_top_index(top_dir: Path, entries: list[dict[str, Any]]) -> None:
-    tmp = top_dir / (TOP_INDEX + ".tmp")
-    tmp.write_text(json.dumps(sorted(entries, key=top_rank), indent=1) + "\n", encoding="utf-8")
-    os.replace(tmp, top_dir / TOP_INDEX)
-
-
-def keep_top(top_dir: Path, payload: dict[str, Any], val: dict[str, float], k: int) -> bool:
-    """Add one validated checkpoint to ``top_dir`` if it ranks among the ``k`` best; drop the one
-    that falls out. Files hold the weights only (kind "model", no optimizer). Returns whether it
-    was kept."""
-    if k <= 0:
-        return False
-    top_dir.mkdir(parents=True, exist_ok=True)
-    entries = read_top_index(top_dir)
-    step = int(payload["global_step"])
-    entry = {"global_step": step, "update": int(payload["update"]), "file": f"step_{step:09d}.pt",
-             **{key: float(val[key]) for key in ("success_rate", "collision_rate", "timeout_rate")},
-             "nav_time": None if math.isnan(val["nav_time"]) else float(val["nav_time"])}
-    ranked = sorted(entries + [entry], key=top_rank)
-    kept, dropped = ranked[:k], ranked[k:]
-    if entry not in kept:
-        return False
-    model = {key: value for key, value in payload.items() if key != "state"}
-    atomic_torch_save({**model, "kind": "model"}, top_dir / entry["file"])
-    _write_top_index(top_dir, kept)
-    for old in dropped:
-        (top_dir / old["file"]).unlink(missing_ok=True)
-    return True
-
-
-def _trim_top(top_dir: Path, global_step: int) -> None:
-    """On resume: forget top checkpoints written after the resumed step (a later run of those
-    updates replaces them)."""
-    entries = read_top_index(top_dir)
-    stale = [e for e in entries if int(e["global_step"]) > global_step]
-    if stale:
-        _write_top_index(top_dir, [e for e in entries if e not in stale])
-        for e in stale:
-            (top_dir / e["file"]).unlink(missing_ok=True)
-
-
 # ---------------------------------------------------------------------------------------------
 # Training loop
 
@@ -676,6 +597,39 @@ def warm_start(policy: Policy, source: str | os.PathLike, skip: Sequence[str], d
     own.update({k: weights[k] for k in copied})
     policy.load_state_dict(own)
     return copied
+
+
+def training_state(optimizer: torch.optim.Optimizer, vec: CrowdSimVectorEnv, rng: np.random.Generator,
+                   device: torch.device, hidden: Hidden, next_done: torch.Tensor, *, episodes: int,
+                   recent: deque, best_val: float, wall_time: float) -> dict[str, Any]:
+    """The checkpoint's ``state`` at an update boundary: optimizer, every RNG, the env, the
+    rollout's carried hidden state and done flags, the counters (tensors copied, so it stays
+    valid while training goes on)."""
+    rng_state = {"torch": torch.get_rng_state(), "numpy": rng.bit_generator.state, "python": random.getstate(),
+                 "cuda": torch.cuda.get_rng_state(device) if device.type == "cuda" else None}
+    return {
+        "optimizer": copy.deepcopy(optimizer.state_dict()), "rng": rng_state, "episodes": episodes,
+        "recent": [list(e) for e in recent], "best_val_success": best_val, "wall_time_s": wall_time,
+        "env": env_state(vec), "hidden": {k: v.detach().cpu().clone() for k, v in hidden.items()},
+        "next_done": next_done.cpu().clone(),
+    }
+
+
+def restore_training_state(saved: dict[str, Any], policy: Policy, optimizer: torch.optim.Optimizer,
+                           vec: CrowdSimVectorEnv, rng: np.random.Generator,
+                           device: torch.device) -> tuple[Hidden, torch.Tensor]:
+    """Inverse of :func:`training_state` (and the weights) for a checkpoint ``saved``; returns
+    the carried hidden state and done flags. The counters are read by the caller."""
+    st = saved["state"]
+    policy.load_state_dict(saved["model"])
+    optimizer.load_state_dict(st["optimizer"])
+    torch.set_rng_state(st["rng"]["torch"].cpu())
+    if device.type == "cuda" and st["rng"].get("cuda") is not None:
+        torch.cuda.set_rng_state(st["rng"]["cuda"].cpu(), device)
+    rng.bit_generator.state = st["rng"]["numpy"]
+    random.setstate(st["rng"]["python"])
+    restore_env_state(vec, st["env"])
+    return {k: v.to(device) for k, v in st["hidden"].items()}, st["next_done"].to(device)
 
 
 def train(cfg: TrainConfig, resume: str | os.PathLike | None = None, progress: bool = True) -> Path:
@@ -730,22 +684,13 @@ def train(cfg: TrainConfig, resume: str | os.PathLike | None = None, progress: b
     if saved is None and cfg.init_from:
         warm_start(policy, cfg.init_from, cfg.init_skip, device)
     if saved is not None:
-        st = saved["state"]
-        policy.load_state_dict(saved["model"])
-        optimizer.load_state_dict(st["optimizer"])
-        torch.set_rng_state(st["rng"]["torch"].cpu())
-        if device.type == "cuda" and st["rng"].get("cuda") is not None:
-            torch.cuda.set_rng_state(st["rng"]["cuda"].cpu(), device)
-        rng.bit_generator.state = st["rng"]["numpy"]
-        random.setstate(st["rng"]["python"])
-        restore_env_state(vec, st["env"])
+        hidden, next_done = restore_training_state(saved, policy, optimizer, vec, rng, device)
         next_obs = vec.sim.observation
-        hidden = {k: v.to(device) for k, v in st["hidden"].items()}
-        next_done = st["next_done"].to(device)
+        st = saved["state"]
         global_step, start_update = int(saved["global_step"]), int(saved["update"])
         episodes, best_val, wall_before = int(st["episodes"]), float(st["best_val_success"]), float(st["wall_time_s"])
         recent.extend(tuple(e) for e in st["recent"])
-        _trim_top(run_dir / "checkpoints" / "top", global_step)
+        trim_top(run_dir / "checkpoints" / "top", global_step)
 
     config_dict = to_dict(cfg)
     _write_yaml(run_dir / "config.yaml", config_dict,
@@ -762,19 +707,6 @@ def train(cfg: TrainConfig, resume: str | os.PathLike | None = None, progress: b
         csv_file.flush()
     writer = _summary_writer(run_dir, purge_step=global_step + batch_size if saved is not None else None)
     buf = RolloutBuffer.allocate(policy, next_obs, cfg.num_steps, device)
-
-    def snapshot() -> dict[str, Any]:
-        """The checkpoint of the current update boundary (tensors copied, so it stays valid)."""
-        rng_state = {"torch": torch.get_rng_state(), "numpy": rng.bit_generator.state, "python": random.getstate(),
-                     "cuda": torch.cuda.get_rng_state(device) if device.type == "cuda" else None}
-        state = {
-            "optimizer": copy.deepcopy(optimizer.state_dict()), "rng": rng_state, "episodes": episodes,
-            "recent": [list(e) for e in recent], "best_val_success": best_val, "wall_time_s": wall_time,
-            "env": env_state(vec), "hidden": {k: v.detach().cpu().clone() for k, v in hidden.items()},
-            "next_done": next_done.cpu().clone(),
-        }
-        return checkpoint_payload(policy, sim_config, config=config_dict, global_step=global_step, update=update,
-                                  state=state)
 
     bar = tqdm(total=num_updates * batch_size, initial=min(global_step, num_updates * batch_size),
                disable=not progress, unit="step", dynamic_ncols=True, desc=run_dir.name)
@@ -827,7 +759,10 @@ def train(cfg: TrainConfig, resume: str | os.PathLike | None = None, progress: b
                 bar.set_postfix(success=f"{row['success_rate']:.2f}", ret=f"{row['mean_return']:.1f}", refresh=False)
             bar.update(batch_size)
 
-            boundary = snapshot()
+            boundary = checkpoint_payload(
+                policy, sim_config, config=config_dict, global_step=global_step, update=update,
+                state=training_state(optimizer, vec, rng, device, hidden, next_done, episodes=episodes,
+                                     recent=recent, best_val=best_val, wall_time=wall_time))
             if improved:
                 atomic_torch_save(boundary, run_dir / "checkpoints" / "best.pt")
             if val is not None:

@@ -9,9 +9,10 @@ environments with the next test case's seed.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
-from typing import Sequence
+from typing import Any, Sequence
 
 import numpy as np
 
@@ -93,6 +94,37 @@ class BatchCrowdSim:
         self._all = np.ones(num_envs, bool)
         self._reward = np.zeros(num_envs)
         self._obs: dict[str, np.ndarray] | None = None
+
+    # -- state ----------------------------------------------------------------------------
+    def state_dict(self) -> dict[str, Any]:
+        """Everything that determines the simulator's future, as copies of its numpy arrays:
+        ``state``, ``memory`` and ``sensing`` (a dict per dataclass field), ``outcome``,
+        ``min_dist``, ``reward_terms``, ``reward`` and the last observation ``obs``."""
+        def fields(obj) -> dict[str, np.ndarray]:
+            return {f.name: np.array(getattr(obj, f.name), copy=True) for f in dataclasses.fields(obj)}
+
+        return {
+            "state": fields(self.state), "memory": fields(self.memory), "sensing": fields(self.sensing),
+            "outcome": self.outcome.copy(), "min_dist": self.min_dist.copy(),
+            "reward_terms": self.reward_terms.copy(), "reward": self._reward.copy(),
+            "obs": {k: np.array(v, copy=True) for k, v in self.observation.items()},
+        }
+
+    def load_state_dict(self, saved: dict[str, Any]) -> None:
+        """Inverse of :meth:`state_dict` (arrays, or anything ``np.array`` copies, e.g. CPU
+        tensors). A state without ``sensing`` (saved before the sensing model existed) keeps the
+        current sensing state."""
+        for name, value in saved["state"].items():
+            setattr(self.state, name, np.array(value, copy=True))
+        for name, value in saved["memory"].items():
+            setattr(self.memory, name, np.array(value, copy=True))
+        for name, value in saved.get("sensing", {}).items():
+            setattr(self.sensing, name, np.array(value, copy=True))
+        self.outcome = np.array(saved["outcome"], copy=True)
+        self.min_dist = np.array(saved["min_dist"], copy=True)
+        self.reward_terms = np.array(saved["reward_terms"], copy=True)
+        self._reward = np.array(saved["reward"], copy=True)
+        self._obs = {k: np.array(v, copy=True) for k, v in saved["obs"].items()}
 
     # -- resets -------------------------------------------------------------------------
     def seed_envs(self, indices: Sequence[int], seeds: Sequence[int]) -> None:

@@ -189,6 +189,16 @@ class CrowdSimVectorEnv(VectorEnv):
         self._returns[:] = 0.0
         return {k: v.copy() for k, v in obs.items()}, {}
 
+    def state_dict(self) -> dict[str, Any]:
+        """The simulator's :meth:`~BatchCrowdSim.state_dict` and the running episode returns
+        (``returns``): what a resumed training run needs to continue exactly."""
+        return {**self.sim.state_dict(), "returns": self._returns.copy()}
+
+    def load_state_dict(self, saved: dict[str, Any]) -> None:
+        """Inverse of :meth:`state_dict`."""
+        self.sim.load_state_dict(saved)
+        self._returns = np.array(saved["returns"], copy=True)
+
     def step(self, actions):
         obs, reward, terminated, truncated, outcome = self.sim.step(np.asarray(actions, dtype=np.float64))
         self._returns += reward
