@@ -549,11 +549,13 @@ TABLE_HEADER = f"{'case':>6s} {'seed':>6s} {'outcome':>10s} {'time (s)':>9s} {'s
 
 def add_graph_arguments(parser) -> None:
     """Arguments of ``crowdnav graph``."""
+    from crowdnav_dsrnn.argtypes import nonnegative_int, positive_int
+
     parser.add_argument("--model", default=DEFAULT_MODEL,
                         help=f"checkpoint (default models/{DEFAULT_MODEL}) or a baseline: orca, sf")
     parser.add_argument("--experiment", help="what the simulator plays (default: the model's training experiment)")
-    parser.add_argument("--episodes", type=int, default=20, help="number of test cases (default 20)")
-    parser.add_argument("--first-case", type=int, default=0, help="first test case K (seed 1000 + K)")
+    parser.add_argument("--episodes", type=positive_int, default=20, help="number of test cases (default 20)")
+    parser.add_argument("--first-case", type=nonnegative_int, default=0, help="first test case K (seed 1000 + K)")
     parser.add_argument("--gif", type=Path, help="write a GIF of the first episode here")
     parser.add_argument("--out", type=Path, help="write the summary JSON here")
     parser.add_argument("--perception", action="store_true",

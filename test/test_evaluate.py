@@ -165,6 +165,8 @@ def test_user_errors_are_one_line_with_exit_code_2(tmp_path, capsys):
         (["sim", "--policy", str(tmp_path / "none.pt"), "--no-png"], "none.pt"),
         (["curve", str(tmp_path / "none.csv")], "none.csv: No such file or directory"),
         (["sim", "--out", str(not_a_dir / "x")], "file/x: Not a directory"),
+        (["train", "--set", "total_steps=10"], "total_steps must be at least one update"),
+        (["train", "--set", "lr=-1.0"], "lr must be a positive number"),
     ]:
         assert main(argv) == 2, argv
         err = capsys.readouterr().err
@@ -172,7 +174,10 @@ def test_user_errors_are_one_line_with_exit_code_2(tmp_path, capsys):
     with pytest.raises(ValueError, match="time_step"):  # the traceback, on demand
         main(["--debug", "sim", "--experiment", str(bad), "--no-png"])
     for argv in (["sim", "--episodes", "0"], ["sim", "--gif-stride", "-1"], ["report", "--fig7-cases", "1,a"],
-                 ["report", "--episodes", "0"], ["export", "run", "--out", "x.pt", "--num-envs", "0"]):
+                 ["report", "--episodes", "0"], ["export", "run", "--out", "x.pt", "--num-envs", "0"],
+                 ["train", "--total-steps", "-5"], ["evaluate", "--method", "orca", "--episodes", "0"],
+                 ["evaluate", "--method", "orca", "--first-case", "-1"], ["graph", "--episodes", "-1"],
+                 ["deploy", "--episodes", "0"], ["perception-fit", "--episodes", "0"]):
         with pytest.raises(SystemExit) as stopped:
             main(argv)
         assert stopped.value.code == 2

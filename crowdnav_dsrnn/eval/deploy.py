@@ -239,11 +239,13 @@ def main_deploy(args) -> int:
 
 
 def add_deploy_arguments(parser) -> None:
+    from crowdnav_dsrnn.argtypes import nonnegative_int, positive_int
+
     parser.add_argument("--methods", default=",".join(DEFAULT_METHODS),
                         help=f"comma-separated (default {','.join(DEFAULT_METHODS)})")
     parser.add_argument("--modes", default=",".join(MODES), help=f"comma-separated from {', '.join(MODES)}")
-    parser.add_argument("--episodes", type=int, default=200, help="test cases (default 200)")
-    parser.add_argument("--first-case", type=int, default=0, help="first test case K (seed 1000 + K)")
+    parser.add_argument("--episodes", type=positive_int, default=200, help="test cases (default 200)")
+    parser.add_argument("--first-case", type=nonnegative_int, default=0, help="first test case K (seed 1000 + K)")
     parser.add_argument("--out-dir", default="results/deploy", help="where the JSON files go")
     parser.add_argument("--ablate", metavar="MODEL",
                         help="instead: MODEL under each part of the sensing model switched off (ablation.json)")

@@ -108,15 +108,17 @@ def main_evaluate(args) -> int:
 
 
 def add_evaluate_arguments(parser) -> None:
+    from crowdnav_dsrnn.argtypes import nonnegative_int, positive_int
+
     parser.add_argument("--method", choices=["orca", "sf"], help="a baseline that needs no model")
     parser.add_argument("--model", type=Path, help="a trained checkpoint (models/*.pt or a run's checkpoint)")
     parser.add_argument("--experiment", help="fov90, fov180, fov360, group10, group15, group20 or a YAML path "
                         "(default: the model's training experiment, else fov360)")
     parser.add_argument("--sensing", help="sensing model: perfect, noisy (fitted to perception_node by "
                         "`crowdnav perception-fit`) or a YAML path (default: the experiment's)")
-    parser.add_argument("--episodes", type=int, default=500, help="number of test cases (default 500)")
-    parser.add_argument("--first-case", type=int, default=0, help="first test case K (seed 1000 + K)")
-    parser.add_argument("--num-envs", type=int, default=50, help="episodes run in parallel")
+    parser.add_argument("--episodes", type=positive_int, default=500, help="number of test cases (default 500)")
+    parser.add_argument("--first-case", type=nonnegative_int, default=0, help="first test case K (seed 1000 + K)")
+    parser.add_argument("--num-envs", type=positive_int, default=50, help="episodes run in parallel")
     parser.add_argument("--label", help="method name in the summary (default: the network kind)")
     parser.add_argument("--out", type=Path, help="write the summary JSON (with per-episode records) here")
     parser.add_argument("--quiet", action="store_true", help="no progress bar")

@@ -479,9 +479,11 @@ def main_perception_fit(args) -> int:
 
 
 def add_perception_fit_arguments(parser) -> None:
+    from crowdnav_dsrnn.argtypes import nonnegative_int, positive_int
+
     parser.add_argument("--experiment", default="turtlebot", help="experiment whose episodes are measured")
-    parser.add_argument("--episodes", type=int, default=60, help="episodes to measure (seeds 10000 + k)")
-    parser.add_argument("--first-episode", type=int, default=0, help="first episode k")
+    parser.add_argument("--episodes", type=positive_int, default=60, help="episodes to measure (seeds 10000 + k)")
+    parser.add_argument("--first-episode", type=nonnegative_int, default=0, help="first episode k")
     parser.add_argument("--out", help="fitted parameters (default config/sensing/d435_fitted.yaml)")
     parser.add_argument("--data", default="results/perception_fit/fit.json",
                         help="measurements and diagnostics (JSON)")

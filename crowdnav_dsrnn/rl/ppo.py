@@ -59,6 +59,7 @@ from crowdnav_dsrnn.rl.networks import Hidden, NetworkConfig, Policy, build_netw
 from crowdnav_dsrnn.rl.rollout import run_episodes, summarize_episodes
 from crowdnav_dsrnn.seeds import TRAIN_SEED_BASE
 from crowdnav_dsrnn.sim import kernels as K
+from crowdnav_dsrnn.argtypes import positive_int
 from crowdnav_dsrnn.sim.config import SimConfig, from_dict, load_sim_config, replace_path, to_dict, with_sensing
 from crowdnav_dsrnn.sim.env import CrowdSimVectorEnv
 
@@ -156,6 +157,11 @@ class TrainConfig:
             )
         if self.checkpoint_every < 1 or self.log_every < 1 or self.validate_every < 0 or self.keep_top_k < 0:
             raise ValueError("checkpoint_every and log_every must be >= 1, validate_every and keep_top_k >= 0")
+        if self.total_steps < self.num_envs * self.num_steps:
+            raise ValueError(f"total_steps must be at least one update (num_envs x num_steps = "
+                             f"{self.num_envs * self.num_steps}), got {self.total_steps}")
+        if not (math.isfinite(self.lr) and self.lr > 0.0):
+            raise ValueError(f"lr must be a positive number, got {self.lr}")
 
     @property
     def batch_size(self) -> int:
@@ -806,7 +812,7 @@ def main_train(argv: Sequence[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="crowdnav train", description="Train DS-RNN / RNN+Attn with PPO.")
     parser.add_argument("--config", help="training YAML (config/train/*.yaml); default: the paper's "
                         "settings, or RUN_DIR/config.yaml with --resume")
-    parser.add_argument("--total-steps", type=int, help="env steps to train for (may be raised on resume)")
+    parser.add_argument("--total-steps", type=positive_int, help="env steps to train for (may be raised on resume)")
     parser.add_argument("--resume", metavar="RUN_DIR", help="continue the run in RUN_DIR from its last checkpoint")
     parser.add_argument("--run-dir", help="output directory (default runs/<config-stem>-<YYYYmmdd-HHMMSS>)")
     parser.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
