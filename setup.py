@@ -160,6 +160,7 @@ setup(
         ("share/crowdnav_dsrnn", ["package.xml"]),
         ("share/sim_bridge", ["resource/manifests/sim_bridge/package.xml"]),
         *_tree("config", "share/crowdnav_dsrnn/config", ("*.yaml",)),
+        *_tree("launch", "share/crowdnav_dsrnn/launch", ("*.launch.py",)),
         *_tree("models", "share/crowdnav_dsrnn/models", ("*.pt", "*.yaml")),
     ],
     cmdclass=cmdclass,

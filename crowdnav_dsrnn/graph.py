@@ -44,17 +44,14 @@ from typing import Any, Callable
 import numpy as np
 import yaml
 
+from crowdnav_dsrnn import launch_spec
 from crowdnav_dsrnn.methods import BASELINE_NAMES, load_method
 from crowdnav_dsrnn.paths import DEFAULT_MODEL, resolve_model
 from crowdnav_dsrnn.frames import wrap_angle
 from perception.camera import D435_HFOV_DEG
 
-NODES = {
-    "localization_node": "crowdnav_dsrnn.nodes.localization_node",
-    "policy_node": "crowdnav_dsrnn.nodes.policy_node",
-    "crowdsim_node": "sim_bridge.crowdsim_node",
-    "perception_node": "perception.perception_node",
-}
+NODES = {spec.name: spec.module for spec in launch_spec.ALL_NODES}
+"""Node name -> the module ``python -m`` runs (from :mod:`crowdnav_dsrnn.launch_spec`, as the launch files)."""
 STOP_GRACE_S = 10.0
 DRAIN_S = 3.0
 """Wall seconds the monitor waits at most, once the perception node has reported its frames, for
@@ -357,10 +354,11 @@ class _Processes:
         self.params, self.log_dir, self.env = params, log_dir, env
         self.procs: dict[str, subprocess.Popen] = {}
 
-    def start(self, name: str, *remaps: str) -> None:
-        command = [sys.executable, "-m", NODES[name], "--ros-args", "--params-file", str(self.params)]
-        for remap in remaps:
-            command += ["-r", remap]
+    def start(self, spec: launch_spec.NodeSpec) -> None:
+        name = spec.name
+        command = [sys.executable, "-m", spec.module, "--ros-args", "--params-file", str(self.params)]
+        for source, target in spec.remaps:
+            command += ["-r", f"{source}:={target}"]
         log = open(self.log_dir / f"{name}.log", "wb")
         self.procs[name] = subprocess.Popen(command, stdout=log, stderr=subprocess.STDOUT, env=self.env)
         log.close()
@@ -446,19 +444,18 @@ def run_graph(model: str = DEFAULT_MODEL, *, experiment: str | None = None, epis
             with _monitor(domain, perception) as (node, executor, seen):
                 from crowdnav_dsrnn import ros_interface as ri
 
-                processes.start("localization_node")
-                if perception:
-                    processes.start("perception_node")
-                    processes.start("policy_node")
-                else:
-                    processes.start("policy_node", f"{ri.HUMANS}:={ri.SIM_HUMANS}")
+                # The launch files' node list (launch/sim.launch.py): the simulator starts last.
+                specs = {spec.name: spec for spec in launch_spec.sim_graph(perception)}
+                for name in ("localization_node", "perception_node", "policy_node"):
+                    if name in specs:
+                        processes.start(specs[name])
                 # The simulator starts once the policy is up (it has loaded its model and published
                 # its status), the localization node offers the robot state and perception (its
                 # network loaded) offers the humans.
                 while not (seen["status"] and node.count_publishers("/" + ri.ROBOT_STATE) > 0
                            and (not perception or node.count_publishers("/" + ri.HUMANS) > 0)):
                     _spin(executor, processes, t0, timeout)
-                processes.start("crowdsim_node")
+                processes.start(specs["crowdsim_node"])
                 reported = 0
                 while len(seen["outcomes"]) < episodes:
                     _spin(executor, processes, t0, timeout)

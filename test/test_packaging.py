@@ -227,6 +227,33 @@ def test_colcon_install_resolves_like_ros2_run(colcon_install, tmp_path, monkeyp
     _check_executables(executables, env, tmp_path)
 
 
+def test_launch_files_name_only_what_colcon_installed(colcon_install) -> None:
+    """Every node a launch file starts (crowdnav_dsrnn.launch_spec, which `crowdnav graph` reads too)
+    has its executable, its package and its parameter file (with the node's section) in install/."""
+    import yaml
+
+    from crowdnav_dsrnn.launch_spec import sim_graph, turtlebot_graph
+
+    install, _ = colcon_install
+    prefix = install / "crowdnav_dsrnn"
+    share = prefix / "share" / "crowdnav_dsrnn"
+    for launch in ("sim.launch.py", "turtlebot.launch.py"):
+        source = (share / "launch" / launch).read_text(encoding="utf-8")
+        compile(source, launch, "exec")
+    specs = sim_graph(False) + sim_graph(True) + turtlebot_graph()
+    assert {s.name for s in specs} == {"crowdsim_node", "localization_node", "perception_node", "policy_node"}
+    for spec in specs:
+        assert (prefix / "lib" / spec.package / spec.executable).is_file(), spec
+        assert (prefix / "share" / "ament_index" / "resource_index" / "packages" / spec.package).is_file()
+        params = yaml.safe_load((share / spec.params_file).read_text(encoding="utf-8"))
+        assert "ros__parameters" in params[spec.name], spec
+    # The robot's policy parameters name the shipped TurtleBot model and its experiment.
+    robot = yaml.safe_load((share / "config" / "turtlebot.yaml").read_text())["policy_node"]["ros__parameters"]
+    assert (share / "config" / "experiments" / f"{robot['experiment']}.yaml").is_file()
+    if (REPO / "models" / robot["model"]).is_file():
+        assert (share / "models" / robot["model"]).is_file()
+
+
 def test_pip_install_resolves_like_ros2_run(tmp_path, monkeypatch) -> None:
     """``pip install .`` (a wheel) into a fresh prefix."""
     source = _copy_sources(tmp_path / "src")

@@ -1,0 +1,35 @@
+"""The simulated graph: `ros2 launch crowdnav_dsrnn sim.launch.py [perception:=true]`.
+
+crowdsim_node, localization_node and policy_node (and perception_node on the synthetic camera with
+perception:=true), with the parameter files of share/crowdnav_dsrnn/config. The node list, the
+parameter files and the remaps come from crowdnav_dsrnn.launch_spec, which `crowdnav graph` uses
+too.
+"""
+
+import os
+
+from ament_index_python.packages import get_package_share_directory
+from launch import LaunchDescription
+from launch.actions import DeclareLaunchArgument, OpaqueFunction
+from launch.substitutions import LaunchConfiguration
+from launch_ros.actions import Node
+
+from crowdnav_dsrnn.launch_spec import sim_graph
+
+
+def _nodes(context):
+    share = get_package_share_directory("crowdnav_dsrnn")
+    perception = LaunchConfiguration("perception").perform(context).lower() in ("1", "true", "yes")
+    overrides = {"crowdsim_node": {"camera": perception}} if perception else {}
+    return [Node(package=spec.package, executable=spec.executable, name=spec.name, output="screen",
+                 parameters=[os.path.join(share, spec.params_file), overrides.get(spec.name, {})],
+                 remappings=list(spec.remaps))
+            for spec in sim_graph(perception)]
+
+
+def generate_launch_description():
+    return LaunchDescription([
+        DeclareLaunchArgument("perception", default_value="false",
+                              description="humans from perception_node on the synthetic camera"),
+        OpaqueFunction(function=_nodes),
+    ])
