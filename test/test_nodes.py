@@ -25,6 +25,7 @@ from std_srvs.srv import Trigger  # noqa: E402
 from visualization_msgs.msg import Marker, MarkerArray  # noqa: E402
 
 from crowdnav_dsrnn import ros_interface as ri  # noqa: E402
+from crowdnav_dsrnn.nodes import qos  # noqa: E402
 from crowdnav_dsrnn.frames import base_to_world, yaw_to_quaternion  # noqa: E402
 from crowdnav_dsrnn.nodes.localization_node import LocalizationNode  # noqa: E402
 from crowdnav_dsrnn.nodes.policy_node import PolicyNode  # noqa: E402
@@ -163,9 +164,9 @@ def test_policy_node_survives_bad_input_and_stops_safely(ros, model_path):
                                                  Parameter("use_sim_time", value=True)])
     probe = Probe(make)
     state_pub, humans_pub = probe.publisher(Odometry, ri.ROBOT_STATE), probe.publisher(MarkerArray, ri.HUMANS)
-    goal_pub = probe.publisher(PoseStamped, ri.GOAL, ri.COMMAND_QOS)
-    probe.record(Twist, ri.CMD_VEL, ri.COMMAND_QOS)
-    probe.record(String, ri.GOAL_STATUS, ri.LATCHED_QOS)
+    goal_pub = probe.publisher(PoseStamped, ri.GOAL, qos.COMMAND_QOS)
+    probe.record(Twist, ri.CMD_VEL, qos.COMMAND_QOS)
+    probe.record(String, ri.GOAL_STATUS, qos.LATCHED_QOS)
     cmds, statuses = probe.received[ri.CMD_VEL], probe.received[ri.GOAL_STATUS]
     spin_until(executor, lambda: statuses and state_pub.get_subscription_count() and humans_pub.get_subscription_count()
                and goal_pub.get_subscription_count())
@@ -205,8 +206,10 @@ def test_policy_node_survives_bad_input_and_stops_safely(ros, model_path):
 
 
 def test_policy_node_stops_on_stale_input(ros, model_path):
-    """Timer mode on sim time: inputs older than input_timeout at a control step give a stop, step
-    after step (the test moves the clock a control period at a time)."""
+    """Timer mode on sim time: inputs older than input_timeout at a control step give one stop,
+    then silence step after step (a teleop through a cmd_vel mux is not fought); fresh inputs
+    drive again. The test moves the clock a control period at a time and waits until the control
+    timer has run for it."""
     from rosgraph_msgs.msg import Clock
 
     make, executor = ros
@@ -214,18 +217,22 @@ def test_policy_node_stops_on_stale_input(ros, model_path):
                                                  Parameter("use_sim_time", value=True)])
     probe = Probe(make)
     state_pub, humans_pub = probe.publisher(Odometry, ri.ROBOT_STATE), probe.publisher(MarkerArray, ri.HUMANS)
-    goal_pub = probe.publisher(PoseStamped, ri.GOAL, ri.COMMAND_QOS)
+    goal_pub = probe.publisher(PoseStamped, ri.GOAL, qos.COMMAND_QOS)
     clock_pub = probe.publisher(Clock, ri.CLOCK)
-    probe.record(Twist, ri.CMD_VEL, ri.COMMAND_QOS)
-    probe.record(String, ri.GOAL_STATUS, ri.LATCHED_QOS)
+    probe.record(Twist, ri.CMD_VEL, qos.COMMAND_QOS)
+    probe.record(String, ri.GOAL_STATUS, qos.LATCHED_QOS)
     cmds, statuses = probe.received[ri.CMD_VEL], probe.received[ri.GOAL_STATUS]
     spin_until(executor, lambda: all(p.get_subscription_count() for p in (state_pub, humans_pub, goal_pub, clock_pub)))
     period_ns = int(round(SHORT_FOV360.time_step * 1e9))
     now_ns = 10_000_000_000
+    steps = []  # the times of the control steps the timer ran
+    real_step = node._controller.step
+    node._controller.step = lambda now: (steps.append(now), real_step(now))[1]
 
     def set_clock(ns):
         clock_pub.publish(Clock(clock=ri.ns_to_stamp(ns)))
         spin_until(executor, lambda: node.get_clock().now().nanoseconds == ns)
+        spin_until(executor, lambda: steps and steps[-1] >= ns / 1e9)  # this period's step ran
 
     set_clock(now_ns)
     goal_pub.publish(goal(now_ns, 4.0, 0.0))
@@ -234,11 +241,25 @@ def test_policy_node_stops_on_stale_input(ros, model_path):
     state_pub.publish(robot_state(old))
     humans_pub.publish(humans(old, [(3.0, 1.0)]))
     spin_until(executor, lambda: node._controller.robot is not None and node._controller.humans_stamp == old / 1e9)
+    def zero(cmd):
+        return (cmd.linear.x, cmd.linear.y, cmd.angular.z) == (0.0, 0.0, 0.0)
+
+    spin_until(executor, lambda: cmds)  # the stop without a goal, before it
+    assert zero(cmds[-1])
     count = len(cmds)
-    for k in range(1, 3):  # two control periods
+    for k in range(1, 5):  # four control periods with a goal but stale inputs: still stopped, silent
         set_clock(now_ns + k * period_ns)
-        spin_until(executor, lambda: len(cmds) >= count + k)
-    assert len(cmds) > count and all((c.linear.x, c.linear.y) == (0.0, 0.0) for c in cmds[count:])
+    assert len(cmds) == count and steps[-1] == (now_ns + 4 * period_ns) / 1e9
+    fresh = now_ns + 5 * period_ns
+    state_pub.publish(robot_state(fresh))
+    humans_pub.publish(humans(fresh, [(3.0, 1.0)]))
+    spin_until(executor, lambda: node._controller.humans_stamp == fresh / 1e9 and node._controller.robot.stamp == fresh / 1e9)
+    set_clock(fresh)
+    spin_until(executor, lambda: len(cmds) > count)
+    assert math.hypot(cmds[-1].linear.x, cmds[-1].linear.y) > 0.05  # driving again
+    for k in range(1, 9):  # the inputs go stale again: exactly one stop, then silence
+        set_clock(fresh + k * period_ns)
+    assert zero(cmds[-1]) and sum(zero(c) for c in cmds[count:]) == 1
 
 
 def test_policy_node_watchdog_stops_within_input_timeout(ros, model_path):
@@ -252,12 +273,12 @@ def test_policy_node_watchdog_stops_within_input_timeout(ros, model_path):
                                                  Parameter("use_sim_time", value=True)])
     probe = Probe(make)
     state_pub, humans_pub = probe.publisher(Odometry, ri.ROBOT_STATE), probe.publisher(MarkerArray, ri.HUMANS)
-    goal_pub = probe.publisher(PoseStamped, ri.GOAL, ri.COMMAND_QOS)
+    goal_pub = probe.publisher(PoseStamped, ri.GOAL, qos.COMMAND_QOS)
     clock_pub = probe.publisher(Clock, ri.CLOCK)
     stopped_at = []
-    probe.record(Twist, ri.CMD_VEL, ri.COMMAND_QOS, callback=lambda m: stopped_at.append(
+    probe.record(Twist, ri.CMD_VEL, qos.COMMAND_QOS, callback=lambda m: stopped_at.append(
         node.get_clock().now().nanoseconds) if (m.linear.x, m.linear.y, m.angular.z) == (0.0, 0.0, 0.0) else None)
-    probe.record(String, ri.GOAL_STATUS, ri.LATCHED_QOS)
+    probe.record(String, ri.GOAL_STATUS, qos.LATCHED_QOS)
     cmds, statuses = probe.received[ri.CMD_VEL], probe.received[ri.GOAL_STATUS]
     spin_until(executor, lambda: all(p.get_subscription_count() for p in (state_pub, humans_pub, goal_pub, clock_pub)))
 
@@ -326,6 +347,8 @@ def test_localization_node_applies_the_extrinsic_and_rezeroes(ros):
 
 # -- crowdsim node ------------------------------------------------------------------------------------------
 def test_crowdsim_node_plays_episodes_in_lockstep(ros, tmp_path):
+    from rosgraph_msgs.msg import Clock
+
     make, executor = ros
     short = dataclasses.replace(SHORT_FOV360, time_limit=1.0)
     experiment = tmp_path / "fov360_1s.yaml"
@@ -338,17 +361,18 @@ def test_crowdsim_node_plays_episodes_in_lockstep(ros, tmp_path):
 
     # A fake policy: acknowledge every goal, answer every odometry message with a forward command.
     probe = Probe(make, "fake_policy")
-    status_pub = probe.publisher(String, ri.GOAL_STATUS, ri.LATCHED_QOS)
-    cmd_pub = probe.publisher(Twist, ri.CMD_VEL, ri.COMMAND_QOS)
+    status_pub = probe.publisher(String, ri.GOAL_STATUS, qos.LATCHED_QOS)
+    cmd_pub = probe.publisher(Twist, ri.CMD_VEL, qos.COMMAND_QOS)
     forward = Twist()
     forward.linear.x = 0.5
-    probe.record(PoseStamped, ri.GOAL, ri.COMMAND_QOS,
+    probe.record(PoseStamped, ri.GOAL, qos.COMMAND_QOS,
                  lambda g: status_pub.publish(ri.json_message({"goal_stamp_ns": ri.stamp_to_ns(g.header.stamp)})))
     probe.record(Odometry, ri.CAMERA_ODOM, callback=lambda _: cmd_pub.publish(forward))
     probe.record(MarkerArray, ri.SIM_HUMANS)
-    probe.record(String, ri.SIM_EPISODE, ri.EPISODE_QOS)
-    outcomes = probe.received[ri.SIM_EPISODE]
-    spin_until(executor, lambda: len(outcomes) == 2)
+    probe.record(String, ri.SIM_EPISODE, qos.EPISODE_QOS)
+    probe.record(Clock, ri.CLOCK)
+    outcomes, clocks = probe.received[ri.SIM_EPISODE], probe.received[ri.CLOCK]
+    spin_until(executor, lambda: len(outcomes) == 2 and len(clocks) >= 8)
 
     records = [json.loads(m.data) for m in outcomes]
     assert [(r["case"], r["seed"], r["outcome"], r["steps"]) for r in records] == \
@@ -359,6 +383,9 @@ def test_crowdsim_node_plays_episodes_in_lockstep(ros, tmp_path):
     assert len(odometry) == len(markers) == 8  # 4 non-terminal states per episode
     stamps = [ri.stamp_to_ns(m.header.stamp) for m in odometry]
     assert stamps == sorted(set(stamps)) and stamps[0] == 250_000_000
+    # Lockstep time moves with the states only (not with a goal): the fake policy's inputs never
+    # age between two episodes.
+    assert [ri.stamp_to_ns(m.clock) for m in clocks] == stamps
     first = markers[0].markers
     assert first[0].action == Marker.DELETEALL and [m.id for m in first[1:]] == [0, 1, 2, 3, 4]
     assert all(m.header.frame_id == "odom" and m.scale.x > 0.5 for m in first[1:])
@@ -386,17 +413,17 @@ def test_crowdsim_node_publishes_its_camera_with_each_state(ros, tmp_path):
         Parameter("camera", value=True), Parameter("camera_xyz", value=list(mount.xyz)),
         Parameter("camera_rpy", value=list(mount.rpy))])
     probe = Probe(make, "fake_policy")
-    status_pub = probe.publisher(String, ri.GOAL_STATUS, ri.LATCHED_QOS)
-    cmd_pub = probe.publisher(Twist, ri.CMD_VEL, ri.COMMAND_QOS)
-    probe.record(PoseStamped, ri.GOAL, ri.COMMAND_QOS,
+    status_pub = probe.publisher(String, ri.GOAL_STATUS, qos.LATCHED_QOS)
+    cmd_pub = probe.publisher(Twist, ri.CMD_VEL, qos.COMMAND_QOS)
+    probe.record(PoseStamped, ri.GOAL, qos.COMMAND_QOS,
                  lambda g: status_pub.publish(ri.json_message({"goal_stamp_ns": ri.stamp_to_ns(g.header.stamp)})))
     # The fake policy answers once the state's depth image (the last of the camera) is in.
-    probe.record(Image, ri.DEPTH_IMAGE, ri.IMAGE_QOS, callback=lambda _: cmd_pub.publish(Twist()))
-    probe.record(Image, ri.COLOUR_IMAGE, ri.IMAGE_QOS)
-    probe.record(CameraInfo, ri.CAMERA_INFO, ri.IMAGE_QOS)
+    probe.record(Image, ri.DEPTH_IMAGE, qos.IMAGE_QOS, callback=lambda _: cmd_pub.publish(Twist()))
+    probe.record(Image, ri.COLOUR_IMAGE, qos.IMAGE_QOS)
+    probe.record(CameraInfo, ri.CAMERA_INFO, qos.IMAGE_QOS)
     probe.record(Odometry, ri.CAMERA_ODOM)
     probe.record(MarkerArray, ri.SIM_HUMANS)
-    probe.record(String, ri.SIM_EPISODE, ri.EPISODE_QOS)
+    probe.record(String, ri.SIM_EPISODE, qos.EPISODE_QOS)
     spin_until(executor, lambda: probe.received[ri.SIM_EPISODE])
 
     odometry, colour, depth = (probe.received[t] for t in (ri.CAMERA_ODOM, ri.COLOUR_IMAGE, ri.DEPTH_IMAGE))
@@ -453,8 +480,8 @@ def test_an_episode_through_the_nodes_matches_the_simulator_rollout(ros, model_p
          cli_args=["--ros-args", "-r", f"{ri.HUMANS}:={ri.SIM_HUMANS}"])
     probe = Probe(make)
     probe.record(Odometry, ri.CAMERA_ODOM)
-    probe.record(Twist, ri.CMD_VEL, ri.COMMAND_QOS)
-    probe.record(String, ri.SIM_EPISODE, ri.EPISODE_QOS)
+    probe.record(Twist, ri.CMD_VEL, qos.COMMAND_QOS)
+    probe.record(String, ri.SIM_EPISODE, qos.EPISODE_QOS)
     spin_until(executor, lambda: probe.received[ri.SIM_EPISODE])
 
     record = json.loads(probe.received[ri.SIM_EPISODE][0].data)

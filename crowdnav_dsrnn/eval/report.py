@@ -183,7 +183,7 @@ def plot_fig7(experiment: str, cases: list[int], out_png: Path, models_dir: Path
     return out_png
 
 
-DEPLOYMENT_MODEL_FILES = ("dsrnn_turtlebot.pt",)
+DEPLOYMENT_MODEL_FILES = ("dsrnn_turtlebot.pt", "dsrnn_turtlebot_perfect.pt")
 """Shipped models of the deployment experiment (not a paper experiment: their results are the
 deployment table's, :mod:`crowdnav_dsrnn.eval.deploy`)."""
 

@@ -11,6 +11,9 @@ One command per control period dt of the model (a timer on the node's clock, sim
 ``use_sim_time``), or with ``lockstep`` one per (robot state, humans) pair with equal stamps. A
 watchdog timer, armed after each command for the moment its inputs go stale, publishes the stop
 then, so the robot stops within ``input_timeout`` of its inputs whatever the control period.
+Stopped (no goal, goal reached, stale inputs), the node publishes one zero command and then
+nothing until it drives again, so a teleop through a cmd_vel mux is not fought (in lockstep it
+answers every simulator state); it logs "waiting for a goal" once at INFO.
 The logic is :class:`~crowdnav_dsrnn.control.controller.PolicyController`.
 """
 
@@ -28,6 +31,7 @@ from crowdnav_dsrnn import ros_interface as ri
 from crowdnav_dsrnn.control import stamps
 from crowdnav_dsrnn.control.controller import PolicyController, PolicyNodeConfig, load_policy_for_node
 from crowdnav_dsrnn.nodes.common import DataclassParameters, WarningThrottle, guarded, run_node
+from crowdnav_dsrnn.nodes import qos
 
 
 class PolicyNode(Node):
@@ -45,12 +49,15 @@ class PolicyNode(Node):
         self._status = None
         self._goal_stamp_ns = None
 
-        self._cmd_pub = self.create_publisher(Twist, ri.CMD_VEL, ri.COMMAND_QOS)
-        self._status_pub = self.create_publisher(String, ri.GOAL_STATUS, ri.LATCHED_QOS)
+        self._cmd_pub = self.create_publisher(Twist, ri.CMD_VEL, qos.COMMAND_QOS)
+        self._status_pub = self.create_publisher(String, ri.GOAL_STATUS, qos.LATCHED_QOS)
         self.create_subscription(Odometry, ri.ROBOT_STATE, guarded(self._throttle, self._on_robot_state),
-                                 ri.SENSOR_QOS)
-        self.create_subscription(MarkerArray, ri.HUMANS, guarded(self._throttle, self._on_humans), ri.SENSOR_QOS)
-        self.create_subscription(PoseStamped, ri.GOAL, guarded(self._throttle, self._on_goal), ri.COMMAND_QOS)
+                                 qos.SENSOR_QOS)
+        self.create_subscription(MarkerArray, ri.HUMANS, guarded(self._throttle, self._on_humans), qos.SENSOR_QOS)
+        self._goal_sub = self.create_subscription(PoseStamped, ri.GOAL, guarded(self._throttle, self._on_goal),
+                                                  qos.COMMAND_QOS)
+        self._stop_sent = False  # the last command published was a stop
+        self._waiting_logged = False
         self._timer = None
         if not config.lockstep:
             self._timer = self.create_timer(sim_config.time_step, guarded(self._throttle, self._control))
@@ -106,6 +113,7 @@ class PolicyNode(Node):
             return
         if self._controller.set_goal(goal):
             self._goal_stamp_ns = ri.stamp_to_ns(msg.header.stamp)
+            self._waiting_logged = False
             self.get_logger().info(f"new goal ({goal.position[0]:.2f}, {goal.position[1]:.2f}): state reset")
         self._publish_status(force=True)
 
@@ -133,9 +141,21 @@ class PolicyNode(Node):
         self._watchdog.reset()
 
     def _publish_command(self, command) -> None:
+        stopped = command.stop_reason is not None
+        if stopped and self._stop_sent and not self._params.config.lockstep:
+            # One zero command, then silence: a teleop or a cmd_vel mux can take over. (Lockstep
+            # answers every simulator state, stop or not.)
+            self._arm_watchdog()
+            self._publish_status()
+            return
+        self._stop_sent = stopped
         self._cmd_pub.publish(ri.command_to_twist(command))
         if command.stop_reason == "goal reached":
             self.get_logger().info("goal reached: stopped")
+        elif command.stop_reason == "no goal":
+            if not self._waiting_logged:
+                self._waiting_logged = True
+                self.get_logger().info(f"waiting for a goal on {self._goal_sub.topic_name}")
         elif command.stop_reason is not None:
             self._throttle.warn(command.stop_reason, f"stopping: {command.stop_reason}")
         self._arm_watchdog()
