@@ -212,3 +212,30 @@ def test_realtime_graph_params_turn_lockstep_off(tmp_path):
     assert realtime["crowdsim_node"]["real_time_factor"] == 1.0
     assert realtime["policy_node"]["input_timeout"] == REALTIME_PERCEPTION_INPUT_TIMEOUT
     assert params(realtime=True)["policy_node"]["input_timeout"] == lockstep["policy_node"]["input_timeout"]
+
+
+def test_deployment_table_and_goal_checks_from_result_files(tmp_path):
+    import json
+
+    from crowdnav_dsrnn.eval.deploy import deploy_markdown
+
+    def summary(outcomes):
+        records = [{"case": k, "outcome": o} for k, o in enumerate(outcomes)]
+        n = len(outcomes)
+        return {"episodes": n, "success_rate": outcomes.count("success") / n,
+                "collision_rate": outcomes.count("collision") / n, "timeout_rate": outcomes.count("timeout") / n,
+                "nav_time_s": 12.0, "records": records}
+
+    deploy = tmp_path / "deploy"
+    deploy.mkdir()
+    assert deploy_markdown(tmp_path) == ""
+    files = {"dsrnn_turtlebot_sim": ["success"] * 10, "dsrnn_turtlebot_sim_noise": ["success"] * 8 + ["collision"] * 2,
+             "dsrnn_turtlebot_closed_loop": ["success", "collision", "success", "success"], "orca_sim": ["timeout"] * 10}
+    for name, outcomes in files.items():
+        (deploy / f"{name}.json").write_text(json.dumps(summary(outcomes)))
+    text = deploy_markdown(tmp_path)
+    assert "| ORCA (adapted) | 0.00 / 0.00 / 1.00, 12.00 s (n=10) | not run | not run |" in text
+    assert "missed: closed loop success 0.75 (goal >= 0.85), collision 0.25" in text
+    # The gap is taken on the closed loop's own cases (the first four: all successes in sim_noise).
+    assert "|sim_noise - closed_loop| success = |1.00 - 0.75| = 0.25 on the closed loop's 4 cases" in text
+    assert "met: sim success 1.00 (goal >= 0.90)" in text

@@ -52,6 +52,15 @@ def _cell(summary: dict[str, Any] | None) -> str:
             f"{nav_s} (n={summary['episodes']})")
 
 
+def success_on(summary: dict[str, Any], cases) -> float:
+    """Success rate of ``summary``'s records on test cases ``cases``."""
+    wanted = set(cases)
+    outcomes = [r["outcome"] for r in summary["records"] if r["case"] in wanted]
+    if len(outcomes) != len(wanted):
+        raise ValueError(f"{summary.get('method')}: {len(wanted) - len(outcomes)} of the cases have no record")
+    return sum(o == "success" for o in outcomes) / len(outcomes)
+
+
 def deploy_markdown(results_dir: Path) -> str:
     """The deployment table and goal checks ('' if there are no deployment results)."""
     results = load_deploy(results_dir)
@@ -77,8 +86,11 @@ def deploy_markdown(results_dir: Path) -> str:
         check(s >= GOALS["closed_loop_success"] and c <= GOALS["closed_loop_collision"],
               f"closed loop success {s:.2f} (goal >= 0.85), collision {c:.2f} (goal <= 0.10)")
         if ours["sim_noise"] is not None:
-            gap = abs(ours["sim_noise"]["success_rate"] - s)
-            check(gap <= GOALS["gap"], f"|sim_noise - closed_loop| success = {gap:.2f} (goal <= 0.05)")
+            cases = [r["case"] for r in ours["closed_loop"]["records"]]
+            noise = success_on(ours["sim_noise"], cases)
+            gap = abs(noise - s)
+            check(gap <= GOALS["gap"], f"|sim_noise - closed_loop| success = |{noise:.2f} - {s:.2f}| = {gap:.2f} on "
+                                       f"the closed loop's {len(cases)} cases (goal <= 0.05)")
     else:
         lines.append("- closed loop: not run yet")
     if ours["sim"] is not None:
