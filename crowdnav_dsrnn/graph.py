@@ -204,6 +204,7 @@ def _monitor(domain_id: int, perception: bool = False):
     from visualization_msgs.msg import MarkerArray
 
     from crowdnav_dsrnn import ros_interface as ri
+    from crowdnav_dsrnn.nodes import qos
     from crowdnav_dsrnn.frames import quaternion_to_yaw
 
     context = rclpy.Context()
@@ -221,9 +222,9 @@ def _monitor(domain_id: int, perception: bool = False):
     executor.add_node(node)
     seen: dict[str, list] = {"outcomes": [], "status": []}
     node.create_subscription(String, ri.SIM_EPISODE, lambda m: seen["outcomes"].append(json.loads(m.data)),
-                             ri.EPISODE_QOS)
+                             qos.EPISODE_QOS)
     node.create_subscription(String, ri.GOAL_STATUS, lambda m: seen["status"].append(json.loads(m.data)),
-                             ri.LATCHED_QOS)
+                             qos.LATCHED_QOS)
     if perception:
         seen.update(ground_truth={}, perceived={}, poses={}, perception_status=[])
 
@@ -238,13 +239,13 @@ def _monitor(domain_id: int, perception: bool = False):
             seen["poses"][ri.stamp_to_ns(msg.header.stamp)] = (
                 msg.pose.pose.position.x, msg.pose.pose.position.y, quaternion_to_yaw((q.x, q.y, q.z, q.w)))
 
-        node.create_subscription(MarkerArray, ri.SIM_HUMANS, store("ground_truth"), ri.SENSOR_QOS)
-        node.create_subscription(MarkerArray, ri.HUMANS, store("perceived"), ri.SENSOR_QOS)
+        node.create_subscription(MarkerArray, ri.SIM_HUMANS, store("ground_truth"), qos.SENSOR_QOS)
+        node.create_subscription(MarkerArray, ri.HUMANS, store("perceived"), qos.SENSOR_QOS)
         # The robot pose from the localization node: a subscription to the simulator's odometry
         # would let crowdsim_node start before the localization node is connected.
-        node.create_subscription(Odometry, ri.ROBOT_STATE, pose, ri.SENSOR_QOS)
+        node.create_subscription(Odometry, ri.ROBOT_STATE, pose, qos.SENSOR_QOS)
         node.create_subscription(String, ri.PERCEPTION_STATUS,
-                                 lambda m: seen["perception_status"].append(json.loads(m.data)), ri.SENSOR_QOS)
+                                 lambda m: seen["perception_status"].append(json.loads(m.data)), qos.SENSOR_QOS)
     try:
         yield node, executor, seen
     finally:

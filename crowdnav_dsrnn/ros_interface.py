@@ -1,4 +1,5 @@
-"""The ROS interface of the node suite: topic names, named QoS profiles and message conversions.
+"""The ROS interface of the node suite: topic names and message conversions (message types only,
+no rclpy: the named QoS profiles are :mod:`crowdnav_dsrnn.nodes.qos`).
 
 Everything that turns a ROS message into the numpy-level types of :mod:`crowdnav_dsrnn.control`
 (and back) lives here, so nodes stay "message -> numpy -> library call -> message". Topic names
@@ -29,7 +30,6 @@ import numpy as np
 from builtin_interfaces.msg import Time
 from geometry_msgs.msg import PoseStamped, Twist
 from nav_msgs.msg import Odometry
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from std_msgs.msg import ColorRGBA, String
 from visualization_msgs.msg import Marker, MarkerArray
 
@@ -62,30 +62,6 @@ PERCEPTION_STATUS = "crowdnav/perception/status"
 # Frames of the simulated T265 (realsense-ros names).
 CAMERA_ODOM_FRAME = "camera_odom_frame"
 CAMERA_POSE_FRAME = "camera_pose_frame"
-
-# -- QoS ------------------------------------------------------------------------------------
-SENSOR_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10, reliability=ReliabilityPolicy.RELIABLE,
-                        durability=DurabilityPolicy.VOLATILE)
-"""Odometry, robot state, humans, scene markers, clock: a stream where every message counts in
-lockstep (RELIABLE); the newest 10 are kept."""
-COMMAND_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10, reliability=ReliabilityPolicy.RELIABLE,
-                         durability=DurabilityPolicy.VOLATILE)
-"""cmd_vel, and the goal subscription: VOLATILE so RViz's and teleop's default publishers match."""
-LATCHED_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1, reliability=ReliabilityPolicy.RELIABLE,
-                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
-"""Goal status and the simulator's goal: the latest value, delivered to late joiners."""
-EPISODE_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000, reliability=ReliabilityPolicy.RELIABLE,
-                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
-"""Episode outcomes: every outcome of a run, also for a monitor that subscribes late."""
-IMAGE_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=2, reliability=ReliabilityPolicy.RELIABLE,
-                       durability=DurabilityPolicy.VOLATILE)
-"""Camera images (and the sim bridge's camera_info): RELIABLE (best effort lost about half of the
-640x480 frames across processes, and in lockstep a lost frame is a step without an answer); the
-newest 2 only, so a slow frame never builds a backlog."""
-CAMERA_INFO_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1, reliability=ReliabilityPolicy.RELIABLE,
-                             durability=DurabilityPolicy.VOLATILE)
-"""Camera info subscription: only the latest matters (realsense-ros publishes it with every frame)."""
-
 
 # -- time -----------------------------------------------------------------------------------
 def stamp_to_ns(stamp: Time) -> int:

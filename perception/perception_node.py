@@ -39,6 +39,7 @@ from visualization_msgs.msg import MarkerArray
 from crowdnav_dsrnn import ros_interface as ri
 from crowdnav_dsrnn.control import stamps
 from crowdnav_dsrnn.nodes.common import DataclassParameters, WarningThrottle, guarded, run_node
+from crowdnav_dsrnn.nodes import qos
 from perception import messages
 from perception.annotate import annotate
 from perception.config import PerceptionConfig
@@ -69,14 +70,14 @@ class PerceptionNode(Node):
         self._big_endian_depth = 0
         """Frames skipped, by reason."""
 
-        self._humans_pub = self.create_publisher(MarkerArray, ri.HUMANS, ri.SENSOR_QOS)
-        self._annotated_pub = self.create_publisher(Image, ri.PERCEPTION_ANNOTATED, ri.IMAGE_QOS)
-        self._status_pub = self.create_publisher(String, ri.PERCEPTION_STATUS, ri.SENSOR_QOS)
+        self._humans_pub = self.create_publisher(MarkerArray, ri.HUMANS, qos.SENSOR_QOS)
+        self._annotated_pub = self.create_publisher(Image, ri.PERCEPTION_ANNOTATED, qos.IMAGE_QOS)
+        self._status_pub = self.create_publisher(String, ri.PERCEPTION_STATUS, qos.SENSOR_QOS)
         guard = self._throttle
-        self.create_subscription(Image, ri.COLOUR_IMAGE, guarded(guard, self._on_colour), ri.IMAGE_QOS)
-        self.create_subscription(Image, ri.DEPTH_IMAGE, guarded(guard, self._on_depth), ri.IMAGE_QOS)
-        self.create_subscription(CameraInfo, ri.CAMERA_INFO, guarded(guard, self._on_camera_info), ri.CAMERA_INFO_QOS)
-        self.create_subscription(Odometry, config.odom_topic, guarded(guard, self._on_odometry), ri.SENSOR_QOS)
+        self.create_subscription(Image, ri.COLOUR_IMAGE, guarded(guard, self._on_colour), qos.IMAGE_QOS)
+        self.create_subscription(Image, ri.DEPTH_IMAGE, guarded(guard, self._on_depth), qos.IMAGE_QOS)
+        self.create_subscription(CameraInfo, ri.CAMERA_INFO, guarded(guard, self._on_camera_info), qos.CAMERA_INFO_QOS)
+        self.create_subscription(Odometry, config.odom_topic, guarded(guard, self._on_odometry), qos.SENSOR_QOS)
 
     @property
     def pipeline(self) -> PerceptionPipeline:

@@ -37,6 +37,7 @@ from visualization_msgs.msg import MarkerArray
 
 from crowdnav_dsrnn import ros_interface as ri
 from crowdnav_dsrnn.nodes.common import DataclassParameters, WarningThrottle, guarded, run_node
+from crowdnav_dsrnn.nodes import qos
 from crowdnav_dsrnn.seeds import case_seeds
 from crowdnav_dsrnn.sim.config import load_sim_config
 from perception import messages as camera_messages
@@ -65,22 +66,22 @@ class CrowdSimNode(Node):
                                      clock_offset_ns=half_step)
         self._stepper = Stepper(config, self._runner)
 
-        self._clock_pub = self.create_publisher(Clock, ri.CLOCK, ri.SENSOR_QOS)
-        self._odom_pub = self.create_publisher(Odometry, ri.CAMERA_ODOM, ri.SENSOR_QOS)
-        self._goal_pub = self.create_publisher(PoseStamped, ri.GOAL, ri.LATCHED_QOS)
-        self._humans_pub = self.create_publisher(MarkerArray, ri.SIM_HUMANS, ri.SENSOR_QOS)
-        self._scene_pub = self.create_publisher(MarkerArray, ri.SIM_SCENE, ri.SENSOR_QOS)
-        self._episode_pub = self.create_publisher(String, ri.SIM_EPISODE, ri.EPISODE_QOS)
+        self._clock_pub = self.create_publisher(Clock, ri.CLOCK, qos.SENSOR_QOS)
+        self._odom_pub = self.create_publisher(Odometry, ri.CAMERA_ODOM, qos.SENSOR_QOS)
+        self._goal_pub = self.create_publisher(PoseStamped, ri.GOAL, qos.LATCHED_QOS)
+        self._humans_pub = self.create_publisher(MarkerArray, ri.SIM_HUMANS, qos.SENSOR_QOS)
+        self._scene_pub = self.create_publisher(MarkerArray, ri.SIM_SCENE, qos.SENSOR_QOS)
+        self._episode_pub = self.create_publisher(String, ri.SIM_EPISODE, qos.EPISODE_QOS)
         self._camera = None
         if config.camera:
             self._camera = SyntheticCamera(mount=CameraMount(config.camera_xyz, config.camera_rpy))
-            self._colour_pub = self.create_publisher(Image, ri.COLOUR_IMAGE, ri.IMAGE_QOS)
-            self._depth_pub = self.create_publisher(Image, ri.DEPTH_IMAGE, ri.IMAGE_QOS)
-            self._info_pub = self.create_publisher(CameraInfo, ri.CAMERA_INFO, ri.IMAGE_QOS)
+            self._colour_pub = self.create_publisher(Image, ri.COLOUR_IMAGE, qos.IMAGE_QOS)
+            self._depth_pub = self.create_publisher(Image, ri.DEPTH_IMAGE, qos.IMAGE_QOS)
+            self._info_pub = self.create_publisher(CameraInfo, ri.CAMERA_INFO, qos.IMAGE_QOS)
         self._cmd_sub = self.create_subscription(Twist, ri.CMD_VEL, guarded(self._throttle, self._on_cmd),
-                                                 ri.COMMAND_QOS)
+                                                 qos.COMMAND_QOS)
         self.create_subscription(String, ri.GOAL_STATUS, guarded(self._throttle, self._on_goal_status),
-                                 ri.LATCHED_QOS)
+                                 qos.LATCHED_QOS)
         self.create_timer(self._stepper.timer_period, guarded(self._throttle, self._on_timer))
         self._done_logged = False
         mode = "lockstep" if config.lockstep else "real time"

@@ -12,6 +12,7 @@ import time
 import rclpy
 
 from crowdnav_dsrnn import ros_interface as ri
+from crowdnav_dsrnn.nodes import qos
 
 HANG_BOUND_S = 600.0
 """Wall seconds after which a wait gives up: the outcome is not coming (not: it is slow)."""
@@ -42,10 +43,10 @@ class Probe:
         self.node = make(lambda **kw: rclpy.create_node(name, **kw))
         self.received: dict[str, list] = {}
 
-    def publisher(self, msg_type, topic, qos=ri.SENSOR_QOS):
+    def publisher(self, msg_type, topic, qos=qos.SENSOR_QOS):
         return self.node.create_publisher(msg_type, topic, qos)
 
-    def record(self, msg_type, topic, qos=ri.SENSOR_QOS, callback=None):
+    def record(self, msg_type, topic, qos=qos.SENSOR_QOS, callback=None):
         """Append every message on ``topic`` to ``received[topic]`` (then call ``callback``)."""
         self.received[topic] = []
 

@@ -353,6 +353,21 @@ def test_the_watchdog_stops_within_input_timeout_of_the_inputs():
     assert ctl.watchdog(deadline) is None and ctl.input_deadline() > deadline
 
 
+def test_the_watchdog_waits_for_a_robot_state_of_the_new_goal():
+    """The sim bridge's episode boundary: the new goal and its first humans are in, the robot state
+    is still the old goal's (two steps old: the terminal state is never published). No stop: in
+    lockstep it would be taken for the answer to the new episode's first state."""
+    ctl = controller(input_timeout=0.5)
+    ctl.set_goal(Goal(0.0, (4.0, 4.0)))
+    feed(ctl, 10.0)
+    assert ctl.step(10.0).stop_reason is None            # driving
+    ctl.set_goal(Goal(10.5, (-4.0, 4.0)))
+    ctl.update_humans(detections(10.5, [0], [(2.0, 1.0)]))
+    assert ctl.input_deadline() is None and ctl.watchdog(10.5) is None
+    ctl.update_robot(RobotState(10.5, (0.0, 0.0), (0.0, 0.0), 0.0))
+    assert 10.95 <= ctl.input_deadline() < 11.0          # watched again from the new goal's inputs
+
+
 def test_a_flood_of_humans_is_cut_to_the_nearest():
     ctl = controller()
     n = ctl.slots.num_slots

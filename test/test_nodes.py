@@ -347,8 +347,6 @@ def test_localization_node_applies_the_extrinsic_and_rezeroes(ros):
 
 # -- crowdsim node ------------------------------------------------------------------------------------------
 def test_crowdsim_node_plays_episodes_in_lockstep(ros, tmp_path):
-    from rosgraph_msgs.msg import Clock
-
     make, executor = ros
     short = dataclasses.replace(SHORT_FOV360, time_limit=1.0)
     experiment = tmp_path / "fov360_1s.yaml"
@@ -370,9 +368,8 @@ def test_crowdsim_node_plays_episodes_in_lockstep(ros, tmp_path):
     probe.record(Odometry, ri.CAMERA_ODOM, callback=lambda _: cmd_pub.publish(forward))
     probe.record(MarkerArray, ri.SIM_HUMANS)
     probe.record(String, ri.SIM_EPISODE, qos.EPISODE_QOS)
-    probe.record(Clock, ri.CLOCK)
-    outcomes, clocks = probe.received[ri.SIM_EPISODE], probe.received[ri.CLOCK]
-    spin_until(executor, lambda: len(outcomes) == 2 and len(clocks) >= 8)
+    outcomes = probe.received[ri.SIM_EPISODE]
+    spin_until(executor, lambda: len(outcomes) == 2)
 
     records = [json.loads(m.data) for m in outcomes]
     assert [(r["case"], r["seed"], r["outcome"], r["steps"]) for r in records] == \
@@ -383,9 +380,6 @@ def test_crowdsim_node_plays_episodes_in_lockstep(ros, tmp_path):
     assert len(odometry) == len(markers) == 8  # 4 non-terminal states per episode
     stamps = [ri.stamp_to_ns(m.header.stamp) for m in odometry]
     assert stamps == sorted(set(stamps)) and stamps[0] == 250_000_000
-    # Lockstep time moves with the states only (not with a goal): the fake policy's inputs never
-    # age between two episodes.
-    assert [ri.stamp_to_ns(m.clock) for m in clocks] == stamps
     first = markers[0].markers
     assert first[0].action == Marker.DELETEALL and [m.id for m in first[1:]] == [0, 1, 2, 3, 4]
     assert all(m.header.frame_id == "odom" and m.scale.x > 0.5 for m in first[1:])

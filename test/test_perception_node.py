@@ -25,6 +25,7 @@ from std_msgs.msg import String  # noqa: E402
 from visualization_msgs.msg import Marker, MarkerArray  # noqa: E402
 
 from crowdnav_dsrnn import ros_interface as ri  # noqa: E402
+from crowdnav_dsrnn.nodes import qos  # noqa: E402
 from perception import messages  # noqa: E402
 from perception import perception_node as pn  # noqa: E402
 from perception.camera import PlanarPose  # noqa: E402
@@ -56,14 +57,14 @@ class Feeder(Probe):
     def __init__(self, make, executor, camera: SyntheticCamera):
         super().__init__(make, "feeder")
         self.executor, self.camera = executor, camera
-        self.colour = self.publisher(Image, ri.COLOUR_IMAGE, ri.IMAGE_QOS)
-        self.depth = self.publisher(Image, ri.DEPTH_IMAGE, ri.IMAGE_QOS)
-        self.info = self.publisher(CameraInfo, ri.CAMERA_INFO, ri.CAMERA_INFO_QOS)
+        self.colour = self.publisher(Image, ri.COLOUR_IMAGE, qos.IMAGE_QOS)
+        self.depth = self.publisher(Image, ri.DEPTH_IMAGE, qos.IMAGE_QOS)
+        self.info = self.publisher(CameraInfo, ri.CAMERA_INFO, qos.CAMERA_INFO_QOS)
         self.odom = self.publisher(Odometry, "/" + ri.ROBOT_STATE)
         self.status: list[dict] = []
         self.record(MarkerArray, ri.HUMANS)
         self.record(String, ri.PERCEPTION_STATUS, callback=lambda m: self.status.append(json.loads(m.data)))
-        self.record(Image, ri.PERCEPTION_ANNOTATED, ri.IMAGE_QOS)
+        self.record(Image, ri.PERCEPTION_ANNOTATED, qos.IMAGE_QOS)
         self.humans: list[MarkerArray] = self.received[ri.HUMANS]
         self.annotated: list[Image] = self.received[ri.PERCEPTION_ANNOTATED]
 

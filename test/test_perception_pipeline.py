@@ -136,13 +136,15 @@ def test_config_validation_and_model_resolution(yolo_files, tmp_path, monkeypatc
 
 
 def test_library_does_not_import_rclpy():
-    """Only perception_node imports rclpy (messages uses the message types alone)."""
+    """Only perception_node imports rclpy (messages uses the message types alone, and so does the
+    sim bridge's library: episodes and the synthetic camera)."""
     import subprocess
     import sys
 
-    modules = ("annotate", "appearance", "camera", "config", "darknet", "depth_fusion", "detection", "detector",
-               "fetch_weights", "kalman_filter", "matching", "messages", "pipeline", "synthetic_camera", "time_sync", "track",
-               "tracker")
-    code = "import sys\n" + "".join(f"import perception.{m}\n" for m in modules) + "print('rclpy' in sys.modules)"
+    modules = [f"perception.{m}" for m in (
+        "annotate", "appearance", "camera", "config", "darknet", "depth_fusion", "detection", "detector",
+        "fetch_weights", "kalman_filter", "matching", "messages", "pipeline", "time_sync", "track", "tracker")]
+    modules += ["sim_bridge.episodes", "sim_bridge.synthetic_camera"]
+    code = "import sys\n" + "".join(f"import {m}\n" for m in modules) + "print('rclpy' in sys.modules)"
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "False"

@@ -327,6 +327,12 @@ class PolicyController:
         waits for the next control step, ``input_timeout`` is an upper bound."""
         if self.goal is None or self.robot is None or self.humans_stamp is None or not np.any(self._last_velocity):
             return None
+        if self.robot.stamp < self.goal.stamp:
+            # A robot state from before the goal (the new goal's is on its way): the robot is driven
+            # on the old goal's last command, and the next command, not this state, decides. (In
+            # the sim bridge's lockstep the old state is two steps old at a new episode's first
+            # humans; a stop then would be taken for the first state's answer.)
+            return None
         return min(self.robot.stamp, self.humans_stamp) + self._stale_age()
 
     def watchdog(self, now: float) -> Command | None:

@@ -5,6 +5,6 @@
 ``localization_node``  T265 odometry -> robot state in the re-zeroed navigation frame
 =====================  ====================================================================
 
-Topics, QoS and message conventions: :mod:`crowdnav_dsrnn.ros_interface`. The logic lives in
+Topics and message conventions: :mod:`crowdnav_dsrnn.ros_interface`; QoS profiles: ``qos``. The logic lives in
 :mod:`crowdnav_dsrnn.control` and is tested without ROS.
 """

@@ -19,6 +19,7 @@ from std_srvs.srv import Trigger
 from crowdnav_dsrnn import ros_interface as ri
 from crowdnav_dsrnn.control.localization import LocalizationConfig, Localizer
 from crowdnav_dsrnn.nodes.common import DataclassParameters, WarningThrottle, guarded, run_node
+from crowdnav_dsrnn.nodes import qos
 
 
 class LocalizationNode(Node):
@@ -30,8 +31,8 @@ class LocalizationNode(Node):
         self._params = DataclassParameters(self, LocalizationConfig, on_change=self._on_parameters)
         config = self._params.config
         self._localizer = Localizer(config)
-        self._pub = self.create_publisher(Odometry, ri.ROBOT_STATE, ri.SENSOR_QOS)
-        self.create_subscription(Odometry, ri.CAMERA_ODOM, guarded(self._throttle, self._on_odometry), ri.SENSOR_QOS)
+        self._pub = self.create_publisher(Odometry, ri.ROBOT_STATE, qos.SENSOR_QOS)
+        self.create_subscription(Odometry, ri.CAMERA_ODOM, guarded(self._throttle, self._on_odometry), qos.SENSOR_QOS)
         self.create_service(Trigger, ri.REZERO_SERVICE, self._on_rezero)
         self._watchdog = self.create_timer(config.input_timeout, guarded(self._throttle, self._check_stale))
 
