@@ -1,5 +1,5 @@
 # Sensing model fitted to perception_node's pipeline on the synthetic D435 camera.
-# Written by `crowdnav perception-fit --experiment turtlebot --episodes 200 --first-episode 0 --from-data /tmp/fit_measured.json`; the measurements are in results/perception_fit/fit.json.
+# Written by `crowdnav perception-fit --experiment turtlebot --episodes 200 --first-episode 0 --from-data results/perception_fit/fit.json`; the measurements are in results/perception_fit/fit.json.
 # Load with --sensing noisy (or this path). Fields: crowdnav_dsrnn.sim.config.SensingConfig.
 sensing:
   max_range: 0.0
