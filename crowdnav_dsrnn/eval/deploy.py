@@ -192,8 +192,8 @@ HOLONOMIC_MODELS = ("dsrnn_fov90", "dsrnn_fov360")
 def run_deploy(method: str, mode: str, episodes: int, first_case: int, out: Path, progress: bool = True,
                experiment: str = "turtlebot") -> dict[str, Any]:
     """One cell of the deployment table: evaluate ``method`` in ``mode`` and write ``out``."""
-    from crowdnav_dsrnn.eval.evaluate import check_model_fits, evaluate, model_policy, write_summary
-    from crowdnav_dsrnn.sim.config import load_sim_config, with_sensing
+    from crowdnav_dsrnn.eval.evaluate import evaluate, write_summary
+    from crowdnav_dsrnn.paths import resolve_model
 
     model = None if method == "orca" else f"{method}.pt"
     if mode == "closed_loop":
@@ -207,20 +207,12 @@ def run_deploy(method: str, mode: str, episodes: int, first_case: int, out: Path
                             on_outcome=(lambda r: print(format_record(r), flush=True)) if progress else None)
         summary["mode"] = "closed_loop"
     else:
-        sim_config = with_sensing(load_sim_config(experiment), "perfect" if mode == "sim" else "noisy")
-        if model is None:
-            from crowdnav_dsrnn.policies import make_baseline
+        from crowdnav_dsrnn.methods import load_method
 
-            policy, extra = make_baseline("orca", sim_config), {}
-        else:
-            from crowdnav_dsrnn.paths import resolve_model
-            from crowdnav_dsrnn.rl.checkpoint import load_policy
-
-            path = resolve_model(model)
-            network, meta = load_policy(path)
-            check_model_fits(path, meta["sim_config"], sim_config)
-            policy, sim_config, extra = model_policy(network, meta["sim_config"], sim_config)
-            extra.update(model=str(path), model_global_step=int(meta["global_step"]))
+        resolved = load_method(model or "orca", experiment, "perfect" if mode == "sim" else "noisy")
+        policy, sim_config, extra = resolved.policy, resolved.sim_config, dict(resolved.extra)
+        if resolved.meta is not None:
+            extra.update(model=str(resolve_model(model)), model_global_step=int(resolved.meta["global_step"]))
         summary = evaluate(policy, sim_config, method=method, experiment=experiment, episodes=episodes,
                            first_case=first_case, progress=progress, extra={**extra, "mode": mode})
     write_summary(summary, out)

@@ -17,7 +17,7 @@ from typing import Any
 
 import numpy as np
 
-from crowdnav_dsrnn.methods import check_model_fits, load_method, model_policy  # noqa: F401 (deploy)
+from crowdnav_dsrnn.methods import load_method
 from crowdnav_dsrnn.seeds import case_seeds
 from crowdnav_dsrnn.sim.config import SimConfig, to_dict
 from crowdnav_dsrnn.strict_json import json_safe

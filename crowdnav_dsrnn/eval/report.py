@@ -308,7 +308,8 @@ def evaluate_shipped(models: list[dict[str, Any]], results_dir: Path, episodes: 
     """Evaluate every shipped model on each experiment it serves whose result file is missing or
     stale (written from a different checkpoint: its ``model_global_step`` differs); returns the
     files written. Same protocol as ``crowdnav evaluate --model M --experiment E --episodes N``."""
-    from crowdnav_dsrnn.eval.evaluate import check_model_fits, evaluate, format_summary, write_summary
+    from crowdnav_dsrnn.eval.evaluate import evaluate, format_summary, write_summary
+    from crowdnav_dsrnn.methods import check_model_fits
     from crowdnav_dsrnn.rl.checkpoint import load_policy
     from crowdnav_dsrnn.sim.config import load_sim_config
 
