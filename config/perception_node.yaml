@@ -23,6 +23,9 @@ perception_node:
     max_iou_distance: 0.7
     max_appearance_distance: 0.25
     gallery_size: 50
+    # Camera motion compensation: shift the tracks' boxes by the robot's yaw change between frames
+    # (from odometry); false = Deep SORT / the reference's pipeline.
+    compensate_rotation: true
     measurement_noise: 0.1
     acceleration_noise: 1.0
     # Depth fusion. depth_offset: from the body's visible front to its centre (0.15 m for a

@@ -57,6 +57,11 @@ class PerceptionConfig:
     """Largest cosine distance of an appearance match."""
     gallery_size: int = 50
     """Appearance descriptors kept per track."""
+    compensate_rotation: bool = True
+    """Move every track's predicted box by the robot's yaw change since the previous frame (from the
+    robot pose that comes with each frame), so that turning does not break the overlap and motion
+    gate (camera motion compensation; our option: Deep SORT and the reference's pipeline have none,
+    False)."""
     measurement_noise: float = 0.1
     """Std of a detected box's centre and height, as a fraction of its height."""
     acceleration_noise: float = 1.0

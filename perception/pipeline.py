@@ -16,6 +16,7 @@ import cv2
 import numpy as np
 
 from crowdnav_dsrnn.control import stamps
+from crowdnav_dsrnn.frames import wrap_angle
 from perception.appearance import Embedder, make_embedder
 from perception.camera import CameraIntrinsics, PlanarPose
 from perception.config import PerceptionConfig
@@ -85,8 +86,13 @@ class PipelineStats:
 class PerceptionPipeline:
     """Detect + describe + track + fuse (see the module docstring)."""
 
-    def __init__(self, detector: PersonDetector, embedder: Embedder | None, tracker: Tracker, fusion: DepthFusion):
+    def __init__(self, detector: PersonDetector, embedder: Embedder | None, tracker: Tracker, fusion: DepthFusion,
+                 compensate_rotation: bool = False):
         self.detector = detector
+        self.compensate_rotation = compensate_rotation
+        """Move the tracks' boxes by the robot's yaw change between frames
+        (:meth:`Tracker.compensate_rotation`; the poses come with the frames)."""
+        self._yaw: float | None = None
         self.embedder = embedder
         self.tracker = tracker
         self.fusion = fusion
@@ -101,13 +107,14 @@ class PerceptionPipeline:
         embedder = make_embedder(config.appearance)
         return cls(PersonDetector(config.detector_config()), embedder,
                    Tracker(config.tracker_config(), use_appearance=embedder is not None),
-                   DepthFusion(config.fusion_config(), config.mount()))
+                   DepthFusion(config.fusion_config(), config.mount()), config.compensate_rotation)
 
     def configure(self, config: PerceptionConfig) -> None:
         """Apply the settings that need no rebuild (thresholds, lifecycle, fusion, mount)."""
         self.detector.set_thresholds(config.confidence_threshold, config.nms_threshold, config.containment_threshold)
         self.tracker.set_config(config.tracker_config())
         self.fusion = DepthFusion(config.fusion_config(), config.mount())
+        self.compensate_rotation = config.compensate_rotation
 
     def admit(self, stamp: float) -> str:
         """The verdict of :mod:`crowdnav_dsrnn.control.stamps` on the stamp (s) of the next frame:
@@ -116,6 +123,7 @@ class PerceptionPipeline:
         verdict = self._order.check(stamp)
         if verdict == stamps.JUMP:
             self.tracker.reset()
+            self._yaw = None
             self.stats.clock_jumps += 1
         return verdict
 
@@ -143,6 +151,10 @@ class PerceptionPipeline:
         boxes = [Detection(box, float(score), feature)
                  for box, score, feature in zip(detections.tlwh, detections.confidence, features)]
         t2 = time.perf_counter()
+        if self.compensate_rotation and self._yaw is not None:
+            self.tracker.compensate_rotation(float(wrap_angle(robot_pose.yaw - self._yaw)), intrinsics.fx,
+                                             intrinsics.cx, intrinsics.cy)
+        self._yaw = robot_pose.yaw
         self.tracker.predict(stamp)
         self.tracker.update(boxes)
         t3 = time.perf_counter()

@@ -12,6 +12,13 @@ Per frame, :meth:`Tracker.predict` advances every track to the frame's stamp, th
 
 Unmatched tracks are marked missed (see :mod:`perception.track` for the lifecycle), and every
 unmatched detection starts a tentative track with the next id of this tracker's counter.
+
+A camera on a turning robot moves every person across the image, by about ``fx * dyaw`` pixels
+for a yaw change ``dyaw`` between frames (52 px at yaw rate 0.45 rad/s and 4 frames/s on the
+D435), which breaks the overlap and the motion gate of a tracker that predicts in the image.
+:meth:`Tracker.compensate_rotation` moves every track's predicted box by the rotation, known from
+the robot's odometry (camera motion compensation; BoT-SORT estimates it by image registration,
+Deep SORT and the reference's pipeline have none).
 """
 
 from __future__ import annotations
@@ -106,6 +113,32 @@ class Tracker:
         self._stamp = stamp
         for track in self.tracks:
             track.predict(self.model, dt)
+
+    def compensate_rotation(self, dyaw: float, fx: float, cx: float, cy: float) -> None:
+        """Move every track's box for a camera yaw change of ``dyaw`` (rad, counter-clockwise seen
+        from above, i.e. the robot turning left) since the previous frame.
+
+        A pinhole camera turned about its vertical axis sees a point at horizontal angle ``a``
+        from the optical axis (``u = cx + fx tan a``, right positive) at ``a + dyaw``, and at a
+        depth along the axis scaled by ``cos(a + dyaw) / cos(a)``: the box's centre moves there, and
+        its size and vertical offset from ``cy`` scale with ``cos(a) / cos(a + dyaw)`` (the aspect
+        ratio stays; a body of fixed angular width would widen by another ``cos`` factor, under
+        15 % inside the D435's view, well within the overlap gate). Velocities and covariances stay (the rotation is known, not
+        measured). A camera pitched by a few degrees turns about an axis slightly off its own
+        vertical; ignoring that is second order in the pitch. Boxes turned past 85 deg off the axis
+        stay there, beside the image, unmatched until they expire.
+        """
+        if dyaw == 0.0 or not self.tracks:
+            return
+        limit = math.radians(85.0)
+        for track in self.tracks:
+            x = track.kf.x
+            angle = math.atan((float(x[0, 0]) - cx) / fx)
+            turned = min(max(angle + dyaw, -limit), limit)
+            scale = min(max(math.cos(angle) / math.cos(turned), 0.5), 2.0)
+            x[0, 0] = cx + fx * math.tan(turned)
+            x[1, 0] = cy + (float(x[1, 0]) - cy) * scale
+            x[3, 0] *= scale
 
     def update(self, detections: list[Detection]) -> None:
         """Assign ``detections`` of the frame given to the last :meth:`predict`; manage the lifecycle."""

@@ -148,3 +148,28 @@ def test_library_does_not_import_rclpy():
     code = "import sys\n" + "".join(f"import {m}\n" for m in modules) + "print('rclpy' in sys.modules)"
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "False"
+
+
+@pytest.mark.parametrize("compensate", [True, False])
+def test_turning_robot_keeps_ids_with_rotation_compensation(config, camera, compensate):
+    """The robot swings its view by 0.3 rad between frames (4 frames/s, 1.2 rad/s) past two
+    standing people: with the yaw change from the pose applied to the tracks, each is published
+    under one id from its confirmation on; without it (Deep SORT), the overlap match breaks and
+    tracks do not even get confirmed."""
+    people = np.array([[3.0 * np.cos(0.1), 3.0 * np.sin(0.1)], [4.5 * np.cos(-0.15), 4.5 * np.sin(-0.15)]])
+    pipeline = PerceptionPipeline.from_config(replace(config, compensate_rotation=compensate))
+    ids: dict[int, set[int]] = {0: set(), 1: set()}
+    published = 0
+    for i in range(16):
+        robot = PlanarPose(0.0, 0.0, 0.3 * ((0, 1, 0, -1)[i % 4]))
+        rgb, depth = camera.render(robot, people, 0.3)
+        result = pipeline.process(rgb, depth_to_metres(depth, "16UC1"), camera.intrinsics, i * 0.25, robot)
+        published += len(result.located)
+        for human in result.located:
+            ids[int(np.argmin(np.linalg.norm(people - human.position, axis=1)))].add(human.track_id)
+    print(f"compensate={compensate}: ids {ids}, {published} positions in 16 frames")
+    if compensate:
+        assert [len(ids[0]), len(ids[1])] == [1, 1]
+        assert published >= 2 * (16 - 2)  # both, from the third frame (n_init) on
+    else:
+        assert published < 16

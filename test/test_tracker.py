@@ -279,3 +279,67 @@ def test_nearest_neighbor_distance():
     d = nearest_neighbor_distance(gallery, np.array([[1.0, 0.0], [0.6, 0.8], [-1.0, 0.0]]))
     assert d == pytest.approx([0.0, 0.2, 1.0], abs=1e-6)
     assert nearest_neighbor_distance([], np.ones((2, 2))) == pytest.approx([1.0, 1.0])
+
+
+# -- camera motion compensation ----------------------------------------------------------------
+def _turning_frames(yaw_change: float):
+    """Boxes of three standing people seen by the synthetic D435 before and after the robot turns
+    by ``yaw_change`` (rad, left positive) on the spot."""
+    from perception.camera import PlanarPose
+    from sim_bridge.synthetic_camera import SyntheticCamera
+
+    camera = SyntheticCamera()
+    # Bearings 0.22, 0 and -0.2 rad: inside the 69.4 deg view, uncut by its border, before and after
+    # turns of +0.3 or -0.25 rad.
+    people = np.array([[r * np.cos(b), r * np.sin(b)] for r, b in ((4.0, 0.22), (3.0, 0.0), (5.0, -0.2))])
+    before = camera.views(PlanarPose(0.0, 0.0, 0.0), people)
+    after = camera.views(PlanarPose(0.0, 0.0, yaw_change), people)
+    assert len(before) == len(after) == 3
+    by_index = lambda views: [v.tlwh for v in sorted(views, key=lambda v: v.index)]  # noqa: E731
+    return camera.intrinsics, by_index(before), by_index(after)
+
+
+@pytest.mark.parametrize("yaw_change", [0.3, -0.25])
+def test_compensate_rotation_moves_boxes_where_the_people_appear(yaw_change):
+    intrinsics, before, after = _turning_frames(yaw_change)
+    tracker = Tracker(TrackerConfig(n_init=1), use_appearance=False)
+    tracker.predict(0.0)
+    tracker.update([Detection(b, 0.9) for b in before])
+    tracker.compensate_rotation(yaw_change, intrinsics.fx, intrinsics.cx, intrinsics.cy)
+    for track, true_box, old_box in zip(tracker.tracks, after, before):
+        moved = track.to_tlwh()
+        centre, true_centre = moved[:2] + moved[2:] / 2, true_box[:2] + true_box[2:] / 2
+        # The people move by about fx * yaw_change (140 px for 0.3 rad); the prediction lands within 2 px.
+        assert abs(true_centre[0] - (old_box[0] + old_box[2] / 2)) > 100.0
+        np.testing.assert_allclose(centre, true_centre, atol=2.0)
+        assert moved[3] == pytest.approx(true_box[3], rel=0.01)
+        assert moved[2] == pytest.approx(true_box[2], rel=0.01)
+
+
+@pytest.mark.parametrize("compensate", [True, False])
+def test_turning_keeps_identities_only_with_compensation(compensate):
+    """A 0.3 rad turn between two frames (1.2 rad/s at 4 frames/s) moves everyone by ~140 px:
+    SORT's overlap match fails and every person gets a new id, unless the boxes are compensated."""
+    intrinsics, before, after = _turning_frames(0.3)
+    tracker = Tracker(TrackerConfig(n_init=1), use_appearance=False)
+    tracker.predict(0.0)
+    tracker.update([Detection(b, 0.9) for b in before])
+    first_ids = [t.track_id for t in tracker.tracks]  # person i's track, in order
+    if compensate:
+        tracker.compensate_rotation(0.3, intrinsics.fx, intrinsics.cx, intrinsics.cy)
+    tracker.predict(0.25)
+    tracker.update([Detection(b, 0.9) for b in after])
+    ids_after = [next(t.track_id for t in tracker.tracks if t.misses == 0 and np.allclose(t.detection_tlwh, box))
+                 for box in after]
+    kept = [a == b for a, b in zip(ids_after, first_ids)]
+    assert all(kept) if compensate else not any(kept)
+
+
+def test_compensate_rotation_leaves_boxes_turned_out_of_view_finite():
+    intrinsics, before, _ = _turning_frames(0.0)
+    tracker = Tracker(TrackerConfig(n_init=1), use_appearance=False)
+    tracker.predict(0.0)
+    tracker.update([Detection(b, 0.9) for b in before])
+    tracker.compensate_rotation(3.0, intrinsics.fx, intrinsics.cx, intrinsics.cy)
+    assert all(np.all(np.isfinite(t.to_tlwh())) for t in tracker.tracks)
+    assert all(t.to_xyah()[0] > intrinsics.width for t in tracker.tracks)

@@ -84,6 +84,9 @@ class Measurements:
     frame_seconds: np.ndarray
     """Per frame, processing time (s); 0 for the model."""
     source: str = ""
+    yaw_rate: np.ndarray | None = None
+    """Per record, the robot's yaw rate (rad/s) over the step that led to this frame (0 on an
+    episode's first frame); None in measurements taken before it was recorded."""
 
     @property
     def frames(self) -> int:
@@ -97,7 +100,8 @@ class Measurements:
                 "occluded": np.round(self.occluded, 3).tolist(), "published": col(self.published),
                 "track": col(self.track), "error": np.round(self.error, 4).tolist(),
                 "velocity": np.round(self.velocity, 4).tolist(), "raw_detected": col(self.raw_detected),
-                "fp_tracks": self.fp_tracks, "frame_seconds": np.round(self.frame_seconds, 5).tolist()}
+                "fp_tracks": self.fp_tracks, "frame_seconds": np.round(self.frame_seconds, 5).tolist(),
+                "yaw_rate": None if self.yaw_rate is None else np.round(self.yaw_rate, 4).tolist()}
 
     @classmethod
     def from_json(cls, data: dict[str, Any]) -> "Measurements":
@@ -107,7 +111,7 @@ class Measurements:
                    arr("range", float), arr("in_view", bool), arr("occluded", float), arr("published", bool),
                    arr("track", np.int64), arr("error", float).reshape(-1, 2), arr("velocity", float).reshape(-1, 2),
                    arr("raw_detected", bool), [list(f) for f in data["fp_tracks"]], arr("frame_seconds", float),
-                   data.get("source", ""))
+                   data.get("source", ""), arr("yaw_rate", float))
 
 
 def _track_key(episode: int, track_id: int) -> int:
@@ -119,12 +123,13 @@ class _Recorder:
     def __init__(self, dt: float, source: str):
         self.dt, self.source = dt, source
         self.rows: dict[str, list] = {k: [] for k in ("episode", "step", "human", "range", "in_view", "occluded",
-                                                      "published", "track", "error", "velocity", "raw")}
+                                                      "published", "track", "error", "velocity", "raw",
+                                                      "yaw_rate")}
         self.fp_tracks: list[list[int]] = []
         self.frame_seconds: list[float] = []
 
     def frame(self, episode, step, robot_pos, heading, fov, human_pos, human_vel, human_radius, published_pos,
-              published_ids, latency, raw=None, seconds=0.0):
+              published_ids, latency, raw=None, seconds=0.0, yaw_rate=0.0):
         """One frame: true humans (n, 2) and the published tracks (m, 2) with their ids."""
         n = len(human_pos)
         matched = np.full(n, -1)
@@ -160,6 +165,7 @@ class _Recorder:
             r["error"].append(published_pos[j] - truth_then if j >= 0 else np.zeros(2))
             r["velocity"].append(human_vel[i])
             r["raw"].append(bool(raw[i]) if raw is not None else False)
+            r["yaw_rate"].append(float(yaw_rate))
         self.fp_tracks.append([_track_key(episode, published_ids[j]) for j in range(len(published_pos)) if j not in used])
         self.frame_seconds.append(float(seconds))
 
@@ -171,19 +177,34 @@ class _Recorder:
                             np.array(r["track"], np.int64), np.array(r["error"], float).reshape(-1, 2),
                             np.array(r["velocity"], float).reshape(-1, 2),
                             np.array(r["raw"], bool) if has_raw else None, self.fp_tracks,
-                            np.array(self.frame_seconds, float), self.source)
+                            np.array(self.frame_seconds, float), self.source, np.array(r["yaw_rate"], float))
 
 
-def _driver(sim_config: SimConfig):
-    """The robot's policy while measuring: ORCA (through the diff-drive adapter where needed)."""
-    from crowdnav_dsrnn.policies import make_baseline
+DEFAULT_DRIVER = "orca"
+"""Who drives the robot while measuring (the committed fit: ORCA through the diff-drive adapter)."""
+TURN_BINS = (0.25, 0.5, 1.0)
+"""Upper edges (rad/s) of the robot's |yaw rate| bins of :func:`statistics`' ``by_turn`` rows."""
 
-    return make_baseline("orca", sim_config)
+
+def _driver(sim_config: SimConfig, driver: str = DEFAULT_DRIVER):
+    """The robot's policy while measuring: a baseline (ORCA through the diff-drive adapter where
+    needed) or a model (``crowdnav_dsrnn.methods.load_method``), on perfect sensing."""
+    from crowdnav_dsrnn.methods import load_method
+
+    return load_method(driver, sim_config).policy
 
 
-def measure_model(sim_config: SimConfig, seeds: Sequence[int], max_steps: int | None = None) -> Measurements:
+def _yaw_rate(theta: float, previous: float | None, dt: float) -> float:
+    from crowdnav_dsrnn.frames import wrap_angle
+
+    return 0.0 if previous is None else float(wrap_angle(theta - previous)) / dt
+
+
+def measure_model(sim_config: SimConfig, seeds: Sequence[int], max_steps: int | None = None,
+                  driver: str = DEFAULT_DRIVER) -> Measurements:
     """Measurements of the simulator's own sensing model (``sim_config.sensing``) on ``seeds``."""
-    policy = _driver(sim_config)
+    policy = _driver(sim_config, driver)
+    no_done = np.zeros(1, dtype=bool)
     rec = _Recorder(sim_config.time_step, "model")
     fov = math.radians(sim_config.robot.fov_deg)
     for e, seed in enumerate(seeds):
@@ -194,8 +215,12 @@ def measure_model(sim_config: SimConfig, seeds: Sequence[int], max_steps: int | 
         next_id = sim.num_slots
         confirm = int(round(sim_config.sensing.confirm_delay / sim_config.time_step))
         steps = max_steps or sim_config.max_steps
+        previous_theta = None
         for step in range(steps):
             s = sim.state
+            theta = float(s.robot_theta[0])
+            yaw_rate = _yaw_rate(theta, previous_theta, sim_config.time_step)
+            previous_theta = theta
             switched = sim.sensing_switched()
             published = obs["visible"][0] > 0.5
             # A track is new on its first publication (confirmed in this step) or on a switch.
@@ -208,8 +233,8 @@ def measure_model(sim_config: SimConfig, seeds: Sequence[int], max_steps: int | 
             pub_pos = sensed[published]
             rec.frame(e, step, s.robot_pos[0].copy(), float(s.robot_theta[0]) + sim_config.robot.camera_yaw, fov,
                       s.human_pos[0, real], s.human_vel[0, real], s.human_radius[0, real], pub_pos,
-                      ids[published], 0.0)
-            action = policy.act(obs)
+                      ids[published], 0.0, yaw_rate=yaw_rate)
+            action = policy.act(obs, no_done)
             obs, _, term, trunc, _ = sim.step(np.asarray(action, dtype=np.float64).reshape(1, 2))
             if term[0] or trunc[0]:
                 break
@@ -225,9 +250,10 @@ def _iou(a: np.ndarray, b: np.ndarray) -> float:
 
 
 def measure_pipeline(sim_config: SimConfig, seeds: Sequence[int], perception_config=None,
-                     progress: bool = True) -> Measurements:
+                     progress: bool = True, driver: str = DEFAULT_DRIVER) -> Measurements:
     """Run the perception pipeline on the synthetic camera over episodes ``seeds`` (perfect sensing
-    in the simulator; the robot driven by ORCA) and measure it against the ground truth."""
+    in the simulator; the robot driven by ``driver``, ORCA by default) and measure it against the
+    ground truth."""
     from tqdm import tqdm
 
     from perception.camera import PlanarPose
@@ -238,7 +264,8 @@ def measure_pipeline(sim_config: SimConfig, seeds: Sequence[int], perception_con
     sim_config = dataclasses.replace(sim_config, sensing=SensingConfig())
     pconfig = perception_config or PerceptionConfig(depth_offset=0.3)  # the renders' cylinders (graph.py)
     camera = SyntheticCamera()
-    policy = _driver(sim_config)
+    policy = _driver(sim_config, driver)
+    no_done = np.zeros(1, dtype=bool)
     rec = _Recorder(sim_config.time_step, "perception_node pipeline on the synthetic D435")
     fov = camera.intrinsics.hfov
     bar = tqdm(total=len(seeds), desc="perception-fit episodes", unit="ep", disable=not progress)
@@ -247,8 +274,12 @@ def measure_pipeline(sim_config: SimConfig, seeds: Sequence[int], perception_con
         sim = BatchCrowdSim(sim_config, 1)
         obs = sim.reset(seeds=[seed])
         policy.reset(1)
+        previous_theta = None
         for step in range(sim_config.max_steps):
             s = sim.state
+            theta = float(s.robot_theta[0])
+            yaw_rate = _yaw_rate(theta, previous_theta, sim_config.time_step)
+            previous_theta = theta
             real = s.human_present[0]
             pos, vel, rad = s.human_pos[0, real], s.human_vel[0, real], s.human_radius[0, real]
             pose = PlanarPose(float(s.robot_pos[0, 0]), float(s.robot_pos[0, 1]), float(s.robot_theta[0]))
@@ -263,8 +294,8 @@ def measure_pipeline(sim_config: SimConfig, seeds: Sequence[int], perception_con
             pub_pos = np.array([h.position for h in located]).reshape(-1, 2)
             pub_ids = np.array([h.track_id for h in located], np.int64)
             rec.frame(e, step, s.robot_pos[0].copy(), pose.yaw, fov, pos, vel, rad, pub_pos, pub_ids, seconds,
-                      raw=raw, seconds=seconds)
-            action = policy.act(obs)
+                      raw=raw, seconds=seconds, yaw_rate=yaw_rate)
+            action = policy.act(obs, no_done)
             obs, _, term, trunc, _ = sim.step(np.asarray(action, dtype=np.float64).reshape(1, 2))
             if term[0] or trunc[0]:
                 break
@@ -312,7 +343,23 @@ def statistics(m: Measurements, bins: Sequence[float] = RANGE_BINS) -> dict[str,
                            if m.raw_detected is not None and (sel & view).any() else None),
             "rms_error": float(np.sqrt(np.mean(err ** 2))) if len(err) else None,
         })
-    return {"bins": rows, "published_rate": float(m.published[view].mean()) if view.any() else None,
+    turning = []
+    if m.yaw_rate is not None:
+        t = _bin_of(np.abs(m.yaw_rate), TURN_BINS)
+        for k in range(len(TURN_BINS) + 1):
+            sel = (t == k) & view
+            cont = sel & prev_pub
+            turning.append({
+                "bin": k, "yaw_rate_lo": 0.0 if k == 0 else TURN_BINS[k - 1],
+                "yaw_rate_hi": TURN_BINS[k] if k < len(TURN_BINS) else None, "in_view": int(sel.sum()),
+                "published_rate": float(m.published[sel].mean()) if sel.any() else None,
+                "continuation": float(m.published[cont].mean()) if cont.any() else None,
+                "continuation_n": int(cont.sum()),
+            })
+    return {"bins": rows, "by_turn": turning,
+            "published_rate": float(m.published[view].mean()) if view.any() else None,
+            "mean_abs_yaw_rate": (float(np.mean(np.abs(m.yaw_rate[m.human == 0])))
+                                  if m.yaw_rate is not None and len(m.yaw_rate) else None),
             "frames": m.frames}
 
 
@@ -456,10 +503,29 @@ def main_perception_fit(args) -> int:
 
     sim_config = load_sim_config(args.experiment)
     seeds = [FIT_SEED_OFFSET + args.first_episode + k for k in range(args.episodes)]
+    from perception.config import PerceptionConfig
+
+    pconfig = PerceptionConfig(depth_offset=0.3, compensate_rotation=not args.no_compensate_rotation)
+    options = (f" --driver {args.driver}" if args.driver != DEFAULT_DRIVER else "") + \
+        (" --no-compensate-rotation" if args.no_compensate_rotation else "")
     if args.from_data:
         measured = Measurements.from_json(json.loads(Path(args.from_data).read_text())["measurements"])
     else:
-        measured = measure_pipeline(sim_config, seeds, progress=not args.quiet)
+        measured = measure_pipeline(sim_config, seeds, pconfig, progress=not args.quiet, driver=args.driver)
+    if args.stats_only:
+        command = (f"crowdnav perception-fit --experiment {args.experiment} --episodes {args.episodes} "
+                   f"--first-episode {args.first_episode}{options} --stats-only --data {args.data}")
+        stats = statistics(measured)
+        Path(args.data).parent.mkdir(parents=True, exist_ok=True)
+        Path(args.data).write_text(json.dumps({"command": command, "driver": args.driver,
+                                               "compensate_rotation": pconfig.compensate_rotation,
+                                               "statistics": stats}, indent=1) + "\n")
+        turn = ", ".join(f"{r['yaw_rate_lo']:g}+ rad/s: {r['published_rate']:.2f}" for r in stats["by_turn"]
+                         if r["published_rate"] is not None)
+        print(f"{measured.frames} frames, in-view people published {stats['published_rate']:.3f} "
+              f"(mean |yaw rate| {stats['mean_abs_yaw_rate']:.2f} rad/s; by |yaw rate|: {turn})")
+        print(f"wrote {args.data}")
+        return 0
     config, diagnostics = fit_sensing(measured)
     config, history = calibrate_start_prob(config, measured, sim_config, seeds)
     diagnostics["start_prob_iterations"] = history
@@ -469,7 +535,8 @@ def main_perception_fit(args) -> int:
     params = Path(args.out) if args.out else config_dir() / "sensing" / "d435_fitted.yaml"
     data = Path(args.data)
     command = (f"crowdnav perception-fit --experiment {args.experiment} --episodes {args.episodes} "
-               f"--first-episode {args.first_episode}" + (f" --from-data {args.from_data}" if args.from_data else ""))
+               f"--first-episode {args.first_episode}{options}"
+               + (f" --from-data {args.from_data}" if args.from_data else ""))
     write_fit(config, diagnostics, measured, params, data, command)
     print(f"fitted on {measured.frames} frames: detection {config.detection_prob}, noise {config.position_noise}, "
           f"confirm {config.confirm_delay} s, latency {config.latency} s, switches {config.id_switch_rate}/s, "
@@ -489,4 +556,12 @@ def add_perception_fit_arguments(parser) -> None:
                         help="measurements and diagnostics (JSON)")
     parser.add_argument("--from-data", help="refit from the measurements of an earlier fit.json instead of "
                         "running the pipeline (same --episodes / --first-episode)")
+    parser.add_argument("--driver", default=DEFAULT_DRIVER,
+                        help="who drives the robot while measuring: orca, sf or a model (default orca)")
+    parser.add_argument("--no-compensate-rotation", action="store_true",
+                        help="measure the tracker without camera motion compensation (perception_node's "
+                        "compensate_rotation: false, as Deep SORT)")
+    parser.add_argument("--stats-only", action="store_true",
+                        help="measure and write only the statistics (published rate by range and by the robot's "
+                        "yaw rate) to --data; no fit")
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
