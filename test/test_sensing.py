@@ -211,3 +211,30 @@ def test_start_probability_calibration_reproduces_the_published_rates():
         # Independent steps (start = detection) publish too often; the calibrated model does not.
         assert before[k]["published_rate"] - target[k]["published_rate"] > 0.05
         assert after[k]["published_rate"] == pytest.approx(target[k]["published_rate"], abs=0.03)
+
+
+def test_measurements_record_the_robot_yaw_rate_per_driver():
+    """The fit's measurements carry the robot's yaw rate, so the published rate can be split by how
+    fast the camera turns; a model can drive instead of ORCA, and old data (no yaw rates) loads."""
+    from crowdnav_dsrnn.eval.perception_fit import TURN_BINS, Measurements, statistics
+
+    cfg = load_sim_config("turtlebot")
+    seeds = range(40_000, 40_004)
+    orca = measure_model(cfg, seeds, max_steps=40)
+    model = measure_model(cfg, seeds, max_steps=40, driver="dsrnn_turtlebot.pt")
+    for data in (orca, model):
+        assert data.yaw_rate is not None and len(data.yaw_rate) == len(data.range)
+        assert np.all(np.abs(data.yaw_rate) <= cfg.robot.max_angular_speed + 1e-9)
+        stats = statistics(data)
+        assert len(stats["by_turn"]) == len(TURN_BINS) + 1
+        view = data.in_view & (data.occluded <= 0.5)
+        assert sum(row["in_view"] for row in stats["by_turn"]) == int(view.sum())
+    # Different drivers give different episodes; the DS-RNN model turns.
+    assert not np.array_equal(orca.yaw_rate, model.yaw_rate)
+    assert statistics(model)["mean_abs_yaw_rate"] > 0.05
+    again = Measurements.from_json(model.to_json())
+    np.testing.assert_allclose(again.yaw_rate, model.yaw_rate, atol=1e-4)
+    legacy = model.to_json()
+    del legacy["yaw_rate"]
+    old = Measurements.from_json(legacy)
+    assert old.yaw_rate is None and statistics(old)["by_turn"] == []

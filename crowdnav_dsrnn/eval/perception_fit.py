@@ -458,19 +458,22 @@ def fit_sensing(m: Measurements, bins: Sequence[float] = RANGE_BINS, max_age: fl
 
 def calibrate_start_prob(config: SensingConfig, measured: Measurements, sim_config: SimConfig,
                          seeds: Sequence[int], iterations: int = 12, min_records: int = 100,
-                         bins: Sequence[float] = RANGE_BINS) -> tuple[SensingConfig, list[list[float]]]:
+                         bins: Sequence[float] = RANGE_BINS,
+                         driver: str = DEFAULT_DRIVER) -> tuple[SensingConfig, list[list[float]]]:
     """Fit ``start_prob`` (the detection probability after a missed step) by simulated moments:
     run the model on the measured episodes and scale each bin's start probability until the
     model publishes in-view people as often as the measurement did. Returns the config and the
     start probabilities of each iteration. Bins with fewer than ``min_records`` in-view records
-    take the nearest calibrated bin's value."""
+    take the nearest calibrated bin's value. ``driver`` must be the one that drove the measured
+    episodes."""
     target = statistics(measured, bins)["bins"]
     start = list(config.detection_prob)
     calibrated = [k for k, row in enumerate(target) if row["in_view"] >= min_records and row["published_rate"]]
     history = []
     for _ in range(iterations):
         trial = dataclasses.replace(config, start_prob=tuple(start))
-        model = statistics(measure_model(dataclasses.replace(sim_config, sensing=trial), seeds), bins)["bins"]
+        model = statistics(measure_model(dataclasses.replace(sim_config, sensing=trial), seeds, driver=driver),
+                           bins)["bins"]
         for k in calibrated:
             rate = model[k]["published_rate"]
             if rate:
@@ -527,10 +530,10 @@ def main_perception_fit(args) -> int:
         print(f"wrote {args.data}")
         return 0
     config, diagnostics = fit_sensing(measured)
-    config, history = calibrate_start_prob(config, measured, sim_config, seeds)
+    config, history = calibrate_start_prob(config, measured, sim_config, seeds, driver=args.driver)
     diagnostics["start_prob_iterations"] = history
     # The fitted model measured on the same episodes, for the per-bin comparison.
-    model_data = measure_model(dataclasses.replace(sim_config, sensing=config), seeds)
+    model_data = measure_model(dataclasses.replace(sim_config, sensing=config), seeds, driver=args.driver)
     diagnostics["model_statistics"] = statistics(model_data)
     params = Path(args.out) if args.out else config_dir() / "sensing" / "d435_fitted.yaml"
     data = Path(args.data)
