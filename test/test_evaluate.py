@@ -6,7 +6,9 @@ import math
 import pytest
 
 from crowdnav_dsrnn.cli import main
-from crowdnav_dsrnn.eval import report
+from crowdnav_dsrnn.eval import figures, readme as readme_doc, report
+from crowdnav_dsrnn.eval.registry import FOV_EXPERIMENTS, load_results
+from crowdnav_dsrnn.eval.tables import lost_cells, outcomes_markdown, table1_markdown
 from crowdnav_dsrnn.eval.evaluate import evaluate, summarize
 from crowdnav_dsrnn.seeds import case_seeds
 from crowdnav_dsrnn.policies import make_baseline
@@ -76,16 +78,16 @@ def _orca_fov90_result(tmp_path):
 
 def test_report_marks_missing_methods_as_not_yet_and_fills_readme(tmp_path):
     results = _orca_fov90_result(tmp_path)
-    loaded = report.load_results(results)
-    table = report.table1_markdown(loaded)
+    loaded = load_results(results)
+    table = table1_markdown(loaded)
     assert "| ORCA | 9.50 (9.12) | not yet (9.96)" in table
     assert "| DS-RNN | not yet (11.83)" in table
     readme = tmp_path / "README.md"
-    readme.write_text(f"intro\n{report.README_START}\nold\n{report.README_END}\nrest\n")
-    assert report.update_readme_table(readme, loaded)
+    readme.write_text(f"intro\n{readme_doc.README_START}\nold\n{readme_doc.README_END}\nrest\n")
+    assert readme_doc.update_readme_table(readme, loaded)
     text = readme.read_text()
     assert "old" not in text and "0.75 / 0.20 / 0.05" in text and text.endswith("rest\n")
-    png = report.plot_outcome_bars(loaded, report.FOV_EXPERIMENTS, tmp_path / "fig5.png", "t")
+    png = figures.plot_outcome_bars(loaded, FOV_EXPERIMENTS, tmp_path / "fig5.png", "t")
     assert png.stat().st_size > 1000
 
 
@@ -93,7 +95,7 @@ def test_report_includes_the_hand_written_notes(tmp_path):
     results = _orca_fov90_result(tmp_path)
     text = report.build_report(results, None, [0]).read_text()
     assert "What we tried" not in text and "| ORCA | 9.50 (9.12)" in text
-    (results / report.NOTES_FILE).write_text("- lr 4e-5 learned nothing in 0.2M steps.\n")
+    (results / readme_doc.NOTES_FILE).write_text("- lr 4e-5 learned nothing in 0.2M steps.\n")
     text = report.build_report(results, None, [0]).read_text()
     notes_at = text.index("## What we tried and noticed")
     assert text.index("- lr 4e-5 learned nothing in 0.2M steps.") > notes_at > text.index("## Goal and findings")
@@ -103,15 +105,43 @@ def test_report_refuses_a_missing_or_empty_results_directory(tmp_path, capsys):
     from crowdnav_dsrnn.cli import main
 
     readme = tmp_path / "README.md"
-    readme.write_text(f"{report.README_START}\nmeasured\n{report.README_END}\n")
+    readme.write_text(f"{readme_doc.README_START}\nmeasured\n{readme_doc.README_END}\n")
     for results in (tmp_path / "missing", tmp_path / "empty"):
         if results.name == "empty":
             results.mkdir()
         assert main(["report", "--results", str(results), "--readme", str(readme), "--models", str(tmp_path)]) == 2
         err = capsys.readouterr().err
         assert err.count("\n") == 1 and f"--results {results}" in err and "Traceback" not in err
-        assert readme.read_text() == f"{report.README_START}\nmeasured\n{report.README_END}\n"
+        assert readme.read_text() == f"{readme_doc.README_START}\nmeasured\n{readme_doc.README_END}\n"
         assert not (results / "README.md").exists()
+
+
+def test_report_refuses_a_result_file_that_is_not_json(tmp_path, capsys):
+    results = _orca_fov90_result(tmp_path)
+    broken = results / "fov180" / "sf.json"
+    broken.parent.mkdir()
+    broken.write_text('{"method": "sf", ')
+    readme = tmp_path / "README.md"
+    readme.write_text(f"{readme_doc.README_START}\nmeasured\n{readme_doc.README_END}\n")
+    assert main(["report", "--results", str(results), "--readme", str(readme), "--models", str(tmp_path)]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and f"{broken}: not a summary JSON" in err and "Traceback" not in err
+    assert readme.read_text() == f"{readme_doc.README_START}\nmeasured\n{readme_doc.README_END}\n"
+    assert not (results / "README.md").exists()
+
+
+def test_the_report_grid_has_one_home():
+    from crowdnav_dsrnn.eval import registry
+    from crowdnav_dsrnn.paths import EXPERIMENTS
+
+    assert registry.FOV_EXPERIMENTS + registry.GROUP_EXPERIMENTS == EXPERIMENTS
+    assert all(len(registry.PAPER_NAV_TIME[m]) == len(EXPERIMENTS) for m in registry.METHODS)
+    assert registry.served_experiments("dsrnn_group10_20.pt") == registry.GROUP_EXPERIMENTS
+    assert registry.served_experiments("dsrnn_fov90.pt") == ("fov90",)
+    assert registry.served_experiments("dsrnn_turtlebot.pt") == ()
+    files = registry.SHIPPED_MODEL_FILES
+    assert len(files) == len(set(files)) and set(registry.MODEL_FILES.values()) <= set(files)
+    assert set(registry.DEPLOYMENT_MODEL_FILES) <= set(files)
 
 
 def test_report_never_turns_a_measured_cell_into_not_yet(tmp_path, capsys):
@@ -123,8 +153,8 @@ def test_report_never_turns_a_measured_cell_into_not_yet(tmp_path, capsys):
         "method": "sf", "experiment": "fov180", "episodes": 500, "success_rate": 0.5,
         "collision_rate": 0.5, "timeout_rate": 0.0, "nav_time_s": 12.0}))
     readme = tmp_path / "README.md"
-    readme.write_text(f"intro\n{report.README_START}\n{report.README_END}\n")
-    assert report.update_readme_table(readme, report.load_results(results))
+    readme.write_text(f"intro\n{readme_doc.README_START}\n{readme_doc.README_END}\n")
+    assert readme_doc.update_readme_table(readme, load_results(results))
     before = readme.read_text()
     (results / "fov180" / "sf.json").unlink()
     cli = ["report", "--results", str(results), "--readme", str(readme), "--models", str(tmp_path),
@@ -134,10 +164,10 @@ def test_report_never_turns_a_measured_cell_into_not_yet(tmp_path, capsys):
     assert "SF / FoV 180°" in err and err.count("\n") == 1
     assert readme.read_text() == before and not (results / "README.md").exists()
     # What is still measured is kept; the lost one only with --force.
-    now = report.load_results(results)
-    lost = report.lost_cells(before, report.outcomes_markdown(now) + "\n\n" + report.table1_markdown(now))
+    now = load_results(results)
+    lost = lost_cells(before, outcomes_markdown(now) + "\n\n" + table1_markdown(now))
     assert lost == ["SF / FoV 180°"] * 2                  # the rates and the navigation time
-    assert report.lost_cells(before, before) == []
+    assert lost_cells(before, before) == []
     assert main(cli + ["--force"]) == 0
     assert "| SF | not yet | not yet" in readme.read_text()
     # A run that loses nothing writes without --force.

@@ -8,9 +8,12 @@ import torch
 import yaml
 
 from crowdnav_dsrnn.cli import main
-from crowdnav_dsrnn.eval import report
+from crowdnav_dsrnn.eval import readme as readme_doc
 from crowdnav_dsrnn.eval.curves import read_progress
-from crowdnav_dsrnn.eval.shipping import export_run, revalidate, validation_at
+from crowdnav_dsrnn.eval.figures import plot_training_curves
+from crowdnav_dsrnn.eval.registry import load_results
+from crowdnav_dsrnn.eval.shipping import evaluate_shipped, export_run, revalidate, shipped_models, validation_at
+from crowdnav_dsrnn.eval.tables import findings_markdown, models_markdown
 from crowdnav_dsrnn.seeds import REVALIDATION_SEED0
 from crowdnav_dsrnn.rl.checkpoint import load_checkpoint, load_policy
 from crowdnav_dsrnn.rl.networks import NetworkConfig
@@ -121,7 +124,7 @@ def test_export_revalidates_the_candidates_on_fresh_seeds(run_dir, tmp_path):
     again = revalidate([{"path": w["candidates"][0]["path"], "global_step": steps[0]}], 3, num_envs=1,
                        progress=False)
     assert again[0]["revalidation"] == pytest.approx(w["revalidation"], nan_ok=True)
-    table = report.models_markdown(report.shipped_models(tmp_path), {})
+    table = models_markdown(shipped_models(tmp_path), {})
     assert "re-validation" in table and "best of 3 checkpoints" in table
     with pytest.raises(ValueError, match="1..900"):
         export_run(run_dir, tmp_path / "x.pt", revalidate_episodes=901)
@@ -138,22 +141,22 @@ def test_models_table_and_training_figure_come_from_the_files(run_dir, tmp_path)
     export_run(run_dir, models / "dsrnn_fov90.pt")
     results = {("dsrnn", "fov90"): {"success_rate": 0.9, "collision_rate": 0.08, "timeout_rate": 0.02,
                                     "nav_time_s": 12.0}}
-    shipped = report.shipped_models(models)
-    assert [m["file"] for m in shipped] == ["dsrnn_fov90.pt"]
+    shipped = shipped_models(models)
+    assert [m.file for m in shipped] == ["dsrnn_fov90.pt"]
     m = shipped[0]
-    assert m["kind"] == "dsrnn" and m["train_experiment"] == "fov90" and m["experiments"] == ["fov90"]
-    assert m["parameters"] == sum(p.numel() for p in load_policy(models / "dsrnn_fov90.pt")[0].parameters())
-    table = report.models_markdown(shipped, results)
+    assert m.kind == "dsrnn" and m.train_experiment == "fov90" and m.experiments == ("fov90",)
+    assert m.parameters == sum(p.numel() for p in load_policy(models / "dsrnn_fov90.pt")[0].parameters())
+    table = models_markdown(shipped, results)
     assert "`models/dsrnn_fov90.pt`" in table and "FoV 90°: 0.900 / 0.080 / 0.020, 12.00 s" in table
-    assert f"{m['global_step'] / 1e6:.2f}M env steps" in table
-    assert report.models_markdown([], results) == "No trained model shipped yet."
-    png = report.plot_training_curves(shipped, tmp_path / "curves.png")
+    assert f"{m.global_step / 1e6:.2f}M env steps" in table
+    assert models_markdown([], results) == "No trained model shipped yet."
+    png = plot_training_curves(shipped, tmp_path / "curves.png")
     assert png.stat().st_size > 1000
-    assert report.plot_training_curves([], tmp_path / "none.png") is None
+    assert plot_training_curves([], tmp_path / "none.png") is None
     readme = tmp_path / "README.md"
-    readme.write_text(f"a\n{report.README_START}\n{report.README_END}\nb\n{report.MODELS_START}\nold\n"
-                      f"{report.MODELS_END}\nc\n")
-    assert report.update_readme_table(readme, results, shipped)
+    readme.write_text(f"a\n{readme_doc.README_START}\n{readme_doc.README_END}\nb\n{readme_doc.MODELS_START}\nold\n"
+                      f"{readme_doc.MODELS_END}\nc\n")
+    assert readme_doc.update_readme_table(readme, results, shipped)
     text = readme.read_text()
     assert "old" not in text and "models/dsrnn_fov90_curve.png" in text and text.endswith("c\n")
 
@@ -173,7 +176,7 @@ def test_findings_check_the_goal_and_the_papers_claims():
         ("sf", "group10"): _r(0.9, 0.0, 0.3, 15.0), ("sf", "group15"): _r(0.8, 0.0, 0.2, 16.0),
         ("sf", "group20"): _r(0.7, 0.0, 0.4, 18.0),
     }
-    text = report.findings_markdown(results)
+    text = findings_markdown(results)
     assert "| FoV 360° | 0.960 | 0.020 | 11.00 (11.79) | yes |" in text
     assert "| FoV 90° | 0.960 | 0.040 | 12.50 (11.83) | no (collision, nav time) |" in text
     assert "| 10 humans | not yet |" in text
@@ -187,7 +190,7 @@ def test_report_on_committed_results_is_consistent():
     from pathlib import Path
 
     root = Path(__file__).resolve().parent.parent
-    loaded = report.load_results(root / "results")
+    loaded = load_results(root / "results")
     text = (root / "results" / "README.md").read_text()
     for (method, experiment), r in loaded.items():
         assert json.loads((root / "results" / experiment / f"{method}.json").read_text())["episodes"] == 500
@@ -197,14 +200,14 @@ def test_report_on_committed_results_is_consistent():
 def test_evaluate_shipped_runs_missing_or_stale_results_only(run_dir, tmp_path):
     models, results = tmp_path / "models", tmp_path / "results"
     export_run(run_dir, models / "dsrnn_fov90.pt")
-    shipped = report.shipped_models(models)
-    [written] = report.evaluate_shipped(shipped, results, episodes=3, progress=False)
+    shipped = shipped_models(models)
+    [written] = evaluate_shipped(shipped, results, episodes=3, progress=False)
     data = json.loads(written.read_text())
     assert written == results / "fov90" / "dsrnn.json"
-    assert data["episodes"] == 3 and data["model_global_step"] == shipped[0]["global_step"]
+    assert data["episodes"] == 3 and data["model_global_step"] == shipped[0].global_step
     assert [r["seed"] for r in data["records"]] == [1000, 1001, 1002]
-    assert report.evaluate_shipped(shipped, results, episodes=3, progress=False) == []   # up to date
-    assert len(report.evaluate_shipped(shipped, results, episodes=4, progress=False)) == 1  # other protocol
+    assert evaluate_shipped(shipped, results, episodes=3, progress=False) == []   # up to date
+    assert len(evaluate_shipped(shipped, results, episodes=4, progress=False)) == 1  # other protocol
     data["model_global_step"] = -1                                                        # another checkpoint
     written.write_text(json.dumps(data))
-    assert len(report.evaluate_shipped(shipped, results, episodes=4, progress=False)) == 1
+    assert len(evaluate_shipped(shipped, results, episodes=4, progress=False)) == 1

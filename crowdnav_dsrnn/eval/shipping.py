@@ -18,6 +18,11 @@ best by success, then collision, then the earlier step is shipped. A maximum ove
 bias. The comparison is written to ``<name>_selection.json``::
 
     <name>_selection.json the candidates, their validation and re-validation results, the pick
+
+The shipped models of the registry (:mod:`crowdnav_dsrnn.eval.registry`) are read back as
+:class:`ShippedModel` records (:func:`shipped_models`), what the report's models table and
+training figure show, and :func:`evaluate_shipped` evaluates those whose results are missing or
+stale (``crowdnav report --evaluate``).
 """
 
 from __future__ import annotations
@@ -25,11 +30,13 @@ from __future__ import annotations
 import json
 import math
 import shutil
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import yaml
 
+from crowdnav_dsrnn.eval.registry import SHIPPED_MODEL_FILES, result_path, served_experiments
 from crowdnav_dsrnn.seeds import MAX_REVALIDATION, REVALIDATION_SEED0
 
 
@@ -156,6 +163,89 @@ def export_run(run_dir: str | Path, out: str | Path, checkpoint: str = "best", r
         written["selection"] = sel_path
         written["revalidation"] = ranked[0]["revalidation"]
         written["candidates"] = ranked
+    return written
+
+
+@dataclass(frozen=True)
+class ShippedModel:
+    """A model file under ``models/``: what it is and how it was trained, read from the file itself
+    (stored configs, step count) and the files shipped beside it."""
+
+    file: str
+    """File name under ``models/`` (one of :data:`~crowdnav_dsrnn.eval.registry.SHIPPED_MODEL_FILES`)."""
+    path: Path
+    kind: str
+    """Network kind: ``dsrnn`` or ``rnn_attn``."""
+    parameters: int
+    train_experiment: str
+    """The experiment it was trained on ("?" if the file has no training config)."""
+    global_step: int
+    """Env steps of the shipped checkpoint."""
+    lr: float | None
+    num_envs: int | None
+    progress: Path | None
+    """``<name>_progress.csv``, the training curve, if shipped."""
+    validation: dict[str, float]
+    """The curve's validation row at ``global_step`` (rates, ``wall_time_s``); empty without one."""
+    selection: dict[str, Any] | None
+    """``<name>_selection.json`` (``crowdnav export --revalidate``), if shipped."""
+    experiments: tuple[str, ...]
+    """The paper experiments it plays (none for a deployment model)."""
+
+    @property
+    def stem(self) -> str:
+        return Path(self.file).stem
+
+
+def read_shipped_model(path: Path) -> ShippedModel:
+    """The :class:`ShippedModel` record of the model file ``path``."""
+    from crowdnav_dsrnn.rl.checkpoint import load_policy
+
+    network, meta = load_policy(path)
+    cfg = meta["config"] or {}
+    progress = path.with_name(f"{path.stem}_progress.csv")
+    selection = path.with_name(f"{path.stem}_selection.json")
+    return ShippedModel(
+        file=path.name, path=path, kind=meta["network_config"].kind,
+        parameters=sum(p.numel() for p in network.parameters()),
+        train_experiment=cfg.get("experiment", "?"), global_step=int(meta["global_step"]),
+        lr=cfg.get("lr"), num_envs=cfg.get("num_envs"),
+        progress=progress if progress.is_file() else None,
+        validation=validation_at(progress, meta["global_step"]) if progress.is_file() else {},
+        selection=json.loads(selection.read_text(encoding="utf-8")) if selection.is_file() else None,
+        experiments=served_experiments(path.name))
+
+
+def shipped_models(models_dir: Path | None) -> list[ShippedModel]:
+    """The record of every registered model file found in ``models_dir`` (none without one)."""
+    if models_dir is None:
+        return []
+    return [read_shipped_model(models_dir / name) for name in SHIPPED_MODEL_FILES if (models_dir / name).is_file()]
+
+
+def evaluate_shipped(models: list[ShippedModel], results_dir: Path, episodes: int = 500,
+                     force: bool = False, progress: bool = True) -> list[Path]:
+    """Evaluate every shipped model on each experiment it serves whose result file is missing or
+    stale (written from a different checkpoint: its ``model_global_step`` differs, or with another
+    number of episodes); returns the files written. Same protocol and resolver as
+    ``crowdnav evaluate --model M --experiment E --episodes N``."""
+    from crowdnav_dsrnn.eval.evaluate import evaluate, format_summary, write_summary
+    from crowdnav_dsrnn.methods import load_method
+
+    written = []
+    for m in models:
+        for experiment in m.experiments:
+            out = result_path(results_dir, m.kind, experiment)
+            if out.is_file() and not force:
+                old = json.loads(out.read_text())
+                if old.get("model_global_step") == m.global_step and old.get("episodes") == episodes:
+                    continue
+            resolved = load_method(m.path, experiment)
+            summary = evaluate(resolved.policy, resolved.sim_config, method=m.kind, experiment=experiment,
+                               episodes=episodes, progress=progress,
+                               extra={**resolved.extra, "model": f"models/{m.file}", "model_global_step": m.global_step})
+            print(format_summary(summary))
+            written.append(write_summary(summary, out))
     return written
 
 

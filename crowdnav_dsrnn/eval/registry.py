@@ -1,0 +1,93 @@
+"""The paper's evaluation grid, and where each of its pieces lives.
+
+One registry for everything ``crowdnav report`` and ``crowdnav report --evaluate`` read:
+
+- the experiments (:data:`FOV_EXPERIMENTS`, :data:`GROUP_EXPERIMENTS`) and methods
+  (:data:`METHODS`) of the paper, with their labels and the paper's Table I;
+- the shipped model of each (method, experiment) (:data:`MODEL_FILES`) and the shipped models of
+  the deployment experiment (:data:`DEPLOYMENT_MODEL_FILES`);
+- the result file of each (method, experiment): ``<results>/<experiment>/<method>.json``,
+  written by ``crowdnav evaluate --out`` (:func:`result_path`, :func:`load_results`).
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any
+
+from crowdnav_dsrnn.paths import EXPERIMENTS
+
+FOV_EXPERIMENTS = tuple(e for e in EXPERIMENTS if e.startswith("fov"))
+"""The FoV env with 5 humans at 90, 180 and 360 degrees (paper Fig. 5)."""
+GROUP_EXPERIMENTS = tuple(e for e in EXPERIMENTS if e.startswith("group"))
+"""The Group env with 10, 15 and 20 humans (paper Fig. 6)."""
+METHODS = ("orca", "sf", "cadrl", "om_sarl", "rgl", "rnn_attn", "dsrnn")
+METHOD_LABELS = {"orca": "ORCA", "sf": "SF", "cadrl": "CADRL", "om_sarl": "OM-SARL", "rgl": "RGL",
+                 "rnn_attn": "RNN+Attn", "dsrnn": "DS-RNN"}
+EXPERIMENT_LABELS = {"fov90": "FoV 90°", "fov180": "FoV 180°", "fov360": "FoV 360°",
+                     "group10": "10 humans", "group15": "15 humans", "group20": "20 humans"}
+
+PAPER_NAV_TIME = {
+    "orca": (9.12, 9.96, 10.40, 15.94, 19.09, 19.66),
+    "sf": (20.86, 24.28, 23.96, 24.60, 30.26, 31.12),
+    "cadrl": (30.84, 27.54, 33.46, 32.62, 36.81, 41.75),
+    "om_sarl": (18.32, 13.70, 21.04, 27.25, 23.79, 29.24),
+    "rgl": (9.54, 9.48, 9.59, 13.22, 14.75, 16.44),
+    "rnn_attn": (16.57, 14.00, 10.96, 16.01, 21.31, 25.55),
+    "dsrnn": (11.83, 10.99, 11.79, 13.51, 15.64, 15.52),
+}
+"""Paper Table I: navigation time (s) per method, in the order of :data:`crowdnav_dsrnn.paths.EXPERIMENTS`
+(from shared/REFERENCE.md)."""
+
+MODEL_FILES = {
+    ("dsrnn", "fov90"): "dsrnn_fov90.pt", ("dsrnn", "fov180"): "dsrnn_fov180.pt",
+    ("dsrnn", "fov360"): "dsrnn_fov360.pt", ("rnn_attn", "fov90"): "rnn_attn_fov90.pt",
+    ("rnn_attn", "fov180"): "rnn_attn_fov180.pt", ("rnn_attn", "fov360"): "rnn_attn_fov360.pt",
+    **{("dsrnn", g): "dsrnn_group10_20.pt" for g in GROUP_EXPERIMENTS},
+    **{("rnn_attn", g): "rnn_attn_group10_20.pt" for g in GROUP_EXPERIMENTS},
+}
+"""The model under ``models/`` that plays each (method, experiment); the Group experiments share
+one model trained with 10-20 humans per episode."""
+
+DEPLOYMENT_MODEL_FILES = ("dsrnn_turtlebot.pt", "dsrnn_turtlebot_perfect.pt")
+"""Shipped models of the deployment experiment (not a paper experiment: their results are the
+deployment table's, :mod:`crowdnav_dsrnn.eval.deploy`)."""
+
+SHIPPED_MODEL_FILES = (*dict.fromkeys(MODEL_FILES.values()), *DEPLOYMENT_MODEL_FILES)
+"""Every shipped model file, each once, in the order of the models table."""
+
+Results = dict[tuple[str, str], dict[str, Any]]
+"""(method, experiment) -> an evaluation summary without its per-episode records."""
+
+
+def served_experiments(model_file: str) -> tuple[str, ...]:
+    """The paper experiments that ``model_file`` plays (in the order of :data:`EXPERIMENTS`)."""
+    return tuple(sorted({e for (_, e), f in MODEL_FILES.items() if f == model_file}, key=EXPERIMENTS.index))
+
+
+def result_path(results_dir: Path, method: str, experiment: str) -> Path:
+    """The summary file of ``method`` on ``experiment``."""
+    return results_dir / experiment / f"{method}.json"
+
+
+def load_results(results_dir: Path) -> Results:
+    """The summary of every (method, experiment) whose file is present, records dropped.
+
+    Raises
+    ------
+    ValueError
+        A file that is not JSON, naming it.
+    """
+    out = {}
+    for experiment in EXPERIMENTS:
+        for method in METHODS:
+            path = result_path(results_dir, method, experiment)
+            if path.is_file():
+                try:
+                    data = json.loads(path.read_text())
+                except json.JSONDecodeError as exc:
+                    raise ValueError(f"{path}: not a summary JSON ({exc})") from None
+                data.pop("records", None)
+                out[(method, experiment)] = data
+    return out
