@@ -239,3 +239,28 @@ def test_deployment_table_and_goal_checks_from_result_files(tmp_path):
     # The gap is taken on the closed loop's own cases (the first four: all successes in sim_noise).
     assert "|sim_noise - closed_loop| success = |1.00 - 0.75| = 0.25 on the closed loop's 4 cases" in text
     assert "met: sim success 1.00 (goal >= 0.90)" in text
+
+
+def test_perception_fit_tables_by_yaw_rate_from_result_files(tmp_path):
+    import json
+
+    from crowdnav_dsrnn.eval.deploy import COMPENSATION_FILES, compensation_markdown
+
+    fit_dir = tmp_path / "perception_fit"
+    fit_dir.mkdir()
+    assert compensation_markdown(tmp_path) == ""
+
+    def stats(rates):
+        rows = [{"bin": k, "yaw_rate_lo": lo, "yaw_rate_hi": hi, "in_view": 10, "published_rate": r,
+                 "continuation": None, "continuation_n": 0}
+                for k, (lo, hi, r) in enumerate(zip((0.0, 0.5), (0.5, None), rates))]
+        return {"frames": 7, "mean_abs_yaw_rate": 0.3, "published_rate": sum(rates) / 2, "by_turn": rows}
+
+    for name, rates in zip(COMPENSATION_FILES, ((0.4, 0.1), (0.6, 0.3))):
+        (fit_dir / name).write_text(json.dumps({"command": f"cmd {name}", "driver": "m.pt",
+                                                "statistics": stats(rates)}))
+    text = compensation_markdown(tmp_path)
+    assert "| 0–0.5 | 10 | 0.40 | 0.60 |" in text
+    assert "| >0.5 | 10 | 0.10 | 0.30 |" in text
+    assert "| all | 20 | 0.25 | 0.45 |" in text
+    assert "m.pt driving" in text

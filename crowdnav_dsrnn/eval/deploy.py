@@ -141,6 +141,49 @@ def perception_fit_markdown(results_dir: Path, figure: Path | None = None) -> st
               f"{p['id_switch_rate']} per published second ({d['id_switches']} in {d['published_seconds']} s), "
               f"false positives {p['false_positive_rate']} per s lasting {p['false_positive_duration']} s, "
               f"occluded people continued at {_fmt(d['occluded_continuation_mean'])} (the model hides them).", ""]
+    turning = fit["diagnostics"]["statistics"].get("by_turn") or []
+    if turning:
+        model_turning = fit["diagnostics"].get("model_statistics", {}).get("by_turn") or [{}] * len(turning)
+        lines += ["By the robot's yaw rate over the step before the frame (the camera turns with the robot): "
+                  "share of in-view, unoccluded people published, measured / model.", "",
+                  "| yaw rate (rad/s) | in view (records) | published: measured / model | continuation: "
+                  "measured / model |", "|---|---|---|---|"]
+        lines += [f"| {_turn_range(row)} | {row['in_view']} | {_fmt(row['published_rate'])} / "
+                  f"{_fmt(mrow.get('published_rate'))} | {_fmt(row['continuation'])} / "
+                  f"{_fmt(mrow.get('continuation'))} |" for row, mrow in zip(turning, model_turning)]
+        lines.append("")
+    compensation = compensation_markdown(results_dir)
+    return "\n".join(lines + ([compensation] if compensation else []))
+
+
+def _turn_range(row: dict[str, Any]) -> str:
+    hi = row["yaw_rate_hi"]
+    return f"{row['yaw_rate_lo']:g}–{hi:g}" if hi is not None else f">{row['yaw_rate_lo']:g}"
+
+
+COMPENSATION_FILES = ("turning_dsrnn_uncompensated.json", "turning_dsrnn_compensated.json")
+"""``crowdnav perception-fit --stats-only`` measurements of the tracker without and with camera
+motion compensation, the same episodes and driver (results/perception_fit/)."""
+
+
+def compensation_markdown(results_dir: Path) -> str:
+    """Published rate by yaw rate, tracker without / with camera motion compensation ('' without
+    both measurements)."""
+    paths = [results_dir / "perception_fit" / name for name in COMPENSATION_FILES]
+    if not all(path.is_file() for path in paths):
+        return ""
+    off, on = (json.loads(path.read_text()) for path in paths)
+    so, sn = off["statistics"], on["statistics"]
+    lines = ["### Camera motion compensation", "",
+             f"The same {so['frames']} frames with {off['driver']} driving (mean |yaw rate| "
+             f"{_fmt(so['mean_abs_yaw_rate'])} rad/s), tracked without (`{off['command']}`) and with "
+             f"(`{on['command']}`) the robot's yaw change applied to the tracks' boxes "
+             "(perception_node `compensate_rotation`). Share of in-view, unoccluded people published:", "",
+             "| yaw rate (rad/s) | in view (records) | without | with |", "|---|---|---|---|"]
+    lines += [f"| {_turn_range(a)} | {a['in_view']} | {_fmt(a['published_rate'])} | {_fmt(b['published_rate'])} |"
+              for a, b in zip(so["by_turn"], sn["by_turn"])]
+    lines += [f"| all | {sum(r['in_view'] for r in so['by_turn'])} | {_fmt(so['published_rate'])} | "
+              f"{_fmt(sn['published_rate'])} |", ""]
     return "\n".join(lines)
 
 
