@@ -1,5 +1,6 @@
 # Parameters of `ros2 run crowdnav_dsrnn localization_node --ros-args --params-file config/localization_node.yaml`.
-# One entry per field of crowdnav_dsrnn.control.localization.LocalizationConfig.
+# One entry per field of crowdnav_dsrnn.control.localization.LocalizationConfig and of
+# crowdnav_dsrnn.health.NodeIOConfig.
 localization_node:
   ros__parameters:
     # Mounting pose of the T265 body frame in the robot's base frame (a URDF joint's xyz / rpy).
@@ -12,7 +13,11 @@ localization_node:
     initial_pose: [0.0, 0.0, 0.0]
     nav_frame: odom
     base_frame: base_link
-    input_timeout: 0.5
     max_speed: 3.0
     # realsense-ros reports 0.01 x 10^(3 - confidence): 0.01 at high confidence, 0.1 at medium.
     max_position_variance: 0.05
+    # Inputs (crowdnav_dsrnn.health.NodeIOConfig): false = BEST_EFFORT, which matches best-effort
+    # (sensor-data QoS) and reliable publishers; true = RELIABLE, reliable publishers only (the
+    # simulated graph sets it). Warn "no messages on <topic> for N s" after silence_timeout (wall s).
+    reliable_inputs: false
+    silence_timeout: 5.0

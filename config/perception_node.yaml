@@ -1,6 +1,7 @@
 # Parameters of `ros2 run crowdnav_dsrnn perception_node --ros-args --params-file config/perception_node.yaml`.
-# One entry per field of perception.config.PerceptionConfig (descriptions there and in
-# `ros2 param describe`). Floats must be written with a decimal point (ROS parameters are typed).
+# One entry per field of perception.config.PerceptionConfig and of crowdnav_dsrnn.health.NodeIOConfig
+# (descriptions there and in `ros2 param describe`). Floats must be written with a decimal point
+# (ROS parameters are typed).
 perception_node:
   ros__parameters:
     # Detector. Empty model: the cached yolov3-tiny (`python -m perception.fetch_weights`);
@@ -46,3 +47,9 @@ perception_node:
     sync_slop: 0.02
     pose_tolerance: 0.3
     publish_annotated: true
+    # Inputs (crowdnav_dsrnn.health.NodeIOConfig): false = BEST_EFFORT, which matches best-effort
+    # (sensor-data QoS) and reliable publishers, but loses frames of large images across processes;
+    # true = RELIABLE, reliable publishers only, every frame (the simulated graph sets it).
+    # Warn "no messages on <topic> for N s" after silence_timeout (wall s).
+    reliable_inputs: false
+    silence_timeout: 5.0

@@ -1,6 +1,7 @@
 # Parameters of `ros2 run crowdnav_dsrnn policy_node --ros-args --params-file config/policy_node.yaml`.
-# One entry per field of crowdnav_dsrnn.control.controller.PolicyNodeConfig (descriptions there and
-# in `ros2 param describe`). Floats must be written with a decimal point (ROS parameters are typed).
+# One entry per field of crowdnav_dsrnn.control.controller.PolicyNodeConfig and of
+# crowdnav_dsrnn.health.NodeIOConfig (descriptions there and in `ros2 param describe`). Floats must
+# be written with a decimal point (ROS parameters are typed).
 policy_node:
   ros__parameters:
     # A checkpoint (relative paths are also looked up in the package's models/), or orca / sf.
@@ -18,3 +19,12 @@ policy_node:
     max_linear_accel: 0.0
     max_angular_accel: 0.0
     track_timeout: 5.0
+    # true: geometry_msgs/TwistStamped (stamp now, frame_id base_frame) for ros2_control's
+    # diff_drive_controller; false: geometry_msgs/Twist.
+    stamped_cmd_vel: false
+    base_frame: base_link
+    # Inputs (crowdnav_dsrnn.health.NodeIOConfig): false = BEST_EFFORT, which matches best-effort
+    # (sensor-data QoS) and reliable publishers; true = RELIABLE, reliable publishers only (the
+    # simulated graph sets it). Warn "no messages on <topic> for N s" after silence_timeout (wall s).
+    reliable_inputs: false
+    silence_timeout: 5.0

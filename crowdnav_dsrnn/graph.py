@@ -138,6 +138,8 @@ def write_params(path: Path, *, model: str, experiment: str, first_case: int, ep
     lockstep = not realtime
     if realtime and real_time_factor <= 0.0:
         real_time_factor = 1.0
+    for spec in launch_spec.sim_graph(perception):  # what the graph needs of each node (reliable inputs)
+        params[spec.name].update(spec.parameters)
     params["policy_node"].update(model=model, lockstep=lockstep, use_sim_time=True)
     if realtime and perception:
         # The synthetic camera gives one frame per simulator step (4 Hz at dt 0.25 s, a D435 runs

@@ -10,6 +10,7 @@ against a ``colcon build``.
 from __future__ import annotations
 
 from dataclasses import dataclass, replace
+from typing import Any
 
 from crowdnav_dsrnn import ros_interface as ri
 
@@ -30,6 +31,8 @@ class NodeSpec:
     """Parameter file, relative to ``share/crowdnav_dsrnn/``."""
     remaps: tuple[tuple[str, str], ...] = ()
     """(from, to) topic remaps."""
+    parameters: tuple[tuple[str, Any], ...] = ()
+    """(name, value) parameters set on top of ``params_file``: what this graph needs of the node."""
 
 
 LOCALIZATION = NodeSpec("localization_node", "crowdnav_dsrnn", "localization_node",
@@ -48,6 +51,9 @@ REALSENSE_4X = (
     (ri.CAMERA_INFO, "/camera/camera/color/camera_info"),
 )
 """perception_node's inputs onto realsense-ros 4.x's topics (``rs_launch.py align_depth.enable:=true``)."""
+RELIABLE_INPUTS = (("reliable_inputs", True),)
+"""The simulated graph's nodes subscribe RELIABLE: in lockstep a lost message is a step without an
+answer, and images across processes are lost half the time best effort."""
 KOBUKI_CMD_VEL = "/commands/velocity"
 """The Kobuki driver's velocity input."""
 WHEEL_ODOMETRY = "/odom"
@@ -56,10 +62,13 @@ WHEEL_ODOMETRY = "/odom"
 
 def sim_graph(perception: bool = False) -> list[NodeSpec]:
     """The simulated robot: crowdsim_node, localization_node, policy_node (and perception_node on the
-    synthetic camera). Without perception the policy reads the simulator's ground-truth humans."""
+    synthetic camera). Without perception the policy reads the simulator's ground-truth humans. The
+    nodes' inputs are RELIABLE (:data:`RELIABLE_INPUTS`), as the simulator publishes."""
+    localization = replace(LOCALIZATION, parameters=RELIABLE_INPUTS)
+    policy = replace(POLICY, parameters=RELIABLE_INPUTS)
     if perception:
-        return [CROWDSIM, LOCALIZATION, PERCEPTION, POLICY]
-    return [CROWDSIM, LOCALIZATION, replace(POLICY, remaps=((ri.HUMANS, ri.SIM_HUMANS),))]
+        return [CROWDSIM, localization, replace(PERCEPTION, parameters=RELIABLE_INPUTS), policy]
+    return [CROWDSIM, localization, replace(policy, remaps=((ri.HUMANS, ri.SIM_HUMANS),))]
 
 
 def turtlebot_graph(odometry: str = WHEEL_ODOMETRY, cmd_vel: str = KOBUKI_CMD_VEL) -> list[NodeSpec]:

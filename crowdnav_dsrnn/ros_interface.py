@@ -28,7 +28,8 @@ from typing import Any
 
 import numpy as np
 from builtin_interfaces.msg import Time
-from geometry_msgs.msg import PoseStamped, Twist
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from geometry_msgs.msg import PoseStamped, Twist, TwistStamped
 from nav_msgs.msg import Odometry
 from std_msgs.msg import ColorRGBA, String
 from visualization_msgs.msg import Marker, MarkerArray
@@ -37,6 +38,7 @@ from crowdnav_dsrnn.control.controller import Command, Goal, RobotState
 from crowdnav_dsrnn.control.localization import CameraOdometry, PlanarState
 from crowdnav_dsrnn.control.tracks import HumanDetections
 from crowdnav_dsrnn.frames import quaternion_to_yaw, yaw_to_quaternion
+from crowdnav_dsrnn.health import Status
 from crowdnav_dsrnn.strict_json import json_safe
 
 # -- topics ---------------------------------------------------------------------------------
@@ -50,6 +52,7 @@ SIM_HUMANS = "crowdsim/humans"
 SIM_SCENE = "crowdsim/markers"
 SIM_EPISODE = "crowdsim/episode"
 CLOCK = "/clock"
+DIAGNOSTICS = "/diagnostics"
 REZERO_SERVICE = "~/rezero"
 # The D435's streams (realsense-ros names), published by the camera driver or the sim bridge.
 COLOUR_IMAGE = "camera/color/image_raw"
@@ -145,9 +148,27 @@ def command_to_twist(command: Command) -> Twist:
     return twist
 
 
+def command_to_twist_stamped(command: Command, stamp: Time, frame_id: str) -> TwistStamped:
+    """The command as ros2_control's diff_drive_controller takes it (``stamped_cmd_vel``)."""
+    msg = TwistStamped(twist=command_to_twist(command))
+    msg.header.stamp, msg.header.frame_id = stamp, frame_id
+    return msg
+
+
 def twist_is_finite(msg: Twist) -> bool:
     return all(math.isfinite(v) for v in (msg.linear.x, msg.linear.y, msg.linear.z,
                                           msg.angular.x, msg.angular.y, msg.angular.z))
+
+
+# -- diagnostics ------------------------------------------------------------------------------------
+def statuses_to_diagnostics(statuses: list[Status], stamp: Time) -> DiagnosticArray:
+    """One DiagnosticArray for /diagnostics (levels and names: :mod:`crowdnav_dsrnn.health`)."""
+    msg = DiagnosticArray()
+    msg.header.stamp = stamp
+    msg.status = [DiagnosticStatus(level=bytes([status.level]), name=status.name, message=status.message,
+                                   values=[KeyValue(key=k, value=v) for k, v in status.values.items()])
+                  for status in statuses]
+    return msg
 
 
 # -- tracked humans -------------------------------------------------------------------------------

@@ -2,8 +2,8 @@
 
 crowdsim_node, localization_node and policy_node (and perception_node on the synthetic camera with
 perception:=true), with the parameter files of share/crowdnav_dsrnn/config. The node list, the
-parameter files and the remaps come from crowdnav_dsrnn.launch_spec, which `crowdnav graph` uses
-too.
+parameter files, the parameters set on top of them (reliable inputs) and the remaps come from
+crowdnav_dsrnn.launch_spec, which `crowdnav graph` uses too.
 """
 
 import os
@@ -22,7 +22,8 @@ def _nodes(context):
     perception = LaunchConfiguration("perception").perform(context).lower() in ("1", "true", "yes")
     overrides = {"crowdsim_node": {"camera": perception}} if perception else {}
     return [Node(package=spec.package, executable=spec.executable, name=spec.name, output="screen",
-                 parameters=[os.path.join(share, spec.params_file), overrides.get(spec.name, {})],
+                 parameters=[os.path.join(share, spec.params_file), dict(spec.parameters),
+                             overrides.get(spec.name, {})],
                  remappings=list(spec.remaps))
             for spec in sim_graph(perception)]
 

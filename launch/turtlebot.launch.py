@@ -22,7 +22,8 @@ def _nodes(context):
     specs = turtlebot_graph(LaunchConfiguration("odometry").perform(context),
                             LaunchConfiguration("cmd_vel").perform(context))
     return [Node(package=spec.package, executable=spec.executable, name=spec.name, output="screen",
-                 parameters=[os.path.join(share, spec.params_file)], remappings=list(spec.remaps))
+                 parameters=[os.path.join(share, spec.params_file), dict(spec.parameters)],
+                 remappings=list(spec.remaps))
             for spec in specs]
 
 

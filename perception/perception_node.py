@@ -22,6 +22,13 @@ unsupported encoding, a size that differs from camera_info, no robot pose at the
 stamp not newer than the previous frame) are skipped with a throttled warning and counted; a
 clock jump (a frame or pose stamp far behind the newest, :mod:`crowdnav_dsrnn.control.stamps`)
 restarts the tracks and the pose buffer instead.
+
+The inputs accept best-effort publishers unless ``reliable_inputs`` (:mod:`crowdnav_dsrnn.nodes.qos`;
+RELIABLE loses no frame of a reliable driver); the node logs its topics at start-up, warns "no
+messages on <topic> for N s" when an input is silent for ``silence_timeout``, and publishes
+``/diagnostics`` at 1 Hz: input rates and ages, frames per second, the pipeline's counts, skipped
+frames, ERROR for a depth image without a valid pixel (:mod:`crowdnav_dsrnn.health`). Those
+parameters are :class:`crowdnav_dsrnn.health.NodeIOConfig`'s, beside PerceptionConfig's.
 """
 
 from __future__ import annotations
@@ -29,6 +36,7 @@ from __future__ import annotations
 import dataclasses
 import json
 import sys
+import time
 
 from nav_msgs.msg import Odometry
 from rclpy.node import Node
@@ -38,7 +46,8 @@ from visualization_msgs.msg import MarkerArray
 
 from crowdnav_dsrnn import ros_interface as ri
 from crowdnav_dsrnn.control import stamps
-from crowdnav_dsrnn.nodes.common import DataclassParameters, WarningThrottle, guarded, run_node
+from crowdnav_dsrnn.health import NodeIOConfig, RateMeter, Status, perception_status
+from crowdnav_dsrnn.nodes.common import DataclassParameters, NodeHealth, WarningThrottle, guarded, run_node
 from crowdnav_dsrnn.nodes import qos
 from perception import messages
 from perception.annotate import annotate
@@ -58,6 +67,7 @@ class PerceptionNode(Node):
         super().__init__("perception_node", **kwargs)
         self._throttle = WarningThrottle(self.get_logger())
         self._params = DataclassParameters(self, PerceptionConfig, read_only=READ_ONLY, on_change=self._on_parameters)
+        self._io = DataclassParameters(self, NodeIOConfig, read_only=("reliable_inputs",))
         config = self._params.config
         self._pipeline = PerceptionPipeline.from_config(config)
         self._pairer = StampPairer(config.sync_slop)
@@ -67,17 +77,26 @@ class PerceptionNode(Node):
         self.camera_info: CameraInfo | None = None
         """The latest camera_info (None until one arrives)."""
         self.skipped: dict[str, int] = {}
-        self._big_endian_depth = 0
         """Frames skipped, by reason."""
+        self._big_endian_depth = 0
+        self._processed = RateMeter(time.monotonic())
+        self._last_frame: str | None = None
+        """What became of the newest frame ("processed", "no depth", a skip reason)."""
 
         self._humans_pub = self.create_publisher(MarkerArray, ri.HUMANS, qos.SENSOR_QOS)
         self._annotated_pub = self.create_publisher(Image, ri.PERCEPTION_ANNOTATED, qos.IMAGE_QOS)
         self._status_pub = self.create_publisher(String, ri.PERCEPTION_STATUS, qos.SENSOR_QOS)
         guard = self._throttle
-        self.create_subscription(Image, ri.COLOUR_IMAGE, guarded(guard, self._on_colour), qos.IMAGE_QOS)
-        self.create_subscription(Image, ri.DEPTH_IMAGE, guarded(guard, self._on_depth), qos.IMAGE_QOS)
-        self.create_subscription(CameraInfo, ri.CAMERA_INFO, guarded(guard, self._on_camera_info), qos.CAMERA_INFO_QOS)
-        self.create_subscription(Odometry, config.odom_topic, guarded(guard, self._on_odometry), qos.SENSOR_QOS)
+        self._health = NodeHealth(self, guard, self._diagnostics, lambda: self._io.config.silence_timeout)
+        reliable = self._io.config.reliable_inputs
+        subscribe = self._health.subscribe
+        subscribe(Image, ri.COLOUR_IMAGE, guarded(guard, self._on_colour), qos.input_qos(qos.IMAGE_QOS, reliable))
+        subscribe(Image, ri.DEPTH_IMAGE, guarded(guard, self._on_depth), qos.input_qos(qos.IMAGE_QOS, reliable))
+        subscribe(CameraInfo, ri.CAMERA_INFO, guarded(guard, self._on_camera_info),
+                  qos.input_qos(qos.CAMERA_INFO_QOS, reliable))
+        subscribe(Odometry, config.odom_topic, guarded(guard, self._on_odometry),
+                  qos.input_qos(qos.SENSOR_QOS, reliable))
+        self._health.log_interface()
 
     @property
     def pipeline(self) -> PerceptionPipeline:
@@ -89,6 +108,7 @@ class PerceptionNode(Node):
 
     def _skip(self, reason: str, message: str) -> None:
         self.skipped[reason] = self.skipped.get(reason, 0) + 1
+        self._last_frame = reason
         self._throttle.warn(reason, f"frame skipped: {message}")
 
     def _on_camera_info(self, msg: CameraInfo) -> None:
@@ -151,6 +171,8 @@ class PerceptionNode(Node):
             self._throttle.warn("big-endian depth", f"depth image is big-endian (byte-swapped; "
                                                     f"{self._big_endian_depth} so far)")
         result = self._pipeline.process(rgb, depth_m, intrinsics, stamp, pose)
+        self._processed.received(time.monotonic())
+        self._last_frame = "processed" if result.has_depth else "no depth"
         if result.has_depth:
             self._humans_pub.publish(messages.humans_to_markers(result.humans, result.deleted_ids,
                                                                 colour.header.stamp, config.nav_frame,
@@ -162,6 +184,11 @@ class PerceptionNode(Node):
             self._annotated_pub.publish(messages.numpy_to_image(annotate(rgb, result), "rgb8", colour.header.stamp,
                                                                 colour.header.frame_id))
         self._status_pub.publish(String(data=json.dumps(self._status(result), sort_keys=True)))
+
+    def _diagnostics(self, now: float) -> list[Status]:
+        return [perception_status(self.get_name(), fps=self._processed.rate(now),
+                                  totals=dataclasses.asdict(self._pipeline.stats), skipped=self.skipped,
+                                  last_frame=self._last_frame, unpaired_images=self._pairer.dropped)]
 
     def _status(self, result) -> dict:
         return {"stamp": result.stamp, "depth": "ok" if result.has_depth else "no depth",

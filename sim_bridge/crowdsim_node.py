@@ -18,7 +18,11 @@ frame ``camera_color_optical_frame``, RELIABLE, rendered by
 coat colour through an episode). A frame goes out with each state, stamped like its odometry;
 camera_info also goes out with each goal, so a perception node has it before the first frame.
 
-The stepping scheme (lockstep or real time) is :class:`sim_bridge.episodes.Stepper`.
+The stepping scheme (lockstep or real time) is :class:`sim_bridge.episodes.Stepper`. Its
+subscriptions stay RELIABLE (in lockstep a lost answer is a step with a zero action). The node
+logs its topics at start-up and publishes ``/diagnostics`` at 1 Hz: the rates and ages of its
+inputs, the phase, the episode, outcomes so far and answer / acknowledgement timeouts
+(:func:`crowdnav_dsrnn.health.simulation_status`).
 """
 
 from __future__ import annotations
@@ -36,7 +40,8 @@ from std_msgs.msg import String
 from visualization_msgs.msg import MarkerArray
 
 from crowdnav_dsrnn import ros_interface as ri
-from crowdnav_dsrnn.nodes.common import DataclassParameters, WarningThrottle, guarded, run_node
+from crowdnav_dsrnn.health import Status, simulation_status
+from crowdnav_dsrnn.nodes.common import DataclassParameters, NodeHealth, WarningThrottle, guarded, run_node
 from crowdnav_dsrnn.nodes import qos
 from crowdnav_dsrnn.seeds import case_seeds
 from crowdnav_dsrnn.sim.config import load_sim_config
@@ -78,16 +83,21 @@ class CrowdSimNode(Node):
             self._colour_pub = self.create_publisher(Image, ri.COLOUR_IMAGE, qos.IMAGE_QOS)
             self._depth_pub = self.create_publisher(Image, ri.DEPTH_IMAGE, qos.IMAGE_QOS)
             self._info_pub = self.create_publisher(CameraInfo, ri.CAMERA_INFO, qos.IMAGE_QOS)
-        self._cmd_sub = self.create_subscription(Twist, ri.CMD_VEL, guarded(self._throttle, self._on_cmd),
-                                                 qos.COMMAND_QOS)
-        self.create_subscription(String, ri.GOAL_STATUS, guarded(self._throttle, self._on_goal_status),
-                                 qos.LATCHED_QOS)
+        self._outcomes: dict[str, int] = {}
+        self._timeouts = {"answer timeout": 0, "ack timeout": 0}
+        # Nothing comes at a rate of its own here (the simulator waits): no silence warnings.
+        self._health = NodeHealth(self, self._throttle, self._diagnostics, lambda: None)
+        self._cmd_sub = self._health.subscribe(Twist, ri.CMD_VEL, guarded(self._throttle, self._on_cmd),
+                                               qos.COMMAND_QOS)
+        self._health.subscribe(String, ri.GOAL_STATUS, guarded(self._throttle, self._on_goal_status),
+                               qos.LATCHED_QOS)
         self.create_timer(self._stepper.timer_period, guarded(self._throttle, self._on_timer))
         self._done_logged = False
         mode = "lockstep" if config.lockstep else "real time"
         self.get_logger().info(
             f"{config.experiment}: test cases {config.first_case}..{config.first_case + config.num_episodes - 1}, "
             f"{mode}, real-time factor {config.real_time_factor:g}" + (", synthetic camera" if config.camera else ""))
+        self._health.log_interface()
 
     def _graph_ready(self) -> bool:
         """The policy and localization nodes (and perception, on every camera topic, with the
@@ -117,8 +127,10 @@ class CrowdSimNode(Node):
 
     def _handle(self, events: Events) -> None:
         for kind, warning in events.warnings:
+            self._timeouts[kind] = self._timeouts.get(kind, 0) + 1
             self._throttle.warn(kind, warning)
         for record in events.outcomes:
+            self._outcomes[record["outcome"]] = self._outcomes.get(record["outcome"], 0) + 1
             self._episode_pub.publish(ri.json_message(record))
             self.get_logger().info(f"case {record['case']}: {record['outcome']} after {record['time']:.2f} s")
         if events.publish_goal or events.publish_state:
@@ -141,6 +153,12 @@ class CrowdSimNode(Node):
         if events.done and not self._done_logged:
             self._done_logged = True
             self.get_logger().info("all episodes played")
+
+    def _diagnostics(self, now: float) -> list[Status]:
+        return [simulation_status(self.get_name(), phase=self._stepper.phase, episode=self._runner.index,
+                                  episodes=self._params.config.num_episodes, outcomes=self._outcomes,
+                                  answer_timeouts=self._timeouts["answer timeout"],
+                                  ack_timeouts=self._timeouts["ack timeout"])]
 
     def _camera_info(self, stamp_ns: int) -> CameraInfo:
         return camera_messages.intrinsics_to_camera_info(self._camera.intrinsics, ri.ns_to_stamp(stamp_ns),

@@ -473,7 +473,7 @@ def test_localizer_applies_the_extrinsic_and_the_lever_arm():
         t = 0.1 * k
         yaw = 0.4 + 0.5 * t
         velocity = (0.3 * math.cos(yaw), 0.3 * math.sin(yaw))
-        result = localizer.update(_camera_message(t, (1.0 + t, 2.0), yaw, velocity, 0.5, cfg), t)
+        result = localizer.update(_camera_message(t, (1.0 + t, 2.0), yaw, velocity, 0.5, cfg))
         assert result.warnings == []
         state = result.state
         np.testing.assert_allclose(state.position, [1.0 + t, 2.0], atol=1e-12)
@@ -485,49 +485,46 @@ def test_localizer_applies_the_extrinsic_and_the_lever_arm():
 def test_localizer_rezeroes_to_the_initial_pose():
     cfg = LocalizationConfig(initial_pose=(1.0, -1.0, math.pi / 2))
     localizer = Localizer(cfg)
-    first = localizer.update(_camera_message(0.0, (3.0, 4.0), 0.0, (1.0, 0.0), 0.0, cfg), 0.0).state
+    first = localizer.update(_camera_message(0.0, (3.0, 4.0), 0.0, (1.0, 0.0), 0.0, cfg)).state
     np.testing.assert_allclose(first.position, [1.0, -1.0], atol=1e-12)
     assert first.theta == pytest.approx(math.pi / 2)
     np.testing.assert_allclose(first.velocity, [0.0, 1.0], atol=1e-12)  # forward is now +y
-    second = localizer.update(_camera_message(0.5, (3.5, 4.0), 0.0, (1.0, 0.0), 0.0, cfg), 0.5).state
+    second = localizer.update(_camera_message(0.5, (3.5, 4.0), 0.0, (1.0, 0.0), 0.0, cfg)).state
     np.testing.assert_allclose(second.position, [1.0, -0.5], atol=1e-12)
     localizer.request_rezero()
-    third = localizer.update(_camera_message(1.0, (4.0, 4.0), 0.0, (1.0, 0.0), 0.0, cfg), 1.0).state
+    third = localizer.update(_camera_message(1.0, (4.0, 4.0), 0.0, (1.0, 0.0), 0.0, cfg)).state
     np.testing.assert_allclose(third.position, [1.0, -1.0], atol=1e-12)
 
 
 def test_localizer_reports_bad_input():
-    cfg = LocalizationConfig(zero_on_start=False, max_speed=2.0, input_timeout=0.5)
+    cfg = LocalizationConfig(zero_on_start=False, max_speed=2.0)
     localizer = Localizer(cfg)
-    assert localizer.check_stale(0.0) == "no odometry received yet"
     good = _camera_message(0.0, (0.0, 0.0), 0.0, (0.0, 0.0), 0.0, cfg)
-    assert localizer.update(good, 0.0).state is not None
+    assert localizer.update(good).state is not None
     bad = dataclasses.replace(good, stamp=0.1, position=np.array([math.nan, 0.0, 0.0]))
-    result = localizer.update(bad, 0.1)
+    result = localizer.update(bad)
     assert result.state is None and result.warnings[0][0] == "invalid"
     zero_q = dataclasses.replace(good, stamp=0.1, orientation=np.zeros(4))
-    assert localizer.update(zero_q, 0.1).warnings[0][0] == "invalid"
-    assert localizer.update(good, 0.1).warnings[0][0] == "stamp"  # not newer
-    jump = localizer.update(_camera_message(0.1, (1.0, 0.0), 0.0, (0.0, 0.0), 0.0, cfg), 0.1)
+    assert localizer.update(zero_q).warnings[0][0] == "invalid"
+    assert localizer.update(good).warnings[0][0] == "stamp"  # not newer
+    jump = localizer.update(_camera_message(0.1, (1.0, 0.0), 0.0, (0.0, 0.0), 0.0, cfg))
     assert jump.state is not None and [kind for kind, _ in jump.warnings] == ["jump"]
-    unsure = localizer.update(_camera_message(0.2, (1.0, 0.0), 0.0, (0.0, 0.0), 0.0, cfg, variance=1.0), 0.2)
+    unsure = localizer.update(_camera_message(0.2, (1.0, 0.0), 0.0, (0.0, 0.0), 0.0, cfg, variance=1.0))
     assert unsure.state is not None and [kind for kind, _ in unsure.warnings] == ["confidence"]
-    assert localizer.check_stale(0.5) is None
-    assert "stale" in localizer.check_stale(0.8)
 
 
 def test_localizer_drops_reorders_and_restarts_after_a_clock_jump():
     cfg = LocalizationConfig(zero_on_start=False)
     localizer = Localizer(cfg)
     for t in (0.0, 0.1, 0.2):
-        assert localizer.update(_camera_message(t, (t, 0.0), 0.0, (1.0, 0.0), 0.0, cfg), t).state is not None
-    reordered = localizer.update(_camera_message(0.15, (0.15, 0.0), 0.0, (1.0, 0.0), 0.0, cfg), 0.25)
+        assert localizer.update(_camera_message(t, (t, 0.0), 0.0, (1.0, 0.0), 0.0, cfg)).state is not None
+    reordered = localizer.update(_camera_message(0.15, (0.15, 0.0), 0.0, (1.0, 0.0), 0.0, cfg))
     assert reordered.state is None and reordered.warnings[0][0] == "stamp"
-    future = localizer.update(_camera_message(1e6, (0.3, 0.0), 0.0, (1.0, 0.0), 0.0, cfg), 0.3)
+    future = localizer.update(_camera_message(1e6, (0.3, 0.0), 0.0, (1.0, 0.0), 0.0, cfg))
     assert future.state is not None
     # The valid stream after it: restarted at once, no "jump" of the pose measured across it.
     for t in (0.4, 0.5):
-        result = localizer.update(_camera_message(t, (t, 0.0), 0.0, (1.0, 0.0), 0.0, cfg), t)
+        result = localizer.update(_camera_message(t, (t, 0.0), 0.0, (1.0, 0.0), 0.0, cfg))
         assert result.state is not None and result.state.stamp == t
         assert [kind for kind, _ in result.warnings] == (["clock jump"] if t == 0.4 else [])
 

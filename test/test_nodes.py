@@ -121,14 +121,19 @@ def test_shipped_config_files_declare_every_parameter():
     from crowdnav_dsrnn.control.controller import PolicyNodeConfig
     from sim_bridge.episodes import CrowdSimNodeConfig
     from crowdnav_dsrnn.control.localization import LocalizationConfig
+    from crowdnav_dsrnn.health import NodeIOConfig
     from crowdnav_dsrnn.paths import config_dir
 
-    for name, cls in (("policy_node", PolicyNodeConfig), ("localization_node", LocalizationConfig),
-                      ("crowdsim_node", CrowdSimNodeConfig)):
+    for name, classes in (("policy_node", (PolicyNodeConfig, NodeIOConfig)),
+                          ("localization_node", (LocalizationConfig, NodeIOConfig)),
+                          ("crowdsim_node", (CrowdSimNodeConfig,))):
         values = yaml.safe_load((config_dir() / f"{name}.yaml").read_text())[name]["ros__parameters"]
-        assert set(values) == {f.name for f in dataclasses.fields(cls)}, name
+        assert set(values) == {f.name for cls in classes for f in dataclasses.fields(cls)}, name
         converted = {k: tuple(v) if isinstance(v, list) else v for k, v in values.items()}
-        assert cls(**converted) == cls(), f"config/{name}.yaml differs from the dataclass defaults"
+        for cls in classes:
+            fields = {f.name for f in dataclasses.fields(cls)}
+            assert cls(**{k: v for k, v in converted.items() if k in fields}) == cls(), \
+                f"config/{name}.yaml differs from the {cls.__name__} defaults"
 
 
 def test_policy_node_fails_at_start_up_without_its_model(ros, tmp_path):
@@ -465,12 +470,13 @@ def test_an_episode_through_the_nodes_matches_the_simulator_rollout(ros, model_p
     expected_outcome = sim.outcome_names(outcome)[0]
 
     sim_time = Parameter("use_sim_time", value=True)
+    reliable = Parameter("reliable_inputs", value=True)  # as in the simulated graph (launch_spec.sim_graph)
     make(CrowdSimNode, parameter_overrides=[
         *PATIENT, Parameter("experiment", value=str(short_experiment)), Parameter("first_case", value=PARITY_CASE),
         Parameter("num_episodes", value=1), Parameter("real_time_factor", value=0.0)])
-    make(LocalizationNode, parameter_overrides=[Parameter("zero_on_start", value=False), sim_time])
+    make(LocalizationNode, parameter_overrides=[Parameter("zero_on_start", value=False), sim_time, reliable])
     make(PolicyNode, parameter_overrides=[Parameter("model", value=str(model_path)),
-                                          Parameter("lockstep", value=True), sim_time],
+                                          Parameter("lockstep", value=True), sim_time, reliable],
          cli_args=["--ros-args", "-r", f"{ri.HUMANS}:={ri.SIM_HUMANS}"])
     probe = Probe(make)
     probe.record(Odometry, ri.CAMERA_ODOM)

@@ -55,7 +55,7 @@ EXECUTABLES = _executables()
 # each stops at start-up with exit code 1 and a message naming the problem (no ROS graph needed).
 NODE_START_FAILURES = {
     "crowdnav_dsrnn/policy_node": ("model:=/nonexistent/model.pt", "model file not found: /nonexistent/model.pt"),
-    "crowdnav_dsrnn/localization_node": ("input_timeout:=-1.0", "input_timeout must be a positive number"),
+    "crowdnav_dsrnn/localization_node": ("silence_timeout:=-1.0", "silence_timeout must be a positive number"),
     "sim_bridge/crowdsim_node": ("num_episodes:=0", "test cases must lie in 0..999"),
     "crowdnav_dsrnn/perception_node": ("model:=/nonexistent.cfg", "detector model not found: /nonexistent.cfg"),
 }
@@ -211,7 +211,7 @@ def test_colcon_install_resolves_like_ros2_run(colcon_install, tmp_path, monkeyp
         assert (prefix / "share" / "ament_index" / "resource_index" / "packages" / package).is_file()
         assert ET.parse(prefix / "share" / package / "package.xml").getroot().findtext("name") == package
     share = prefix / "share" / "crowdnav_dsrnn"
-    for source in (REPO / "config").rglob("*.yaml"):
+    for source in [*(REPO / "config").rglob("*.yaml"), *(REPO / "config").glob("*.rviz")]:
         assert (share / "config" / source.relative_to(REPO / "config")).is_file()
 
     # The Python packages come from this workspace, not from the editable install in the venv.

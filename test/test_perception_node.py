@@ -239,14 +239,15 @@ def test_params_file_lists_every_parameter_with_its_default():
 
     import yaml
 
+    from crowdnav_dsrnn.health import NodeIOConfig
     from perception.config import PerceptionConfig
 
     path = Path(__file__).resolve().parent.parent / "config" / "perception_node.yaml"
     values = yaml.safe_load(path.read_text())["perception_node"]["ros__parameters"]
-    defaults = PerceptionConfig()
-    assert set(values) == {f.name for f in dataclasses.fields(PerceptionConfig)}
+    defaults = {**dataclasses.asdict(PerceptionConfig()), **dataclasses.asdict(NodeIOConfig())}
+    assert set(values) == set(defaults)
     for name, value in values.items():
-        default = getattr(defaults, name)
+        default = defaults[name]
         if isinstance(default, tuple):  # ROS types a list by its items: floats need a decimal point
             assert value == list(default) and all(type(v) is float for v in value), name
         else:

@@ -83,12 +83,17 @@ class PolicyNodeConfig:
     """Largest change of the commanded angular velocity (rad/s^2); 0 = no limit."""
     track_timeout: float = 5.0
     """A track missing from the humans messages keeps its slot (extrapolated) for this long (s)."""
+    stamped_cmd_vel: bool = False
+    """Publish cmd_vel as geometry_msgs/TwistStamped (stamp: now, frame_id: base_frame), as
+    ros2_control's diff_drive_controller takes it, instead of geometry_msgs/Twist."""
+    base_frame: str = "base_link"
+    """frame_id of the stamped commands (stamped_cmd_vel)."""
 
     def __post_init__(self) -> None:
         if not self.model:
             raise ValueError("model must name a checkpoint or a baseline ('orca', 'sf')")
-        if not self.nav_frame:
-            raise ValueError("nav_frame must not be empty")
+        if not self.nav_frame or not self.base_frame:
+            raise ValueError("nav_frame and base_frame must not be empty")
         positive = ("input_timeout", "max_linear_speed", "max_angular_speed", "track_timeout")
         for name in positive:
             value = getattr(self, name)

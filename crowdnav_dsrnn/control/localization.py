@@ -12,10 +12,10 @@ twist in the body frame (REP 105; some realsense-ros versions use the odometry f
    message when ``zero_on_start``, and whenever :meth:`Localizer.request_rezero` is called);
 3. reports, without stopping: jumps (consecutive poses farther apart than ``max_speed`` allows;
    the T265 jumps when it relocalises), a pose variance above ``max_position_variance`` (the
-   T265's confidence drop: realsense-ros sets it to 0.01 x 10^(3 - confidence)), and stale input
-   (:meth:`Localizer.check_stale`). Messages with NaN / inf or a reordered stamp are dropped; a
-   clock jump (a stamp more than :data:`~crowdnav_dsrnn.control.stamps.CLOCK_JUMP` behind the
-   newest) restarts the stream from it.
+   T265's confidence drop: realsense-ros sets it to 0.01 x 10^(3 - confidence)). Messages with
+   NaN / inf or a reordered stamp are dropped; a clock jump (a stamp more than
+   :data:`~crowdnav_dsrnn.control.stamps.CLOCK_JUMP` behind the newest) restarts the stream from it.
+   A silent input is the node's to report (:mod:`crowdnav_dsrnn.health`).
 
 The robot state's velocity is in the navigation frame (what the policy observes), not the
 child frame.
@@ -51,8 +51,6 @@ class LocalizationConfig:
     """frame_id of the published robot state."""
     base_frame: str = "base_link"
     """child_frame_id of the published robot state."""
-    input_timeout: float = 0.5
-    """Warn when no odometry arrived for this long (s)."""
     max_speed: float = 3.0
     """Consecutive poses implying a faster motion (m/s) are reported as a jump."""
     max_position_variance: float = 0.05
@@ -65,7 +63,7 @@ class LocalizationConfig:
                 raise ValueError(f"{name} must be 3 finite numbers, got {value}")
         if not self.nav_frame or not self.base_frame:
             raise ValueError("nav_frame and base_frame must not be empty")
-        for name in ("input_timeout", "max_speed", "max_position_variance"):
+        for name in ("max_speed", "max_position_variance"):
             value = getattr(self, name)
             if not (math.isfinite(value) and value > 0.0):
                 raise ValueError(f"{name} must be a positive number, got {value}")
@@ -121,7 +119,6 @@ class Localizer:
         self._offset = (0.0, 0.0, 0.0)  # nav <- odom, SE(2)
         self._rezero_pending = config.zero_on_start
         self.last: PlanarState | None = None
-        self.last_input_time: float | None = None
         self._order = stamps.StampOrder()
         self._set_extrinsic()
 
@@ -139,17 +136,8 @@ class Localizer:
         """Re-zero the navigation frame at the next message (the current pose -> initial_pose)."""
         self._rezero_pending = True
 
-    def check_stale(self, now: float) -> str | None:
-        """A warning if no input arrived within ``input_timeout`` of ``now`` (s)."""
-        if self.last_input_time is None:
-            return "no odometry received yet"
-        age = now - self.last_input_time
-        if age > self.config.input_timeout:
-            return f"odometry is stale: last message {age:.2f} s ago"
-        return None
-
-    def update(self, odom: CameraOdometry, received: float) -> LocalizationResult:
-        """Take one odometry message (``received``: arrival time on the staleness clock)."""
+    def update(self, odom: CameraOdometry) -> LocalizationResult:
+        """Take one odometry message."""
         values = np.concatenate([np.ravel(odom.position), np.ravel(odom.orientation), np.ravel(odom.linear),
                                  np.ravel(odom.angular), [odom.stamp]])
         if not np.all(np.isfinite(values)):
@@ -163,7 +151,6 @@ class Localizer:
         if verdict in (stamps.STALE, stamps.REPEAT) and self.last is not None and not self._rezero_pending:
             return LocalizationResult(None, [("stamp", f"odometry stamp {odom.stamp:.3f} s is not newer than "
                                                        f"{newest:.3f} s; message dropped")])
-        self.last_input_time = received
         warnings = []
         if verdict == stamps.JUMP:
             # No motion can be measured across the jump.

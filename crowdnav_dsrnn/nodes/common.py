@@ -1,4 +1,5 @@
-"""Helpers shared by the nodes: dataclass-backed parameters, throttled warnings, guarded callbacks.
+"""Helpers shared by the nodes: dataclass-backed parameters, throttled warnings, guarded callbacks,
+and :class:`NodeHealth` (input monitors, "no messages" warnings, /diagnostics, the start-up line).
 
 :class:`DataclassParameters` maps ROS parameters 1:1 onto the fields of a frozen library dataclass:
 it declares one parameter per field, with the field's default and its
@@ -19,9 +20,16 @@ import time
 import traceback
 from typing import Any, Callable, get_origin, get_type_hints
 
+from diagnostic_msgs.msg import DiagnosticArray
 from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
+from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.parameter import Parameter
+from rclpy.qos import QoSProfile, ReliabilityPolicy
+
+from crowdnav_dsrnn import health
+from crowdnav_dsrnn import ros_interface as ri
+from crowdnav_dsrnn.nodes import qos
 
 
 def field_docs(cls: type) -> dict[str, str]:
@@ -139,6 +147,71 @@ def guarded(throttle: WarningThrottle, callback: Callable) -> Callable:
             return None
 
     return wrapper
+
+
+def _type_name(msg_type: type) -> str:
+    return f"{msg_type.__module__.split('.')[0]}/{msg_type.__name__}"
+
+
+class NodeHealth:
+    """A node's input monitors, its "no messages on <topic> for N s" warnings and its
+    /diagnostics, on a timer of the steady clock (logic: :mod:`crowdnav_dsrnn.health`).
+
+    Parameters
+    ----------
+    node : the node.
+    throttle : the node's warning throttle (for exceptions in the status callback).
+    statuses : called with the wall time (s, monotonic) at each report; returns the node's own
+        statuses, published after the inputs' status.
+    silence_timeout : returns the current silence timeout (s), or None for a node that expects
+        nothing at any rate (no warnings, inputs always OK).
+    """
+
+    def __init__(self, node: Node, throttle: WarningThrottle, statuses: Callable[[float], list[health.Status]],
+                 silence_timeout: Callable[[], float | None]):
+        self._node = node
+        self._statuses = statuses
+        self._silence_timeout = silence_timeout
+        self.inputs: list[health.InputMonitor] = []
+        self._pub = node.create_publisher(DiagnosticArray, ri.DIAGNOSTICS, qos.DIAGNOSTICS_QOS)
+        # Steady time: the reports and warnings go on when a simulated clock stands still.
+        self._timer = node.create_timer(health.DIAGNOSTICS_PERIOD, guarded(throttle, self._report),
+                                        clock=Clock(clock_type=ClockType.STEADY_TIME))
+
+    def subscribe(self, msg_type, topic: str, callback: Callable, qos_profile: QoSProfile, expected: bool = True):
+        """``node.create_subscription`` whose arrivals ``inputs`` counts (every message, also one
+        the callback then rejects)."""
+        monitor = None
+
+        def on_message(msg):
+            monitor.received(time.monotonic())
+            callback(msg)
+
+        subscription = self._node.create_subscription(msg_type, topic, on_message, qos_profile)
+        monitor = health.InputMonitor(subscription.topic_name, time.monotonic(), expected)
+        self.inputs.append(monitor)
+        return subscription
+
+    def log_interface(self) -> None:
+        """Log the start-up line: every subscription and publisher, by resolved name."""
+        node = self._node
+        subscriptions = [(s.topic_name, _type_name(s.msg_type),
+                          "reliable" if s.qos_profile.reliability == ReliabilityPolicy.RELIABLE else "best effort")
+                         for s in node.subscriptions]
+        publishers = [(p.topic_name, _type_name(p.msg_type)) for p in node.publishers
+                      if p.topic_name != "/parameter_events"]
+        node.get_logger().info(health.describe_interface(node.get_name(), subscriptions, publishers))
+
+    def _report(self) -> None:
+        now = time.monotonic()
+        timeout = self._silence_timeout()
+        if timeout is not None:
+            for monitor in self.inputs:
+                warning = monitor.silence_warning(now, timeout)
+                if warning is not None:
+                    self._node.get_logger().warning(warning)
+        statuses = [health.input_status(self._node.get_name(), self.inputs, now, timeout)] + self._statuses(now)
+        self._pub.publish(ri.statuses_to_diagnostics(statuses, self._node.get_clock().now().to_msg()))
 
 
 def run_node(make_node: Callable[[], Any], name: str, startup_errors: tuple[type[BaseException], ...],

@@ -2,7 +2,8 @@
 
 Subscribes ``crowdnav/odom`` (nav_msgs/Odometry from the localization node), ``crowdnav/humans``
 (visualization_msgs/MarkerArray, id = track id) and ``goal_pose`` (geometry_msgs/PoseStamped, as
-RViz sends it); publishes ``cmd_vel`` (geometry_msgs/Twist, base frame) and
+RViz sends it); publishes ``cmd_vel`` (geometry_msgs/Twist, base frame; with ``stamped_cmd_vel``
+geometry_msgs/TwistStamped, stamped now in ``base_frame``, for ros2_control's diff_drive_controller) and
 ``crowdnav/goal_status`` (std_msgs/String, JSON ``{"status": "idle" | "active" | "reached",
 "goal": [x, y] | null, "goal_stamp_ns": int | null, "frame_id": ...}``, latched; every goal
 message, repeats included, is answered with the current status).
@@ -14,6 +15,11 @@ then, so the robot stops within ``input_timeout`` of its inputs whatever the con
 Stopped (no goal, goal reached, stale inputs), the node publishes one zero command and then
 nothing until it drives again, so a teleop through a cmd_vel mux is not fought (in lockstep it
 answers every simulator state); it logs "waiting for a goal" once at INFO.
+
+The inputs accept best-effort publishers unless ``reliable_inputs`` (:mod:`crowdnav_dsrnn.nodes.qos`);
+the node logs its topics at start-up, warns "no messages on <topic> for N s" when the robot state
+or the humans are silent for ``silence_timeout``, and publishes ``/diagnostics`` at 1 Hz: input
+rates and ages, the model, the goal status and the last stop (:mod:`crowdnav_dsrnn.health`).
 The logic is :class:`~crowdnav_dsrnn.control.controller.PolicyController`.
 """
 
@@ -21,7 +27,7 @@ from __future__ import annotations
 
 import sys
 
-from geometry_msgs.msg import PoseStamped, Twist
+from geometry_msgs.msg import PoseStamped, Twist, TwistStamped
 from nav_msgs.msg import Odometry
 from rclpy.node import Node
 from std_msgs.msg import String
@@ -30,7 +36,8 @@ from visualization_msgs.msg import MarkerArray
 from crowdnav_dsrnn import ros_interface as ri
 from crowdnav_dsrnn.control import stamps
 from crowdnav_dsrnn.control.controller import PolicyController, PolicyNodeConfig, load_policy_for_node
-from crowdnav_dsrnn.nodes.common import DataclassParameters, WarningThrottle, guarded, run_node
+from crowdnav_dsrnn.health import NodeIOConfig, Status, policy_status
+from crowdnav_dsrnn.nodes.common import DataclassParameters, NodeHealth, WarningThrottle, guarded, run_node
 from crowdnav_dsrnn.nodes import qos
 
 
@@ -41,21 +48,32 @@ class PolicyNode(Node):
     def __init__(self, **kwargs):
         super().__init__("policy_node", **kwargs)
         self._throttle = WarningThrottle(self.get_logger())
-        self._params = DataclassParameters(self, PolicyNodeConfig, read_only=("model", "experiment", "lockstep"),
+        self._params = DataclassParameters(self, PolicyNodeConfig,
+                                           read_only=("model", "experiment", "lockstep", "stamped_cmd_vel"),
                                            on_change=self._on_parameters)
+        self._io = DataclassParameters(self, NodeIOConfig, read_only=("reliable_inputs",))
         config = self._params.config
         policy, sim_config, description = load_policy_for_node(config)
         self._controller = PolicyController(policy, sim_config, config)
         self._status = None
         self._goal_stamp_ns = None
+        self._description = description
+        self._mode = "lockstep" if config.lockstep else f"every {sim_config.time_step} s"
+        self._commands = 0
+        self._last_stop: str | None = None
 
-        self._cmd_pub = self.create_publisher(Twist, ri.CMD_VEL, qos.COMMAND_QOS)
+        self._cmd_pub = self.create_publisher(TwistStamped if config.stamped_cmd_vel else Twist, ri.CMD_VEL,
+                                              qos.COMMAND_QOS)
         self._status_pub = self.create_publisher(String, ri.GOAL_STATUS, qos.LATCHED_QOS)
-        self.create_subscription(Odometry, ri.ROBOT_STATE, guarded(self._throttle, self._on_robot_state),
-                                 qos.SENSOR_QOS)
-        self.create_subscription(MarkerArray, ri.HUMANS, guarded(self._throttle, self._on_humans), qos.SENSOR_QOS)
-        self._goal_sub = self.create_subscription(PoseStamped, ri.GOAL, guarded(self._throttle, self._on_goal),
-                                                  qos.COMMAND_QOS)
+        self._health = NodeHealth(self, self._throttle, self._diagnostics, lambda: self._io.config.silence_timeout)
+        reliable = self._io.config.reliable_inputs
+        self._health.subscribe(Odometry, ri.ROBOT_STATE, guarded(self._throttle, self._on_robot_state),
+                               qos.input_qos(qos.SENSOR_QOS, reliable))
+        self._health.subscribe(MarkerArray, ri.HUMANS, guarded(self._throttle, self._on_humans),
+                               qos.input_qos(qos.SENSOR_QOS, reliable))
+        # A goal comes when it comes: not watched for silence ("waiting for a goal" says it once).
+        self._goal_sub = self._health.subscribe(PoseStamped, ri.GOAL, guarded(self._throttle, self._on_goal),
+                                                qos.input_qos(qos.COMMAND_QOS, reliable), expected=False)
         self._stop_sent = False  # the last command published was a stop
         self._waiting_logged = False
         self._timer = None
@@ -65,10 +83,10 @@ class PolicyNode(Node):
         self._watchdog = self.create_timer(config.input_timeout, guarded(self._throttle, self._on_watchdog))
         self._watchdog.cancel()
         self._publish_status()
-        mode = "lockstep" if config.lockstep else f"every {sim_config.time_step} s"
         self.get_logger().info(f"running the {description} ({sim_config.robot.kinematics}, "
                                f"FoV {sim_config.robot.fov_deg:g} deg, {sim_config.humans.max_humans} human "
-                               f"slots), one command {mode}")
+                               f"slots), one command {self._mode}")
+        self._health.log_interface()
 
     def _now(self) -> float:
         return self.get_clock().now().nanoseconds / 1e9
@@ -142,6 +160,7 @@ class PolicyNode(Node):
 
     def _publish_command(self, command) -> None:
         stopped = command.stop_reason is not None
+        self._last_stop = command.stop_reason
         if stopped and self._stop_sent and not self._params.config.lockstep:
             # One zero command, then silence: a teleop or a cmd_vel mux can take over. (Lockstep
             # answers every simulator state, stop or not.)
@@ -149,7 +168,13 @@ class PolicyNode(Node):
             self._publish_status()
             return
         self._stop_sent = stopped
-        self._cmd_pub.publish(ri.command_to_twist(command))
+        config = self._params.config
+        if config.stamped_cmd_vel:
+            self._cmd_pub.publish(ri.command_to_twist_stamped(command, self.get_clock().now().to_msg(),
+                                                              config.base_frame))
+        else:
+            self._cmd_pub.publish(ri.command_to_twist(command))
+        self._commands += 1
         if command.stop_reason == "goal reached":
             self.get_logger().info("goal reached: stopped")
         elif command.stop_reason == "no goal":
@@ -160,6 +185,11 @@ class PolicyNode(Node):
             self._throttle.warn(command.stop_reason, f"stopping: {command.stop_reason}")
         self._arm_watchdog()
         self._publish_status()
+
+    def _diagnostics(self, now: float) -> list[Status]:
+        return [policy_status(self.get_name(), model=self._description, model_loaded=True,
+                              goal_status=self._controller.status, stop_reason=self._last_stop,
+                              commands=self._commands, mode=self._mode)]
 
     def _publish_status(self, force: bool = False) -> None:
         controller = self._controller

@@ -1,5 +1,8 @@
 """The named QoS profiles of the node suite's topics (README, "ROS interface", has the table).
 
+The profiles are what the publishers offer. Subscriptions to what a driver publishes go through
+:func:`input_qos`: BEST_EFFORT by default, so that a driver with sensor-data QoS matches, or
+RELIABLE with ``reliable_inputs`` (the simulated graph, where a lost message is a lost step).
 Topic names and message conversions are :mod:`crowdnav_dsrnn.ros_interface`'s.
 """
 
@@ -28,3 +31,14 @@ newest 2 only, so a slow frame never builds a backlog."""
 CAMERA_INFO_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1, reliability=ReliabilityPolicy.RELIABLE,
                              durability=DurabilityPolicy.VOLATILE)
 """Camera info subscription: only the latest matters (realsense-ros publishes it with every frame)."""
+DIAGNOSTICS_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10, reliability=ReliabilityPolicy.RELIABLE,
+                             durability=DurabilityPolicy.VOLATILE)
+"""/diagnostics, as diagnostic_updater publishes it."""
+
+
+def input_qos(profile: QoSProfile, reliable: bool) -> QoSProfile:
+    """``profile`` for a subscription to a driver's topic: BEST_EFFORT (matches best-effort and
+    reliable publishers) unless ``reliable`` (matches reliable publishers only, loses nothing);
+    history, depth and durability as in ``profile``."""
+    return QoSProfile(history=profile.history, depth=profile.depth, durability=profile.durability,
+                      reliability=ReliabilityPolicy.RELIABLE if reliable else ReliabilityPolicy.BEST_EFFORT)
