@@ -19,7 +19,7 @@ from typing import Any
 
 from crowdnav_dsrnn.paths import resolve_model
 from crowdnav_dsrnn.policies import BASELINES, make_baseline
-from crowdnav_dsrnn.sim.config import SimConfig, load_sim_config, with_sensing
+from crowdnav_dsrnn.sim.config import SimConfig, from_dict, load_sim_config, to_dict, with_sensing
 
 BASELINE_NAMES = tuple(BASELINES)
 
@@ -34,7 +34,7 @@ class Method:
     sim_config: SimConfig
     """The experiment it plays."""
     label: str
-    """The baseline's name or the network's kind (``dsrnn``, ``rnn_attn``)."""
+    """The baseline's name or the network's kind (``dsrnn``, ``rnn_attn``, ``cadrl``, ``om_sarl``, ``rgl``)."""
     description: str
     """One line for logs."""
     meta: dict[str, Any] | None = None
@@ -78,13 +78,32 @@ def model_policy(network, trained: SimConfig, sim_config: SimConfig):
             {"adapter": "holonomic model on a diff-drive robot (DiffDriveAdapter)"})
 
 
+def value_policy(network, meta: dict[str, Any], sim_config: SimConfig):
+    """The planner that looks ahead with value ``network`` (CADRL, OM-SARL, RGL) on ``sim_config``,
+    with the planner settings of its training config (``meta["config"]["planner"]``), the
+    experiment it then plays and notes for the summary. On a differential-drive robot the
+    planner's holonomic velocity goes through :class:`~crowdnav_dsrnn.policies.DiffDriveAdapter`."""
+    from crowdnav_dsrnn.policies import DiffDriveAdapter
+    from crowdnav_dsrnn.policies.value_planner import PlannerConfig, ValuePlannerPolicy
+
+    planner = from_dict(PlannerConfig, (meta.get("config") or {}).get("planner") or {})
+    extra = {"planner": to_dict(planner)}
+    if sim_config.robot.kinematics == "holonomic":
+        return ValuePlannerPolicy(network, sim_config, planner), sim_config, extra
+    sim_config = dataclasses.replace(sim_config, observation_frame="world")
+    holonomic = dataclasses.replace(sim_config, robot=dataclasses.replace(sim_config.robot, kinematics="holonomic"))
+    return (DiffDriveAdapter(ValuePlannerPolicy(network, holonomic, planner), sim_config), sim_config,
+            {**extra, "adapter": "holonomic planner on a diff-drive robot (DiffDriveAdapter)"})
+
+
 def load_method(spec: str | os.PathLike, experiment: str | os.PathLike | SimConfig | None = None,
                 sensing: str | os.PathLike | None = None) -> Method:
     """The method ``spec`` names: ``orca``, ``sf``, or a checkpoint (a path, or a file in models/).
 
     Parameters
     ----------
-    spec : the baseline name or the checkpoint.
+    spec : the baseline name or the checkpoint (DS-RNN, RNN+Attn, or a value network of CADRL,
+        OM-SARL or RGL, which plays with its planner, :func:`value_policy`).
     experiment : what it plays (a name, a YAML path or a SimConfig); default: a model's training
         experiment, fov360 for a baseline.
     sensing : a sensing model (name or YAML path) replacing the experiment's (None: keep it).
@@ -105,13 +124,17 @@ def load_method(spec: str | os.PathLike, experiment: str | os.PathLike | SimConf
         where = experiment if isinstance(experiment, (str, os.PathLike)) else "the given experiment"
         return Method(make_baseline(name, sim_config), sim_config, name, f"{name} baseline on {where or 'fov360'}")
     from crowdnav_dsrnn.rl.checkpoint import load_policy
+    from crowdnav_dsrnn.rl.value_networks import VALUE_KINDS
 
     path = resolve_model(spec)
     network, meta = load_policy(path)
     trained = meta["sim_config"]
     target = with_sensing(trained if experiment is None else as_config(experiment), sensing)
     check_model_fits(path, trained, target)
-    policy, sim_config, extra = model_policy(network, trained, target)
     kind = meta["network_config"].kind
+    if kind in VALUE_KINDS:
+        policy, sim_config, extra = value_policy(network, meta, target)
+    else:
+        policy, sim_config, extra = model_policy(network, trained, target)
     return Method(policy, sim_config, kind, f"{kind} model {path}", meta, extra)
 

@@ -1,4 +1,6 @@
-"""Checkpoint files of the DS-RNN / RNN+Attn policies: training checkpoints and exported models.
+"""Checkpoint files of the DS-RNN / RNN+Attn policies and of the value networks of CADRL, OM-SARL
+and RGL (:mod:`crowdnav_dsrnn.rl.value_networks`, told apart by "network_config"'s kind):
+training checkpoints and exported models.
 
 Every file is a ``torch.save`` dict with plain-python and tensor values only, so it loads with
 ``torch.load(weights_only=True)`` (no arbitrary unpickling):
@@ -33,6 +35,7 @@ from typing import Any
 import torch
 
 from crowdnav_dsrnn.rl.networks import NetworkConfig, Policy, build_network
+from crowdnav_dsrnn.rl.value_networks import VALUE_KINDS, ValueNetworkConfig, build_value_network
 from crowdnav_dsrnn.sim.config import SimConfig, from_dict, to_dict
 
 FORMAT = "crowdnav_dsrnn.policy"
@@ -174,8 +177,9 @@ def load_policy(path: str | os.PathLike, device: torch.device | str = "cpu") -> 
 
     Returns
     -------
-    policy : the network on ``device`` in eval mode.
-    meta : dict with "path", "kind", "network_config" (NetworkConfig), "sim_config" (SimConfig),
+    policy : the network on ``device`` in eval mode (a DS-RNN / RNN+Attn :class:`Policy`, or a
+        :class:`~crowdnav_dsrnn.rl.value_networks.ValueNetwork` for kinds cadrl, sarl, om_sarl, rgl).
+    meta : dict with "path", "kind", "network_config" (NetworkConfig or ValueNetworkConfig), "sim_config" (SimConfig),
         "config" (training config dict or None), "global_step", "update".
 
     Raises
@@ -187,7 +191,10 @@ def load_policy(path: str | os.PathLike, device: torch.device | str = "cpu") -> 
     path = Path(path)
     payload = load_checkpoint(path, device)
     try:
-        net_cfg = from_dict(NetworkConfig, payload["network_config"])
+        # The Deep V-Learning baselines (CADRL, OM-SARL, RGL) store a value network.
+        value_net = isinstance(payload["network_config"], dict) and payload["network_config"].get("kind") in VALUE_KINDS
+        config_cls, build = (ValueNetworkConfig, build_value_network) if value_net else (NetworkConfig, build_network)
+        net_cfg = from_dict(config_cls, payload["network_config"])
         sim_cfg = from_dict(SimConfig, payload["sim_config"])
     except (KeyError, TypeError, ValueError) as exc:
         raise CheckpointError(f"{path}: invalid stored config: {exc}") from exc
@@ -195,7 +202,7 @@ def load_policy(path: str | os.PathLike, device: torch.device | str = "cpu") -> 
     if missing or not isinstance(payload["model"], dict):
         raise CheckpointError(f"{path}: no {', '.join(missing) or 'model'} entry (a crowdnav_dsrnn checkpoint "
                               "holds the weights under 'model')")
-    policy = build_network(net_cfg).to(device)
+    policy = build(net_cfg).to(device)
     _check_fits(path, policy, payload["model"])
     policy.load_state_dict(payload["model"])
     policy.eval()

@@ -493,6 +493,80 @@ def robot_motion(p, ax, ay, px, py, theta, speed, omega_prev):
 
 
 @njit(cache=True)
+def step_clearance(p, rx0, ry0, rx1, ry1, hx0, hy0, hx1, hy1, h_radius):
+    """Smallest surface distance (m) between the robot and one human while both move in a straight
+    line during a step, robot (rx0, ry0) -> (rx1, ry1) and human (hx0, hy0) -> (hx1, hy1)."""
+    return _segment_distance(rx0 - hx0, ry0 - hy0, rx1 - hx1, ry1 - hy1) - h_radius - p[P_ROBOT_R]
+
+
+@njit(cache=True)
+def step_reward(p, d_min, goal_dist, prev_goal_dist, timed_out):
+    """The reward of one step (paper eq. 1), the one definition of the simulator and the value planners.
+
+    Parameters: d_min the step's smallest clearance to any human (m, :func:`step_clearance`),
+    goal_dist and prev_goal_dist the robot's distance to its goal after and before the step,
+    timed_out whether the step reaches the time limit. Returns (outcome code, reward term index,
+    reward) in the order of precedence collision, success, timeout, discomfort, progress; the
+    non-holonomic spin and backward terms come on top (:func:`step_batch`).
+    """
+    if d_min < 0.0:
+        return COLLISION, T_COLLISION, p[P_RW_COLLISION]
+    if goal_dist < p[P_GOAL_R]:
+        return SUCCESS, T_SUCCESS, p[P_RW_SUCCESS]
+    if timed_out:
+        return TIMEOUT, T_TIMEOUT, p[P_RW_TIMEOUT]
+    if d_min < p[P_RW_DISC_DIST]:
+        return RUNNING, T_DISCOMFORT, (d_min - p[P_RW_DISC_DIST]) * p[P_RW_DISC_FACTOR] * p[P_DT]
+    return RUNNING, T_PROGRESS, p[P_RW_POT] * (prev_goal_dist - goal_dist)
+
+
+@njit(cache=True)
+def lookahead_batch(p, robot_pos, robot_goal, actions, human_pos, human_vel, human_radius, human_known,
+                    out_reward, out_outcome, out_pos, out_vel):
+    """One-step lookahead of M robot states x A holonomic actions with the simulator's own motion,
+    clearance and reward (:func:`robot_motion`, :func:`step_clearance`, :func:`step_reward`).
+
+    The humans move in a straight line at ``human_vel`` during the step (what a planner assumes:
+    it cannot know their ORCA velocities); only slots with ``human_known`` count. The time limit is
+    not part of the lookahead (a planner does not see the clock).
+
+    Parameters
+    ----------
+    robot_pos, robot_goal : (M, 2). actions : (A, 2) desired velocities (m/s).
+    human_pos, human_vel : (M, N, 2); human_radius : (M, N); human_known : (M, N) bool.
+    out_reward : (M, A) reward; out_outcome : (M, A) outcome code; out_pos, out_vel : (M, A, 2) the
+        robot's position and velocity after the step.
+    """
+    num_states, n = human_known.shape
+    num_actions = actions.shape[0]
+    dt = p[P_DT]
+    for m in range(num_states):
+        px = robot_pos[m, 0]
+        py = robot_pos[m, 1]
+        prev_goal_dist = math.hypot(robot_goal[m, 0] - px, robot_goal[m, 1] - py)
+        for a in range(num_actions):
+            nx, ny, vx, vy, _, _, _, _ = robot_motion(p, actions[a, 0], actions[a, 1], px, py, 0.0, 0.0, 0.0)
+            d_min = 1e9
+            for j in range(n):
+                if not human_known[m, j]:
+                    continue
+                hx = human_pos[m, j, 0]
+                hy = human_pos[m, j, 1]
+                d = step_clearance(p, px, py, nx, ny, hx, hy, hx + human_vel[m, j, 0] * dt,
+                                   hy + human_vel[m, j, 1] * dt, human_radius[m, j])
+                if d < d_min:
+                    d_min = d
+            goal_dist = math.hypot(robot_goal[m, 0] - nx, robot_goal[m, 1] - ny)
+            outcome, _, value = step_reward(p, d_min, goal_dist, prev_goal_dist, False)
+            out_reward[m, a] = value
+            out_outcome[m, a] = outcome
+            out_pos[m, a, 0] = nx
+            out_pos[m, a, 1] = ny
+            out_vel[m, a, 0] = vx
+            out_vel[m, a, 1] = vy
+
+
+@njit(cache=True)
 def human_velocities(p, i, h_pos, h_vel, h_goal, h_radius, h_vpref, h_present, h_static, out,
                      radius_buf, lines, proj_lines, order, dist_sq_buf, result):
     """ORCA velocities of env i's moving humans from one snapshot (humans ignore the robot).
@@ -571,8 +645,8 @@ def step_batch(p, active_env, actions, rng, r_pos, r_vel, r_theta, r_speed, r_om
                 continue
             hx1 = h_pos[i, j, 0] + new_vel[j, 0] * dt
             hy1 = h_pos[i, j, 1] + new_vel[j, 1] * dt
-            d = _segment_distance(r_pos[i, 0] - h_pos[i, j, 0], r_pos[i, 1] - h_pos[i, j, 1],
-                                  nx - hx1, ny - hy1) - h_radius[i, j] - p[P_ROBOT_R]
+            d = step_clearance(p, r_pos[i, 0], r_pos[i, 1], nx, ny, h_pos[i, j, 0], h_pos[i, j, 1], hx1, hy1,
+                               h_radius[i, j])
             if d < d_min:
                 d_min = d
             h_pos[i, j, 0] = hx1
@@ -591,19 +665,9 @@ def step_batch(p, active_env, actions, rng, r_pos, r_vel, r_theta, r_speed, r_om
         out_dmin[i] = d_min
 
         goal_dist = math.hypot(r_goal[i, 0] - nx, r_goal[i, 1] - ny)
-        if d_min < 0.0:
-            out_terms[i, T_COLLISION] = p[P_RW_COLLISION]
-            out_outcome[i] = COLLISION
-        elif goal_dist < p[P_GOAL_R]:
-            out_terms[i, T_SUCCESS] = p[P_RW_SUCCESS]
-            out_outcome[i] = SUCCESS
-        elif steps[i] >= p[P_MAX_STEPS]:
-            out_terms[i, T_TIMEOUT] = p[P_RW_TIMEOUT]
-            out_outcome[i] = TIMEOUT
-        elif d_min < p[P_RW_DISC_DIST]:
-            out_terms[i, T_DISCOMFORT] = (d_min - p[P_RW_DISC_DIST]) * p[P_RW_DISC_FACTOR] * dt
-        else:
-            out_terms[i, T_PROGRESS] = p[P_RW_POT] * (prev_goal_dist[i] - goal_dist)
+        outcome, term, value = step_reward(p, d_min, goal_dist, prev_goal_dist[i], steps[i] >= p[P_MAX_STEPS])
+        out_terms[i, term] = value
+        out_outcome[i] = outcome
         prev_goal_dist[i] = goal_dist
         if p[P_KINEMATICS] != KIN_HOLONOMIC:
             out_terms[i, T_SPIN] = -p[P_RW_SPIN] * dth * dth
