@@ -10,12 +10,23 @@ twist in the body frame (REP 105; some realsense-ros versions use the odometry f
 2. projects onto the plane (x, y, yaw) and applies the navigation frame: an SE(2) offset that
    the *re-zero* sets so that the robot's current pose becomes ``initial_pose`` (at the first
    message when ``zero_on_start``, and whenever :meth:`Localizer.request_rezero` is called);
-3. reports, without stopping: jumps (consecutive poses farther apart than ``max_speed`` allows;
-   the T265 jumps when it relocalises), a pose variance above ``max_position_variance`` (the
-   T265's confidence drop: realsense-ros sets it to 0.01 x 10^(3 - confidence)). Messages with
-   NaN / inf or a reordered stamp are dropped; a clock jump (a stamp more than
+3. reports a pose variance above ``max_position_variance`` (the T265's confidence drop:
+   realsense-ros sets it to 0.01 x 10^(3 - confidence)) without stopping. Messages with NaN / inf,
+   with a position more than :data:`MAX_POSITION` from the odometry origin (which no true pose
+   is) or with a reordered stamp are dropped; a clock jump (a stamp more than
    :data:`~crowdnav_dsrnn.control.stamps.CLOCK_JUMP` behind the newest) restarts the stream from it.
    A silent input is the node's to report (:mod:`crowdnav_dsrnn.health`).
+4. handles a pose jump: a pose farther from the last one than ``max_speed`` allows (plus
+   :data:`POSITION_JUMP_SLACK`), or turned more than :data:`HEADING_JUMP` away from the heading
+   the yaw rate predicts. The odometry frame itself moved: an odometry reset (a driver or a T265
+   restarted, an EKF reset) or a relocalisation. As after a clock jump, the stream goes on from
+   the new pose, and the result says so once, as a ``"jump"`` warning. With ``zero_on_start`` the
+   navigation frame is ours and stays continuous (REP 105): it is re-anchored so that the new
+   pose becomes the last one moved on by the velocity (the twist, measured on the body, does not
+   jump), and a goal in the navigation frame stays where it was around the robot. Without it the
+   navigation frame is the odometry frame (the sim bridge's world frame, whose robot does jump to
+   the next episode's start), and the new pose is taken as it comes. A single outlier becomes a
+   second jump, back, at the next valid pose.
 
 The robot state's velocity is in the navigation frame (what the policy observes), not the
 child frame.
@@ -30,6 +41,16 @@ import numpy as np
 
 from crowdnav_dsrnn.control import stamps
 from crowdnav_dsrnn.frames import matrix_to_yaw, quaternion_to_matrix, rotate, rpy_to_matrix, wrap_angle
+
+MAX_POSITION = 1.0e4
+"""m from the odometry origin beyond which a position cannot be true (no robot here drives 10 km
+on one odometry frame): such a message is dropped, like one with NaN."""
+POSITION_JUMP_SLACK = 0.05
+"""m a pose may lie beyond ``max_speed`` x dt from the last one (measurement noise, stamps close
+together) before it counts as a jump."""
+HEADING_JUMP = 1.0
+"""rad between the heading and the last one turned on by the yaw rate beyond which a pose counts as
+a jump (more than any heading noise or one control period's error of the gyro's prediction)."""
 
 
 @dataclass(frozen=True)
@@ -52,7 +73,7 @@ class LocalizationConfig:
     base_frame: str = "base_link"
     """child_frame_id of the published robot state."""
     max_speed: float = 3.0
-    """Consecutive poses implying a faster motion (m/s) are reported as a jump."""
+    """Consecutive poses implying a faster motion (m/s) are a pose jump (see the module docstring)."""
     max_position_variance: float = 0.05
     """Warn when the input's x or y variance (m^2) exceeds this (low tracking confidence)."""
 
@@ -108,7 +129,8 @@ class LocalizationResult:
 
     state: PlanarState | None
     warnings: list[tuple[str, str]] = field(default_factory=list)
-    """(kind, message): kinds "invalid", "stamp", "clock jump", "confidence", "jump"."""
+    """(kind, message): kinds "invalid", "stamp", "clock jump", "confidence", "jump" (a pose jump,
+    once, at the message that jumped)."""
 
 
 class Localizer:
@@ -119,6 +141,8 @@ class Localizer:
         self._offset = (0.0, 0.0, 0.0)  # nav <- odom, SE(2)
         self._rezero_pending = config.zero_on_start
         self.last: PlanarState | None = None
+        self.pose_jumps = 0
+        """Pose jumps seen (clock jumps: ``self._order.jumps``)."""
         self._order = stamps.StampOrder()
         self._set_extrinsic()
 
@@ -142,6 +166,10 @@ class Localizer:
                                  np.ravel(odom.angular), [odom.stamp]])
         if not np.all(np.isfinite(values)):
             return LocalizationResult(None, [("invalid", "odometry contains NaN or inf; message dropped")])
+        farthest = float(np.max(np.abs(odom.position)))
+        if farthest > MAX_POSITION:
+            return LocalizationResult(None, [("invalid", f"odometry position {farthest:.3g} m from its origin cannot be "
+                                                         f"true (more than {MAX_POSITION:g} m); message dropped")])
         try:
             r_odom_cam = quaternion_to_matrix(odom.orientation)
         except ValueError as exc:
@@ -173,27 +201,56 @@ class Localizer:
         v_base = linear + np.cross(angular, p_odom_base - p_odom_cam)
         yaw = matrix_to_yaw(r_odom_base)
 
+        yaw_rate = float(angular[2])
         if self._rezero_pending:
-            self._rezero(p_odom_base[:2], yaw)
+            self._anchor(p_odom_base[:2], yaw, self.config.initial_pose)
+            self._rezero_pending = False
             self.last = None
-        ox, oy, oth = self._offset
-        position = np.array([ox, oy]) + rotate(p_odom_base[:2], oth)
-        theta = yaw + oth
-        if not -math.pi <= theta < math.pi:
-            theta = wrap_angle(theta)
-        state = PlanarState(odom.stamp, position, rotate(v_base[:2], oth), theta, float(angular[2]))
-        if self.last is not None:
-            dt = state.stamp - self.last.stamp
-            distance = float(np.hypot(*(state.position - self.last.position)))
-            if distance > self.config.max_speed * dt:
-                warnings.append(("jump", f"pose jumped {distance:.2f} m in {dt:.3f} s"))
+        state = self._state(odom.stamp, p_odom_base[:2], yaw, v_base[:2], yaw_rate)
+        jump = self._jump(state)
+        if jump is not None:
+            self.pose_jumps += 1
+            if self.config.zero_on_start:
+                last, dt = self.last, state.stamp - self.last.stamp
+                theta = last.theta + yaw_rate * dt
+                # The twist, measured on the body, does not jump with the odometry frame.
+                velocity = rotate(v_base[:2], theta - yaw)
+                x, y = last.position + 0.5 * (last.velocity + velocity) * dt
+                self._anchor(p_odom_base[:2], yaw, (x, y, theta))
+                state = self._state(odom.stamp, p_odom_base[:2], yaw, v_base[:2], yaw_rate)
+                jump += "; the navigation frame re-anchored at the last pose (odometry reset or relocalisation)"
+            else:
+                jump += "; taken as it comes (zero_on_start is false: the odometry frame is the navigation frame)"
+            warnings.append(("jump", jump))
         self.last = state
         return LocalizationResult(state, warnings)
 
-    def _rezero(self, position: np.ndarray, yaw: float) -> None:
-        """Set nav <- odom so that the base pose (position, yaw) in odom maps to initial_pose."""
-        x0, y0, th0 = self.config.initial_pose
+    def _state(self, stamp: float, position: np.ndarray, yaw: float, velocity: np.ndarray,
+               yaw_rate: float) -> PlanarState:
+        """The base's state in the navigation frame from its (position, yaw, velocity) in odom."""
+        ox, oy, oth = self._offset
+        theta = yaw + oth
+        if not -math.pi <= theta < math.pi:
+            theta = wrap_angle(theta)
+        return PlanarState(stamp, np.array([ox, oy]) + rotate(position, oth), rotate(velocity, oth), theta, yaw_rate)
+
+    def _jump(self, state: PlanarState) -> str | None:
+        """What makes ``state`` a pose jump from the last state (None if it is not one)."""
+        last = self.last
+        if last is None:
+            return None
+        dt = state.stamp - last.stamp
+        distance = float(np.hypot(*(state.position - last.position)))
+        if distance > self.config.max_speed * dt + POSITION_JUMP_SLACK:
+            return f"pose jumped {distance:.2f} m in {dt:.3f} s"
+        turn = abs(wrap_angle(state.theta - (last.theta + state.yaw_rate * dt)))
+        if turn > HEADING_JUMP:
+            return f"heading jumped {turn:.2f} rad in {dt:.3f} s beyond the yaw rate's {state.yaw_rate:.2f} rad/s"
+        return None
+
+    def _anchor(self, position: np.ndarray, yaw: float, pose: tuple[float, float, float]) -> None:
+        """Set nav <- odom so that the base pose (position, yaw) in odom maps to ``pose`` (x, y, yaw)."""
+        x0, y0, th0 = pose
         oth = th0 - yaw
         shifted = rotate(position, oth)
-        self._offset = (x0 - shifted[0], y0 - shifted[1], oth)
-        self._rezero_pending = False
+        self._offset = (float(x0 - shifted[0]), float(y0 - shifted[1]), oth)
