@@ -120,6 +120,17 @@ def test_resume_is_exact(tmp_path):
     assert a["state"]["episodes"] == b["state"]["episodes"]
 
 
+def test_fresh_start_in_a_used_run_dir_starts_the_csv_over(tmp_path):
+    """A run killed before its first checkpoint leaves rows but nothing to resume; starting it again
+    in the same directory must not append its updates after the old ones."""
+    run_dir = tmp_path / "again"
+    run_dir.mkdir()
+    header = ",".join(CSV_COLUMNS)
+    (run_dir / "progress.csv").write_text(header + "\n" + ",".join(["32", "1"] + [""] * (len(CSV_COLUMNS) - 2)) + "\n")
+    train(tiny_config(run_dir, updates=2), progress=False)
+    assert [int(r["update"]) for r in read_csv(run_dir)] == [1, 2]
+
+
 def test_main_train_cli_and_resume(tmp_path):
     run_dir = tmp_path / "cli"
     tiny = [f"--set=network.{k}={v}" for k, v in TINY.items()]
