@@ -3,6 +3,7 @@
 =============  ==================================================================
 ``sim``        run and render simulator episodes with a baseline or a trained model
 ``train``      PPO training of DS-RNN / RNN+Attn with resumable checkpoints
+``train-dvl``  Deep V-Learning of the CADRL / OM-SARL / RGL value networks (imitation, then RL)
 ``evaluate``   the paper's protocol: a method on an experiment's test cases, summary JSON
 ``graph``      the whole ROS graph (three node processes) on simulator test cases
 ``report``     the paper's figures and Table I from committed evaluation files
@@ -107,6 +108,8 @@ def build_parser() -> argparse.ArgumentParser:
 
     subparsers.add_parser(
         "train", help="train DS-RNN / RNN+Attn with PPO (crowdnav train --help for options)")
+    subparsers.add_parser(
+        "train-dvl", help="train CADRL / OM-SARL / RGL by Deep V-Learning (crowdnav train-dvl --help for options)")
 
     evaluate = subparsers.add_parser("evaluate", help="run a method on an experiment's test cases, write a summary JSON")
     from crowdnav_dsrnn.eval.evaluate import add_evaluate_arguments, main_evaluate
@@ -202,6 +205,10 @@ def main(argv: Sequence[str] | None = None) -> int:
             from crowdnav_dsrnn.rl.ppo import main_train
 
             return main_train(argv[1:])
+        if argv[:1] == ["train-dvl"]:
+            from crowdnav_dsrnn.rl.dvl import main_train_dvl
+
+            return main_train_dvl(argv[1:])
         args = build_parser().parse_args(argv)
         return args.func(args)
     except (SystemExit, Exception) as exc:

@@ -299,3 +299,42 @@ def test_training_resumes_exactly_and_the_model_plays_through_load_method(tmp_pa
     obs = BatchCrowdSim(method.sim_config, 1).reset(seeds=[1000])
     action = method.policy.act({k: v[0] for k, v in obs.items()}, np.array([True]))
     assert action.shape == (2,) and np.isfinite(action).all()
+
+
+def test_the_policy_node_controller_plays_the_planner_as_the_simulator_does():
+    """Fed the simulator's states as the ROS inputs carry them (positions only), the policy node's
+    controller commands what the planner does in the simulator, step by step."""
+    from crowdnav_dsrnn.control.controller import Goal, PolicyController, PolicyNodeConfig, RobotState
+    from crowdnav_dsrnn.control.tracks import HumanDetections
+    from crowdnav_dsrnn.frames import base_to_world
+
+    cfg = dataclasses.replace(load_sim_config("fov90"), time_limit=5.0)
+    torch.manual_seed(0)
+    net = build_value_network(ValueNetworkConfig(kind="om_sarl")).eval()
+    sim = BatchCrowdSim(cfg, 1)
+    obs = sim.reset(seeds=[1004])
+    policy = ValuePlannerPolicy(net, cfg)
+    policy.reset(1)
+    reference, done = [], np.ones(1, bool)
+    while True:
+        reference.append(policy.act(obs, done)[0])
+        done[:] = False
+        obs, _, terminated, truncated, _ = sim.step(reference[-1][None])
+        if terminated[0] or truncated[0]:
+            break
+
+    sim = BatchCrowdSim(cfg, 1)
+    sim.reset(seeds=[1004])
+    ctl = PolicyController(ValuePlannerPolicy(net, cfg), cfg, PolicyNodeConfig())
+    stamp = cfg.time_step
+    ctl.set_goal(Goal(stamp, sim.state.robot_goal[0]))
+    for k, action in enumerate(reference):
+        s = sim.state
+        present = np.flatnonzero(s.human_present[0])
+        ctl.update_humans(HumanDetections(stamp, present, s.human_pos[0, present], s.human_radius[0, present]))
+        ctl.update_robot(RobotState(stamp, s.robot_pos[0], s.robot_vel[0], s.robot_theta[0]))
+        command = ctl.step(stamp)
+        assert command.stop_reason is None
+        np.testing.assert_allclose(command.action, action, atol=1e-6, err_msg=f"step {k}")
+        sim.step(base_to_world((command.linear_x, command.linear_y), s.robot_theta[0])[None])
+        stamp += cfg.time_step

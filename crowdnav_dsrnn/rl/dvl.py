@@ -578,8 +578,9 @@ def train(cfg: DVLConfig, resume: str | os.PathLike | None = None, progress: boo
                 "# Resolved training config of this run (crowdnav train-dvl --config / --resume read it).\n")
     _write_yaml(run_dir / "sim_config.yaml", to_dict(sim_config), "# Simulator config this run trains on.\n")
     csv_path = run_dir / "progress.csv"
-    if saved is not None:
-        _truncate_csv(csv_path, prog.update)
+    # On resume the rows after the checkpoint go; on a fresh start (a run killed before its first
+    # checkpoint, started again in the same directory) every row goes.
+    _truncate_csv(csv_path, prog.update)
     new_csv = not csv_path.is_file() or csv_path.stat().st_size == 0
     csv_file = open(csv_path, "a", newline="", encoding="utf-8")
     writer = csv.DictWriter(csv_file, fieldnames=CSV_COLUMNS)
