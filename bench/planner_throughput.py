@@ -5,7 +5,8 @@ A planner step is one decision for one episode: the observation turned into a jo
 every candidate through the value network) and the argmax. Batched: ``--batch`` episodes decide
 together (one network call for all their candidates); one at a time: the same policy called with
 one episode per call, as CrowdNav's planners run. Both in the same run, on the same observations
-(simulator steps are not timed), untrained networks (the cost does not depend on the weights).
+(simulator steps are not timed), untrained networks (the cost does not depend on the weights);
+alternating rounds, the best of each kept. Planner steps/s x 81 = candidate states valued per second.
 Writes ``bench/results/planner_throughput.json``::
 
     {"fov360": {"cadrl": {"batched": steps_per_s, "single": steps_per_s, "speedup": x}, ...}, ...}
@@ -74,6 +75,7 @@ def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seconds", type=float, default=3.0, help="time per measurement (s)")
     parser.add_argument("--batch", type=int, default=32, help="episodes deciding together (batched)")
+    parser.add_argument("--rounds", type=int, default=3, help="alternating rounds per method (best is kept)")
     parser.add_argument("--experiments", default="fov360,group20", help="comma-separated experiments")
     parser.add_argument("--out", type=Path, default=Path(__file__).parent / "results" / "planner_throughput.json")
     args = parser.parse_args(argv)
@@ -89,13 +91,16 @@ def main(argv=None) -> int:
             net = build_value_network(ValueNetworkConfig(kind=kind)).eval()
             policy = ValuePlannerPolicy(net, sim_config, PlannerConfig(depth=depth, width=2))
             rate(policy, obs_seq[:2], args.batch, False, 0.2)  # warm-up: compile the lookahead kernel
-            batched = rate(policy, obs_seq, args.batch, False, args.seconds)
-            single = rate(policy, obs_seq, args.batch, True, args.seconds)
+            # Alternating rounds, best of each: other jobs on a shared core slow both alike.
+            rounds = [(rate(policy, obs_seq, args.batch, False, args.seconds / args.rounds),
+                       rate(policy, obs_seq, args.batch, True, args.seconds / args.rounds)) for _ in range(args.rounds)]
+            batched, single = (max(r[i] for r in rounds) for i in (0, 1))
             results[experiment][label] = {"batched": round(batched, 1), "single": round(single, 1),
                                           "speedup": round(batched / single, 1)}
             print(f"{experiment:10s} {label:8s} {batched:9.0f} {single:8.0f} {batched / single:7.1f}x")
     results["batch"] = args.batch
     results["cpu"] = "1 core (sched_setaffinity), torch 1 thread, NUMBA_NUM_THREADS=1"
+    results["seconds_per_method"] = args.seconds
     results["load_1min"] = round(os.getloadavg()[0], 2)
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(json.dumps(results, indent=2) + "\n")
