@@ -158,7 +158,13 @@ def test_load_train_config_overrides_and_shipped_files(tmp_path):
     names = sorted(p.stem for p in CONFIG_DIR.glob("*.yaml"))
     for env in ("fov360", "fov180", "fov90", "group10_20"):
         assert env in names and f"{env}_rnn_attn" in names
-    for name in names:
+    # The Deep V-Learning baselines' configs (crowdnav train-dvl) are not PPO configs; each must load as one.
+    from crowdnav_dsrnn.rl.dvl import load_dvl_config
+
+    dvl = [n for n in names if n.split("_fov")[0].split("_group")[0] in ("cadrl", "om_sarl", "rgl")]
+    for name in dvl:
+        load_dvl_config(CONFIG_DIR / f"{name}.yaml")
+    for name in sorted(set(names) - set(dvl)):
         cfg = load_train_config(CONFIG_DIR / f"{name}.yaml")
         assert cfg.network.kind == ("rnn_attn" if name.endswith("_rnn_attn") else "dsrnn")
 
