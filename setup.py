@@ -5,8 +5,8 @@ For ROS, the install prefix also gets
 
 - ``share/ament_index/resource_index/packages/{crowdnav_dsrnn,sim_bridge}``: the markers that
   make ``ament_index_python.get_package_prefix`` (and so ``ros2 run``) find both packages;
-- ``share/<pkg>/package.xml`` for each package, ``share/crowdnav_dsrnn/config/**.yaml`` and
-  ``share/crowdnav_dsrnn/models/`` (checkpoints);
+- ``share/<pkg>/package.xml`` for each package, ``share/crowdnav_dsrnn/config/**.yaml`` (and the
+  RViz config ``crowdnav.rviz``) and ``share/crowdnav_dsrnn/models/`` (checkpoints);
 - ``lib/<pkg>/<exe>``: one small executable Python script per entry of ``EXECUTABLES``, which is
   where ``ros2 run PKG EXE`` looks.
 
@@ -159,7 +159,7 @@ setup(
         ),
         ("share/crowdnav_dsrnn", ["package.xml"]),
         ("share/sim_bridge", ["resource/manifests/sim_bridge/package.xml"]),
-        *_tree("config", "share/crowdnav_dsrnn/config", ("*.yaml",)),
+        *_tree("config", "share/crowdnav_dsrnn/config", ("*.yaml", "*.rviz")),
         *_tree("launch", "share/crowdnav_dsrnn/launch", ("*.launch.py",)),
         *_tree("models", "share/crowdnav_dsrnn/models", ("*.pt", "*.yaml")),
     ],

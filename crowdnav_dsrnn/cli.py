@@ -6,6 +6,7 @@
 ``train-dvl``  Deep V-Learning of the CADRL / OM-SARL / RGL value networks (imitation, then RL)
 ``evaluate``   the paper's protocol: a method on an experiment's test cases, summary JSON
 ``graph``      the whole ROS graph (three node processes) on simulator test cases
+``replay``     play an MCAP bag (``graph --record``, ``ros2 bag record``) with its clock into nodes
 ``report``     the paper's figures and Table I from committed evaluation files
 ``curve``      plot a training curve (progress.csv) as a PNG
 ``export``     ship a run's best checkpoint as models/<name>.pt with its config and curve
@@ -122,6 +123,13 @@ def build_parser() -> argparse.ArgumentParser:
 
     add_graph_arguments(graph)
     graph.set_defaults(func=main_graph)
+
+    replay = subparsers.add_parser("replay", help="play an MCAP bag with its clock into running nodes "
+                                   "(ros2 bag play --clock)")
+    from crowdnav_dsrnn.replay import add_replay_arguments, main_replay
+
+    add_replay_arguments(replay)
+    replay.set_defaults(func=main_replay)
 
     report = subparsers.add_parser("report", help="Fig. 5/6/7 and Table I from results/<experiment>/<method>.json")
     from crowdnav_dsrnn.eval.report import add_report_arguments, main_report

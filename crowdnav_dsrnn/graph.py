@@ -358,12 +358,15 @@ class _Processes:
         self.procs: dict[str, subprocess.Popen] = {}
 
     def start(self, spec: launch_spec.NodeSpec) -> None:
-        name = spec.name
         command = [sys.executable, "-m", spec.module, "--ros-args", "--params-file", str(self.params)]
         for source, target in spec.remaps:
             command += ["-r", f"{source}:={target}"]
+        self.start_command(spec.name, command)
+
+    def start_command(self, name: str, command: list[str], cwd: str | os.PathLike | None = None) -> None:
+        """Start ``command`` as the process ``name``, its output in ``<log_dir>/<name>.log``."""
         log = open(self.log_dir / f"{name}.log", "wb")
-        self.procs[name] = subprocess.Popen(command, stdout=log, stderr=subprocess.STDOUT, env=self.env)
+        self.procs[name] = subprocess.Popen(command, stdout=log, stderr=subprocess.STDOUT, env=self.env, cwd=cwd)
         log.close()
 
     def check_alive(self) -> None:
@@ -393,7 +396,8 @@ def run_graph(model: str = DEFAULT_MODEL, *, experiment: str | None = None, epis
               gif_path: str | os.PathLike | None = None, domain_id: int | None = None,
               real_time_factor: float = 0.0, timeout: float = 900.0, log_dir: str | os.PathLike | None = None,
               overrides: dict[str, dict[str, Any]] | None = None, perception: bool = False,
-              on_outcome: Callable[[dict[str, Any]], None] | None = None, realtime: bool = False) -> dict[str, Any]:
+              on_outcome: Callable[[dict[str, Any]], None] | None = None, realtime: bool = False,
+              record: str | os.PathLike | None = None) -> dict[str, Any]:
     """Play test cases ``first_case .. first_case + episodes - 1`` through the graph.
 
     Parameters
@@ -412,6 +416,9 @@ def run_graph(model: str = DEFAULT_MODEL, *, experiment: str | None = None, epis
     realtime : no lockstep: the simulator runs on wall time, the nodes at their own rates
         (:func:`write_params`).
     on_outcome : called with each episode's record as it arrives.
+    record : record every topic the nodes publish (launch_spec.published_topics), /clock
+        included, into this MCAP file (:mod:`crowdnav_dsrnn.bags`; ``crowdnav replay`` plays it);
+        the summary gets ``bag`` (its path and the messages per topic).
 
     Raises
     ------
@@ -444,7 +451,7 @@ def run_graph(model: str = DEFAULT_MODEL, *, experiment: str | None = None, epis
         processes = _Processes(params, logs, env)
         t0 = time.monotonic()
         try:
-            with _monitor(domain, perception) as (node, executor, seen):
+            with _monitor(domain, perception) as (node, executor, seen), _recording(record, node, perception) as bag:
                 from crowdnav_dsrnn import ros_interface as ri
 
                 # The launch files' node list (launch/sim.launch.py): the simulator starts last.
@@ -466,6 +473,17 @@ def run_graph(model: str = DEFAULT_MODEL, *, experiment: str | None = None, epis
                         on_outcome(seen["outcomes"][reported])
                         reported += 1
                 records = sorted(seen["outcomes"], key=lambda r: r["episode"])
+                if bag is not None:
+                    # Topics are not ordered between each other: the recorder may still be due the
+                    # last messages. Wait for every outcome, each published state (one per step)
+                    # with its robot state, and in lockstep each state's command.
+                    states = sum(r["steps"] for r in records)
+                    due = {ri.SIM_EPISODE: episodes, ri.CAMERA_ODOM: states, ri.SIM_HUMANS: states,
+                           ri.SIM_SCENE: states, ri.ROBOT_STATE: states}
+                    if not realtime:
+                        due[ri.CMD_VEL] = states - sum(r.get("answer_timeouts", 0) for r in records)
+                    while any(bag.counts.get("/" + topic, 0) < n for topic, n in due.items()):
+                        _spin(executor, processes, t0, timeout)
                 if perception:
                     # The last frame's humans and status can come in after the last outcome (other
                     # topics). In lockstep every answered state (one per step; the terminal state is
@@ -495,10 +513,29 @@ def run_graph(model: str = DEFAULT_MODEL, *, experiment: str | None = None, epis
     }
     if perception:
         summary["perception"] = _perception_summary(seen, camera_yaw)
+    if bag is not None:
+        summary["bag"] = {"path": str(record), "messages": dict(sorted(bag.counts.items()))}
     summary["records"] = records
     if gif_path:
         summary["gif"] = records[0].get("gif")
     return summary
+
+
+@contextmanager
+def _recording(path: str | os.PathLike | None, node, perception: bool):
+    """A recorder of the graph's topics on ``node`` into the bag ``path`` (None: no recording)."""
+    if path is None:
+        yield None
+        return
+    from crowdnav_dsrnn.bags import BagWriter
+    from crowdnav_dsrnn.nodes.bag import graph_recorder
+
+    with BagWriter(path) as writer:
+        recorder = graph_recorder(node, writer, launch_spec.published_topics(launch_spec.sim_graph(perception)))
+        try:
+            yield recorder
+        finally:
+            recorder.destroy()
 
 
 def _spin(executor, processes: _Processes, t0: float, timeout: float) -> None:
@@ -570,6 +607,9 @@ def add_graph_arguments(parser) -> None:
     parser.add_argument("--realtime", action="store_true",
                         help="no lockstep: the simulator on wall time, policy and perception at their own rates")
     parser.add_argument("--log-dir", type=Path, help="keep the nodes' logs here")
+    parser.add_argument("--record", type=Path, metavar="BAG.mcap",
+                        help="record every topic the nodes publish, /clock included, into this MCAP file "
+                             "(crowdnav replay plays it)")
     parser.add_argument("--timeout", type=float, default=900.0, help="wall seconds for the whole run")
 
 
@@ -586,7 +626,7 @@ def main_graph(args) -> int:
                             first_case=args.first_case, gif_path=args.gif, domain_id=args.domain_id,
                             real_time_factor=args.real_time_factor, timeout=args.timeout, log_dir=args.log_dir,
                             perception=args.perception, on_outcome=lambda r: print(format_record(r), flush=True),
-                            realtime=args.realtime)
+                            realtime=args.realtime, record=args.record)
     except (GraphError, OSError, ValueError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 1
@@ -600,6 +640,9 @@ def main_graph(args) -> int:
         summary["simulator"] = {k: v for k, v in reference.items() if k != "records"}
     if summary.get("gif"):
         print(f"wrote {summary['gif']}")
+    if summary.get("bag"):
+        counts = summary["bag"]["messages"]
+        print(f"wrote {summary['bag']['path']} ({sum(counts.values())} messages on {len(counts)} topics)")
     if args.out:
         print(f"wrote {write_summary(summary, args.out)}")
     return 0

@@ -3,8 +3,10 @@
 ``ros2 launch`` is not on PyPI, so ``crowdnav graph`` starts the nodes itself; the installed
 launch files (``share/crowdnav_dsrnn/launch/*.launch.py``) build their ``launch_ros`` actions from
 the same :class:`NodeSpec` lists, so node names, executables, parameter files and remaps cannot
-drift apart. This module is plain Python (no ``launch`` import): tests check every name in it
-against a ``colcon build``.
+drift apart. Each node also lists the topics it publishes (:class:`Topic`), which ``crowdnav graph
+--record`` records and the RViz config (``config/crowdnav.rviz``) shows. This module is plain
+Python (no ``launch`` import): tests check every name in it against a ``colcon build`` and the
+topics against the running nodes.
 """
 
 from __future__ import annotations
@@ -13,6 +15,39 @@ from dataclasses import dataclass, replace
 from typing import Any
 
 from crowdnav_dsrnn import ros_interface as ri
+
+
+@dataclass(frozen=True)
+class Topic:
+    """A topic a node publishes."""
+
+    name: str
+    """Name as the node gives it (a relative name resolves in the node's namespace; remaps apply)."""
+    type: str
+    """Message type, ``pkg/msg/Type``."""
+    qos: str
+    """The publisher's profile: a name in :mod:`crowdnav_dsrnn.nodes.qos`."""
+    on_demand: bool = False
+    """Published only while someone subscribes (the work is done for subscribers only)."""
+
+
+DIAGNOSTICS = Topic(ri.DIAGNOSTICS, "diagnostic_msgs/msg/DiagnosticArray", "DIAGNOSTICS_QOS")
+LOCALIZATION_TOPICS = (Topic(ri.ROBOT_STATE, "nav_msgs/msg/Odometry", "SENSOR_QOS"), DIAGNOSTICS)
+POLICY_TOPICS = (Topic(ri.CMD_VEL, "geometry_msgs/msg/Twist", "COMMAND_QOS"),
+                 Topic(ri.GOAL_STATUS, "std_msgs/msg/String", "LATCHED_QOS"), DIAGNOSTICS)
+PERCEPTION_TOPICS = (Topic(ri.HUMANS, "visualization_msgs/msg/MarkerArray", "SENSOR_QOS"),
+                     Topic(ri.PERCEPTION_ANNOTATED, "sensor_msgs/msg/Image", "IMAGE_QOS", on_demand=True),
+                     Topic(ri.PERCEPTION_STATUS, "std_msgs/msg/String", "SENSOR_QOS"), DIAGNOSTICS)
+CROWDSIM_TOPICS = (Topic(ri.CLOCK, "rosgraph_msgs/msg/Clock", "SENSOR_QOS"),
+                   Topic(ri.CAMERA_ODOM, "nav_msgs/msg/Odometry", "SENSOR_QOS"),
+                   Topic(ri.GOAL, "geometry_msgs/msg/PoseStamped", "LATCHED_QOS"),
+                   Topic(ri.SIM_HUMANS, "visualization_msgs/msg/MarkerArray", "SENSOR_QOS"),
+                   Topic(ri.SIM_SCENE, "visualization_msgs/msg/MarkerArray", "SENSOR_QOS"),
+                   Topic(ri.SIM_EPISODE, "std_msgs/msg/String", "EPISODE_QOS"), DIAGNOSTICS)
+SIM_CAMERA_TOPICS = (Topic(ri.COLOUR_IMAGE, "sensor_msgs/msg/Image", "IMAGE_QOS"),
+                     Topic(ri.DEPTH_IMAGE, "sensor_msgs/msg/Image", "IMAGE_QOS"),
+                     Topic(ri.CAMERA_INFO, "sensor_msgs/msg/CameraInfo", "IMAGE_QOS"))
+"""What crowdsim_node publishes in addition with its synthetic camera (``camera: true``)."""
 
 
 @dataclass(frozen=True)
@@ -33,16 +68,19 @@ class NodeSpec:
     """(from, to) topic remaps."""
     parameters: tuple[tuple[str, Any], ...] = ()
     """(name, value) parameters set on top of ``params_file``: what this graph needs of the node."""
+    publishes: tuple[Topic, ...] = ()
+    """The topics the node publishes (before remaps)."""
 
 
 LOCALIZATION = NodeSpec("localization_node", "crowdnav_dsrnn", "localization_node",
-                        "crowdnav_dsrnn.nodes.localization_node", "config/localization_node.yaml")
+                        "crowdnav_dsrnn.nodes.localization_node", "config/localization_node.yaml",
+                        publishes=LOCALIZATION_TOPICS)
 POLICY = NodeSpec("policy_node", "crowdnav_dsrnn", "policy_node", "crowdnav_dsrnn.nodes.policy_node",
-                  "config/policy_node.yaml")
+                  "config/policy_node.yaml", publishes=POLICY_TOPICS)
 PERCEPTION = NodeSpec("perception_node", "crowdnav_dsrnn", "perception_node", "perception.perception_node",
-                      "config/perception_node.yaml")
+                      "config/perception_node.yaml", publishes=PERCEPTION_TOPICS)
 CROWDSIM = NodeSpec("crowdsim_node", "sim_bridge", "crowdsim_node", "sim_bridge.crowdsim_node",
-                    "config/crowdsim_node.yaml")
+                    "config/crowdsim_node.yaml", publishes=CROWDSIM_TOPICS)
 ALL_NODES = (LOCALIZATION, POLICY, PERCEPTION, CROWDSIM)
 
 REALSENSE_4X = (
@@ -54,6 +92,11 @@ REALSENSE_4X = (
 RELIABLE_INPUTS = (("reliable_inputs", True),)
 """The simulated graph's nodes subscribe RELIABLE: in lockstep a lost message is a step without an
 answer, and images across processes are lost half the time best effort."""
+SIM_TIME = (("use_sim_time", True),)
+"""The simulated graph's nodes run on the simulator's /clock, which stamps everything in sim time
+(on the wall clock every input would be stale)."""
+SIM_ODOMETRY = (("zero_on_start", False),)
+"""The simulator's odometry frame is its world frame, where the goals and humans are: keep it."""
 KOBUKI_CMD_VEL = "/commands/velocity"
 """The Kobuki driver's velocity input."""
 WHEEL_ODOMETRY = "/odom"
@@ -63,11 +106,13 @@ WHEEL_ODOMETRY = "/odom"
 def sim_graph(perception: bool = False) -> list[NodeSpec]:
     """The simulated robot: crowdsim_node, localization_node, policy_node (and perception_node on the
     synthetic camera). Without perception the policy reads the simulator's ground-truth humans. The
-    nodes' inputs are RELIABLE (:data:`RELIABLE_INPUTS`), as the simulator publishes."""
-    localization = replace(LOCALIZATION, parameters=RELIABLE_INPUTS)
-    policy = replace(POLICY, parameters=RELIABLE_INPUTS)
+    nodes' inputs are RELIABLE (:data:`RELIABLE_INPUTS`), as the simulator publishes, and they run
+    on its clock (:data:`SIM_TIME`, :data:`SIM_ODOMETRY`)."""
+    localization = replace(LOCALIZATION, parameters=RELIABLE_INPUTS + SIM_TIME + SIM_ODOMETRY)
+    policy = replace(POLICY, parameters=RELIABLE_INPUTS + SIM_TIME)
     if perception:
-        return [CROWDSIM, localization, replace(PERCEPTION, parameters=RELIABLE_INPUTS), policy]
+        crowdsim = replace(CROWDSIM, publishes=CROWDSIM.publishes + SIM_CAMERA_TOPICS)
+        return [crowdsim, localization, replace(PERCEPTION, parameters=RELIABLE_INPUTS + SIM_TIME), policy]
     return [CROWDSIM, localization, replace(policy, remaps=((ri.HUMANS, ri.SIM_HUMANS),))]
 
 
@@ -79,3 +124,19 @@ def turtlebot_graph(odometry: str = WHEEL_ODOMETRY, cmd_vel: str = KOBUKI_CMD_VE
         replace(PERCEPTION, remaps=REALSENSE_4X),
         replace(POLICY, params_file="config/turtlebot.yaml", remaps=((ri.CMD_VEL, cmd_vel),)),
     ]
+
+
+def published_topics(specs: list[NodeSpec]) -> dict[str, Topic]:
+    """Absolute name -> :class:`Topic` of everything the nodes of a graph publish (their remaps
+    applied; the nodes run in the root namespace). Raises ValueError if two nodes publish one
+    name with different types."""
+    topics: dict[str, Topic] = {}
+    for spec in specs:
+        remaps = dict(spec.remaps)
+        for topic in spec.publishes:
+            name = remaps.get(topic.name, topic.name)
+            name = name if name.startswith("/") else "/" + name
+            if name in topics and topics[name].type != topic.type:
+                raise ValueError(f"{name} is published as {topics[name].type} and {topic.type}")
+            topics[name] = replace(topic, name=name)
+    return topics
