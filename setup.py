@@ -39,6 +39,7 @@ HERE = os.path.dirname(os.path.abspath(__file__))
 EXECUTABLES: list[tuple[str, str, str]] = [
     ("crowdnav_dsrnn", "crowdnav", "crowdnav_dsrnn.cli:main"),
     ("crowdnav_dsrnn", "policy_node", "crowdnav_dsrnn.nodes.policy_node:main"),
+    ("crowdnav_dsrnn", "policy_lifecycle_node", "crowdnav_dsrnn.nodes.policy_lifecycle_node:main"),
     ("crowdnav_dsrnn", "localization_node", "crowdnav_dsrnn.nodes.localization_node:main"),
     ("sim_bridge", "crowdsim_node", "sim_bridge.crowdsim_node:main"),
     ("crowdnav_dsrnn", "perception_node", "perception.perception_node:main"),

@@ -12,6 +12,9 @@ crowdsim_node:
     lockstep: true
     answer_timeout: 5.0
     goal_ack_timeout: 10.0
+    # Nothing from the policy (cmd_vel, goal status) for this long while waiting on it: it is dead,
+    # the run stops with an error (exit code 1) instead of playing frozen-robot episodes.
+    peer_timeout: 60.0
     # true = publish only the humans inside the robot's FoV, as a camera would.
     apply_fov: false
     nav_frame: odom

@@ -166,22 +166,30 @@ SAFE_STOPS = ("no goal", "goal reached")
 
 
 def policy_status(node: str, *, model: str, model_loaded: bool, goal_status: str, stop_reason: str | None,
-                  commands: int, mode: str) -> Status:
-    """``"<node>: control"``. Level: ERROR without a model, WARN while stopped for a safety reason
-    (stale or non-finite inputs), else OK (driving, waiting for a goal, at the goal).
+                  commands: int, mode: str, lifecycle_state: str | None = None) -> Status:
+    """``"<node>: control"``. Level: ERROR without a model (a managed node before configure), OK
+    for a managed node that is inactive, WARN while stopped for a safety reason (stale or
+    non-finite inputs), else OK (driving, waiting for a goal, at the goal).
 
     Parameters
     ----------
-    model : what the node runs (its description).
+    model : what the node runs (its description; before the model is loaded, its parameter).
     goal_status : the goal status the node publishes (idle, active, reached).
     stop_reason : the reason of the last command if it was a stop, None if it drove.
     commands : commands published so far.
     mode : how commands are timed (lockstep, or the control period).
+    lifecycle_state : a managed node's state label (unconfigured, inactive, active, ...); None
+        for a plain node.
     """
     values = {"model": model, "model loaded": str(model_loaded).lower(), "goal status": goal_status,
               "last stop reason": stop_reason or "", "commands published": str(commands), "mode": mode}
+    if lifecycle_state is not None:
+        values["lifecycle state"] = lifecycle_state
     if not model_loaded:
-        return Status(f"{node}: control", ERROR, "no model loaded", values)
+        where = "" if lifecycle_state is None else f" (lifecycle state: {lifecycle_state})"
+        return Status(f"{node}: control", ERROR, f"no model loaded{where}", values)
+    if lifecycle_state not in (None, "active"):
+        return Status(f"{node}: control", OK, f"{lifecycle_state}: model loaded, not commanding", values)
     if stop_reason is None:
         return Status(f"{node}: control", OK, "driving" if commands else "no command yet", values)
     if stop_reason in SAFE_STOPS:
@@ -230,15 +238,18 @@ def perception_status(node: str, *, fps: float, totals: dict[str, int], skipped:
 
 
 def simulation_status(node: str, *, phase: str, episode: int, episodes: int, outcomes: dict[str, int],
-                      answer_timeouts: int, ack_timeouts: int) -> Status:
-    """``"<node>: simulation"``: the episode being played and the outcomes so far. Level: WARN once
-    the simulator stepped without the policy's answer or started without its acknowledgement (the
-    run is then not step-for-step the simulator's), else OK."""
+                      answer_timeouts: int, ack_timeouts: int, peer_lost: str | None = None) -> Status:
+    """``"<node>: simulation"``: the episode being played and the outcomes so far. Level: ERROR
+    once the policy counts as dead (``peer_lost``: why; the run has stopped), WARN once the
+    simulator stepped without the policy's answer or started without its acknowledgement (the run
+    is then not step-for-step the simulator's), else OK."""
     values = {"phase": phase, "episode": str(episode), "episodes": str(episodes),
               "answer timeouts": str(answer_timeouts), "goal acknowledgement timeouts": str(ack_timeouts)}
     values.update({f"outcomes: {outcome}": str(count) for outcome, count in sorted(outcomes.items())})
     played = sum(outcomes.values())
     message = f"{played} of {episodes} episodes played"
+    if peer_lost is not None:
+        return Status(f"{node}: simulation", ERROR, f"{message}; stopped: {peer_lost}", values)
     if answer_timeouts or ack_timeouts:
         return Status(f"{node}: simulation", WARN, f"{message}; {answer_timeouts} answer timeouts, "
                                                    f"{ack_timeouts} acknowledgement timeouts", values)

@@ -23,6 +23,12 @@ subscriptions stay RELIABLE (in lockstep a lost answer is a step with a zero act
 logs its topics at start-up and publishes ``/diagnostics`` at 1 Hz: the rates and ages of its
 inputs, the phase, the episode, outcomes so far and answer / acknowledgement timeouts
 (:func:`crowdnav_dsrnn.health.simulation_status`).
+
+A dead policy (nothing from it for ``peer_timeout`` wall seconds while the simulator waits on it,
+:class:`~sim_bridge.episodes.Stepper`) ends the run: the node logs the reason once at ERROR (its
+/diagnostics status turns ERROR, phase ``peer_lost``), plays no further step and exits with code 1
+(:attr:`CrowdSimNode.finished`), which ``crowdnav graph`` reports as a failed run with the node's
+last log lines.
 """
 
 from __future__ import annotations
@@ -34,6 +40,7 @@ import time
 from geometry_msgs.msg import PoseStamped, Twist
 from nav_msgs.msg import Odometry
 from rclpy.node import Node
+from rclpy.task import Future
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import CameraInfo, Image
 from std_msgs.msg import String
@@ -53,10 +60,18 @@ from sim_bridge.synthetic_camera import SyntheticCamera
 
 
 class CrowdSimNode(Node):
-    """The sim bridge node (see the module docstring)."""
+    """The sim bridge node (see the module docstring).
+
+    Attributes
+    ----------
+    finished : done with the node's exit code (1) when the run has stopped on a dead policy;
+        :func:`~crowdnav_dsrnn.nodes.common.run_node` spins until then.
+    """
 
     def __init__(self, **kwargs):
         super().__init__("crowdsim_node", **kwargs)
+        self.finished = Future()
+        self._peer_lost: str | None = None
         self._throttle = WarningThrottle(self.get_logger())
         # Everything defines the episodes being played: no change after start-up.
         self._params = DataclassParameters(self, CrowdSimNodeConfig,
@@ -126,6 +141,10 @@ class CrowdSimNode(Node):
         self._handle(self._stepper.on_goal_status(stamp, time.monotonic()))
 
     def _handle(self, events: Events) -> None:
+        if events.peer_lost is not None:
+            self._peer_lost = events.peer_lost
+            self.get_logger().error(events.peer_lost)
+            self.finished.set_result(1)
         for kind, warning in events.warnings:
             self._timeouts[kind] = self._timeouts.get(kind, 0) + 1
             self._throttle.warn(kind, warning)
@@ -158,7 +177,7 @@ class CrowdSimNode(Node):
         return [simulation_status(self.get_name(), phase=self._stepper.phase, episode=self._runner.index,
                                   episodes=self._params.config.num_episodes, outcomes=self._outcomes,
                                   answer_timeouts=self._timeouts["answer timeout"],
-                                  ack_timeouts=self._timeouts["ack timeout"])]
+                                  ack_timeouts=self._timeouts["ack timeout"], peer_lost=self._peer_lost)]
 
     def _camera_info(self, stamp_ns: int) -> CameraInfo:
         return camera_messages.intrinsics_to_camera_info(self._camera.intrinsics, ri.ns_to_stamp(stamp_ns),

@@ -28,6 +28,17 @@ nanoseconds. An episode goes
 Before the first episode, lockstep also waits for the graph (the node reports when its
 publishers and the cmd_vel subscription are matched). In lockstep without timeouts the
 episode depends on nothing but the seed and the policy, whatever the machine's speed.
+
+A policy that stopped answering (killed, hung, or ignoring the simulator's messages) is a dead
+peer. The stepper waits on the policy for its goal acknowledgement, in lockstep for each answer,
+and in real time, after an acknowledgement timeout, for any message at all. When, during such a
+wait, nothing has come from the policy (no cmd_vel, no goal status) for ``peer_timeout`` wall
+seconds, counted from its last message or the wait's beginning if later, the phase becomes
+``peer_lost`` and the run stops there: the episode in play gets no outcome (a frozen robot's
+episode is no result), and the node exits with an error. Answer timeouts before that still step
+with a zero action, as above. Time the stepper spends on its own (pacing after an answer,
+real-time stepping after an acknowledgement) is not a wait, and a policy never heard from nor
+connected is absent, not dead (real time has no graph wait: the policy may start later).
 """
 
 from __future__ import annotations
@@ -71,6 +82,10 @@ class CrowdSimNodeConfig:
     ignored (real time); the action is then zero."""
     goal_ack_timeout: float = 10.0
     """Wall seconds to wait for the policy's goal acknowledgement before starting anyway."""
+    peer_timeout: float = 60.0
+    """Wall seconds without a cmd_vel or goal status from the policy while waiting on it (its goal
+    acknowledgement, its answer in lockstep) after which it counts as dead: logged once, no outcome
+    for the episode in play, and the node exits with code 1."""
     apply_fov: bool = False
     """Publish only the humans inside the robot's FoV (as a camera would); False = all (the policy
     applies its FoV itself, exactly as the simulator does)."""
@@ -98,7 +113,7 @@ class CrowdSimNodeConfig:
             raise ValueError(f"real_time_factor must be >= 0, got {self.real_time_factor}")
         if self.real_time_factor == 0.0 and not self.lockstep:
             raise ValueError("real_time_factor 0 (as fast as possible) needs lockstep: true")
-        for name in ("answer_timeout", "goal_ack_timeout"):
+        for name in ("answer_timeout", "goal_ack_timeout", "peer_timeout"):
             value = getattr(self, name)
             if not (math.isfinite(value) and value > 0.0):
                 raise ValueError(f"{name} must be a positive number, got {value}")
@@ -256,6 +271,8 @@ class Events:
     """Publish only the clock, at this time (real time: the mid-step tick)."""
     warnings: list[tuple[str, str]] = field(default_factory=list)
     """(kind, message): kinds "ack timeout", "answer timeout"."""
+    peer_lost: str | None = None
+    """Why the policy counts as dead (the run stops here): the error to report, once."""
     done: bool = False
     """Every episode has been played."""
 
@@ -265,6 +282,7 @@ class Stepper:
     seconds of a monotonic clock."""
 
     WAIT_GRAPH, WAIT_ACK, WAIT_ANSWER, RUNNING, DONE = "wait_graph", "wait_ack", "wait_answer", "running", "done"
+    PEER_LOST = "peer_lost"
 
     def __init__(self, config: CrowdSimNodeConfig, runner: EpisodeRunner):
         self.config = config
@@ -278,6 +296,9 @@ class Stepper:
         self._goal_stamp_ns = -1
         self._mid_step_pending = False
         self._timeouts = 0
+        self._heard = -math.inf  # wall time of the policy's last message (or of its connection)
+        self._waiting = False  # the stepper waits on the policy
+        self._wait_start = -math.inf
 
     @property
     def goal_stamp_ns(self) -> int:
@@ -300,8 +321,20 @@ class Stepper:
     # -- events -------------------------------------------------------------------------
     def on_timer(self, now: float, graph_ready: bool = True) -> Events:
         events = Events()
+        silence = now - max(self._heard, self._wait_start)
+        if self._waiting and math.isfinite(self._heard) and silence > self.config.peer_timeout:
+            self.phase = self.PEER_LOST
+            self._waiting = False
+            events.peer_lost = (f"no cmd_vel or goal status from the policy for {silence:.1f} s "
+                                f"(peer_timeout {self.config.peer_timeout:g} s) while waiting on it: the policy "
+                                "node died, hangs or ignores the simulator's messages; episode "
+                                f"{self.runner.index} (case {self.runner.cases[self.runner.index]}) is not scored, "
+                                "the run stops")
+            return events
         if self.phase == self.WAIT_GRAPH:
             if graph_ready or not self.config.lockstep:
+                if graph_ready:
+                    self._heard = now  # the policy is connected: from now on its silence counts
                 self._start_episode(now, events)
         elif self.phase == self.WAIT_ACK:
             if now - self._ack_start > self.config.goal_ack_timeout:
@@ -332,33 +365,47 @@ class Stepper:
     def on_goal_status(self, goal_stamp_ns: int | None, now: float) -> Events:
         """The policy reports the goal it is driving to (its stamp), or None."""
         events = Events()
+        self._heard = now
         if self.phase == self.WAIT_ACK and goal_stamp_ns == self._goal_stamp_ns:
+            self._waiting = False
             self._publish_state(now, events)
         return events
 
     def on_cmd(self, linear_x: float, linear_y: float, angular_z: float, now: float) -> Events:
         events = Events()
+        self._heard = now
         self._cmd = np.array([linear_x, linear_y, angular_z], dtype=np.float64)
         self._cmd_time = now
+        if self.phase == self.RUNNING:
+            self._waiting = False
         if self.phase == self.WAIT_ANSWER and not self._answered:
             self._answered = True
+            self._waiting = False
             if now >= self._state_time + self._pace():
                 self._advance(self._cmd, now, events)
         return events
 
     # -- transitions ----------------------------------------------------------------------
+    def _wait_on_peer(self, now: float) -> None:
+        """A wait on the policy begins (one already under way, after a timeout, goes on)."""
+        if not self._waiting:
+            self._waiting = True
+            self._wait_start = now
+
     def _pace(self) -> float:
         return 0.0 if self.config.real_time_factor == 0.0 else self.period
 
     def _start_episode(self, now: float, events: Events) -> None:
         if not self.runner.start_next():
             self.phase = self.DONE
+            self._waiting = False
             events.done = True
             return
         self._goal_stamp_ns = self.runner.stamp_ns
         self._timeouts = 0
         self.phase = self.WAIT_ACK
         self._ack_start = self._goal_time = now
+        self._wait_on_peer(now)
         events.publish_goal = True
 
     def _publish_state(self, now: float, events: Events) -> None:
@@ -367,6 +414,8 @@ class Stepper:
         self._answered = False
         self._mid_step_pending = True
         self.phase = self.WAIT_ANSWER if self.config.lockstep else self.RUNNING
+        if self.config.lockstep:
+            self._wait_on_peer(now)
 
     def _advance(self, cmd: np.ndarray, now: float, events: Events) -> None:
         record = self.runner.step(self.runner.action_from_twist(*cmd))

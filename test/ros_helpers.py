@@ -17,9 +17,11 @@ from crowdnav_dsrnn.nodes import qos
 HANG_BOUND_S = 600.0
 """Wall seconds after which a wait gives up: the outcome is not coming (not: it is slow)."""
 
-PATIENT_SIM_BRIDGE = {"answer_timeout": HANG_BOUND_S, "goal_ack_timeout": HANG_BOUND_S}
+PATIENT_SIM_BRIDGE = {"answer_timeout": HANG_BOUND_S, "goal_ack_timeout": HANG_BOUND_S,
+                      "peer_timeout": HANG_BOUND_S}
 """crowdsim_node parameters that make lockstep wait for every answer and acknowledgement, however
-loaded the machine: a test then depends on outcomes only (a timeout would step with a zero action)."""
+loaded the machine: a test then depends on outcomes only (a timeout would step with a zero action,
+a slow policy would be taken for a dead one)."""
 
 
 def spin_until(executor, predicate, what: str = "the nodes") -> None:

@@ -55,6 +55,8 @@ EXECUTABLES = _executables()
 # each stops at start-up with exit code 1 and a message naming the problem (no ROS graph needed).
 NODE_START_FAILURES = {
     "crowdnav_dsrnn/policy_node": ("model:=/nonexistent/model.pt", "model file not found: /nonexistent/model.pt"),
+    # The managed node loads its model at configure: it starts with any model, not with a bad parameter.
+    "crowdnav_dsrnn/policy_lifecycle_node": ("max_humans_bytes:=10", "max_humans_bytes must be at least 1024"),
     "crowdnav_dsrnn/localization_node": ("silence_timeout:=-1.0", "silence_timeout must be a positive number"),
     "sim_bridge/crowdsim_node": ("num_episodes:=0", "test cases must lie in 0..999"),
     "crowdnav_dsrnn/perception_node": ("model:=/nonexistent.cfg", "detector model not found: /nonexistent.cfg"),

@@ -46,6 +46,8 @@ from crowdnav_dsrnn.sim.observation import DEFAULT_HUMAN_RADIUS, HumanMemory, bu
 HUMANS_PER_SLOT = 4
 """A humans message is cut to the nearest ``HUMANS_PER_SLOT`` x (number of human slots) humans
 before slot assignment: the slots keep the nearest anyway, and the cut bounds the work per message."""
+MIN_HUMANS_BYTES = 1024
+"""The smallest ``max_humans_bytes``: a humans message with its DELETEALL marker and a few humans."""
 WATCHDOG_LEAD = 0.05
 """Seconds (at most a tenth of ``input_timeout``) before ``input_timeout`` at which inputs count as
 stale, so that a watchdog callback running up to this late still stops within ``input_timeout``."""
@@ -88,6 +90,12 @@ class PolicyNodeConfig:
     ros2_control's diff_drive_controller takes it, instead of geometry_msgs/Twist."""
     base_frame: str = "base_link"
     """frame_id of the stamped commands (stamped_cmd_vel)."""
+    max_humans_bytes: int = 65536
+    """A humans message larger than this (serialized bytes) is dropped before it is deserialised,
+    with a throttled warning, which bounds the work per message (the humans then go stale as if the
+    message were lost). A tracked human's marker is about 230 bytes and takes about 0.14 ms to
+    deserialise (bench/humans_message_cost.py): the default is about 280 humans, about 40 ms; the
+    policy keeps the nearest 4 per human slot anyway."""
 
     def __post_init__(self) -> None:
         if not self.model:
@@ -103,6 +111,9 @@ class PolicyNodeConfig:
             value = getattr(self, name)
             if not (math.isfinite(value) and value >= 0.0):
                 raise ValueError(f"{name} must be >= 0, got {value}")
+        if self.max_humans_bytes < MIN_HUMANS_BYTES:
+            raise ValueError(f"max_humans_bytes must be at least {MIN_HUMANS_BYTES} (an empty humans message), "
+                             f"got {self.max_humans_bytes}")
 
 
 def _tighter(a: float, b: float) -> float:

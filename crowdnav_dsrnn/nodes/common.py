@@ -173,33 +173,42 @@ class NodeHealth:
         self._statuses = statuses
         self._silence_timeout = silence_timeout
         self.inputs: list[health.InputMonitor] = []
+        self._monitors: dict[Any, health.InputMonitor] = {}  # subscription -> its monitor
         self._pub = node.create_publisher(DiagnosticArray, ri.DIAGNOSTICS, qos.DIAGNOSTICS_QOS)
         # Steady time: the reports and warnings go on when a simulated clock stands still.
         self._timer = node.create_timer(health.DIAGNOSTICS_PERIOD, guarded(throttle, self._report),
                                         clock=Clock(clock_type=ClockType.STEADY_TIME))
 
-    def subscribe(self, msg_type, topic: str, callback: Callable, qos_profile: QoSProfile, expected: bool = True):
+    def subscribe(self, msg_type, topic: str, callback: Callable, qos_profile: QoSProfile, expected: bool = True,
+                  raw: bool = False):
         """``node.create_subscription`` whose arrivals ``inputs`` counts (every message, also one
-        the callback then rejects)."""
+        the callback then rejects). With ``raw`` the callback gets the serialized message (bytes)."""
         monitor = None
 
         def on_message(msg):
             monitor.received(time.monotonic())
             callback(msg)
 
-        subscription = self._node.create_subscription(msg_type, topic, on_message, qos_profile)
+        subscription = self._node.create_subscription(msg_type, topic, on_message, qos_profile, raw=raw)
         monitor = health.InputMonitor(subscription.topic_name, time.monotonic(), expected)
         self.inputs.append(monitor)
+        self._monitors[subscription] = monitor
         return subscription
 
+    def unsubscribe(self, subscription) -> None:
+        """Destroy a subscription made by :meth:`subscribe`; its input is no longer reported."""
+        self.inputs.remove(self._monitors.pop(subscription))
+        self._node.destroy_subscription(subscription)
+
     def log_interface(self) -> None:
-        """Log the start-up line: every subscription and publisher, by resolved name."""
+        """Log the start-up line: every subscription and publisher, by resolved name (/diagnostics last)."""
         node = self._node
         subscriptions = [(s.topic_name, _type_name(s.msg_type),
                           "reliable" if s.qos_profile.reliability == ReliabilityPolicy.RELIABLE else "best effort")
                          for s in node.subscriptions]
         publishers = [(p.topic_name, _type_name(p.msg_type)) for p in node.publishers
-                      if p.topic_name != "/parameter_events"]
+                      if p.topic_name != "/parameter_events" and p is not self._pub]
+        publishers.append((self._pub.topic_name, _type_name(self._pub.msg_type)))
         node.get_logger().info(health.describe_interface(node.get_name(), subscriptions, publishers))
 
     def _report(self) -> None:
@@ -219,7 +228,9 @@ def run_node(make_node: Callable[[], Any], name: str, startup_errors: tuple[type
     """The Jazzy ``main()`` idiom shared by every node: init, build, spin, clean shutdown.
 
     A node that cannot start (``startup_errors``: invalid parameters, missing files) logs one
-    fatal line and returns 1 instead of a traceback.
+    fatal line and returns 1 instead of a traceback. A node with a ``finished`` future (an
+    rclpy.task.Future) spins until it is done and returns its result, the exit code; every other
+    node spins until shut down and returns 0.
     """
     import rclpy
     from rclpy.executors import ExternalShutdownException
@@ -235,11 +246,17 @@ def run_node(make_node: Callable[[], Any], name: str, startup_errors: tuple[type
         rclpy.logging.get_logger(name).fatal(str(exc))
         rclpy.try_shutdown()
         return 1
+    finished = getattr(node, "finished", None)
+    code = 0
     try:
-        rclpy.spin(node)
+        if finished is None:
+            rclpy.spin(node)
+        else:
+            rclpy.spin_until_future_complete(node, finished)
+            code = int(finished.result()) if finished.done() else 0
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
         node.destroy_node()
         rclpy.try_shutdown()
-    return 0
+    return code
