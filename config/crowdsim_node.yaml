@@ -12,8 +12,10 @@ crowdsim_node:
     lockstep: true
     answer_timeout: 5.0
     goal_ack_timeout: 10.0
-    # Nothing from the policy (cmd_vel, goal status) for this long while waiting on it: it is dead,
-    # the run stops with an error (exit code 1) instead of playing frozen-robot episodes.
+    # Nothing from the policy (cmd_vel, goal status) for this long while waiting on it (in real time
+    # all through an episode, the goal re-published as a probe after each second of silence): it is
+    # dead, the run stops with an error (exit code 1) instead of playing frozen-robot episodes.
+    # An episode with a step the policy did not command (answer_timeout) is published "scored": false.
     peer_timeout: 60.0
     # true = publish only the humans inside the robot's FoV, as a camera would.
     apply_fov: false

@@ -14,8 +14,11 @@ localization_node:
     nav_frame: odom
     base_frame: base_link
     max_speed: 3.0
-    # realsense-ros reports 0.01 x 10^(3 - confidence): 0.01 at high confidence, 0.1 at medium.
-    max_position_variance: 0.05
+    # A pose whose x or y standard deviation (m, sqrt of the pose covariance's diagonal) is above
+    # this is dropped as low confidence. Kobuki wheel odometry publishes a fixed 0.1 m^2 (0.32 m);
+    # realsense-ros's T265 0.01 x 10^(3 - confidence) m^2: 0.1 m high, 0.32 m medium, 1 m low.
+    # Raise it for a source whose covariance grows without bound (an EKF fed velocities only).
+    max_position_std: 0.5
     # Inputs (crowdnav_dsrnn.health.NodeIOConfig): false = BEST_EFFORT, which matches best-effort
     # (sensor-data QoS) and reliable publishers; true = RELIABLE, reliable publishers only (the
     # simulated graph sets it). Warn "no messages on <topic> for N s" after silence_timeout (wall s).

@@ -10,7 +10,9 @@ policy_node:
     model: dsrnn_turtlebot.pt
     experiment: turtlebot
     lockstep: false
-    nav_frame: odom
+    # Not `odom`: the Kobuki driver owns that frame (turtlebot.launch.py sets crowdnav_odom on
+    # localization_node and perception_node too).
+    nav_frame: crowdnav_odom
     input_timeout: 0.5
     # The paper's TurtleBot stopped within 0.6 m of its goal.
     goal_tolerance: 0.6

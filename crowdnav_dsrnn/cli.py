@@ -8,6 +8,7 @@
 ``graph``      the whole ROS graph (three node processes) on simulator test cases
 ``replay``     play an MCAP bag (``graph --record``, ``ros2 bag record``) with its clock into nodes
 ``report``     the paper's figures and Table I from committed evaluation files
+``failures``   re-play an evaluation's collisions and timeouts and classify them
 ``curve``      plot a training curve (progress.csv) as a PNG
 ``export``     ship a run's best checkpoint as models/<name>.pt with its config and curve
 ``demo``       the main job of the README (see :mod:`crowdnav_dsrnn.demo`)
@@ -31,14 +32,15 @@ def _version(args: argparse.Namespace) -> int:
     return 0
 
 
-def make_policy(spec: str, sim_config):
-    """The policy of ``orca``, ``sf`` or a trained checkpoint, driving ``sim_config``'s robot
-    (:func:`crowdnav_dsrnn.methods.load_method`)."""
+def make_method(spec: str, sim_config):
+    """The method ``orca``, ``sf`` or a trained checkpoint, driving ``sim_config``'s robot, with
+    the experiment it then plays (:func:`crowdnav_dsrnn.methods.load_method`: a model keeps its
+    observation convention)."""
     from crowdnav_dsrnn.methods import load_method
     from crowdnav_dsrnn.paths import ModelNotFoundError
 
     try:
-        return load_method(spec, sim_config).policy
+        return load_method(spec, sim_config)
     except ModelNotFoundError:
         raise SystemExit(f"error: policy {spec!r} is neither a baseline (orca, sf) nor an existing checkpoint "
                          f"file") from None
@@ -48,10 +50,13 @@ def _sim(args: argparse.Namespace) -> int:
     from crowdnav_dsrnn.eval.record import record_episode
     from crowdnav_dsrnn.seeds import case_seed
     from crowdnav_dsrnn.sim import render
+    from crowdnav_dsrnn.sim.config import load_sim_config, with_fidelity
     from crowdnav_dsrnn.sim.env import CrowdSimEnv
 
-    env = CrowdSimEnv(args.experiment)
-    policy = make_policy(args.policy, env.config)
+    method = make_method(args.policy, with_fidelity(load_sim_config(args.experiment), args.fidelity))
+    # The episodes play what the method resolved to (a model's heading rule, its observation frame).
+    env = CrowdSimEnv(method.sim_config)
+    policy = method.policy
     out = Path(args.out)
     print(f"{'case':>6s} {'seed':>6s} {'outcome':>10s} {'time (s)':>9s} {'return':>8s}")
     for k in range(args.episodes):
@@ -87,6 +92,8 @@ def _demo(args: argparse.Namespace) -> int:
 
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser with every subcommand registered."""
+    from crowdnav_dsrnn.eval.evaluate import FIDELITY_HELP
+
     parser = argparse.ArgumentParser(prog="crowdnav", description="Robot crowd navigation with DS-RNN.")
     # Read by main() wherever it stands; declared here so that --help lists it.
     parser.add_argument("--debug", action="store_true", help="show the traceback of a user error")
@@ -99,6 +106,7 @@ def build_parser() -> argparse.ArgumentParser:
     sim.add_argument("--experiment", default="fov360",
                      help="experiment name (fov90, fov180, fov360, group10, group15, group20) or YAML path")
     sim.add_argument("--policy", default="orca", help="orca, sf, or the path of a trained model")
+    sim.add_argument("--fidelity", help=FIDELITY_HELP)
     sim.add_argument("--episodes", type=positive_int, default=1, help="number of test cases to run")
     sim.add_argument("--first-case", type=nonnegative_int, default=0, help="first test case k (seed 1000 + k)")
     sim.add_argument("--out", default="outputs/sim", help="directory for PNG/GIF files")
@@ -150,6 +158,12 @@ def build_parser() -> argparse.ArgumentParser:
 
     add_deploy_arguments(deploy)
     deploy.set_defaults(func=main_deploy)
+
+    failures = subparsers.add_parser("failures", help="re-play an evaluation's collisions and timeouts and classify them")
+    from crowdnav_dsrnn.eval.failures import add_failures_arguments, main_failures
+
+    add_failures_arguments(failures)
+    failures.set_defaults(func=main_failures)
 
     curve = subparsers.add_parser("curve", help="plot a run's training curve (progress.csv) as a PNG")
     curve.add_argument("run", help="run directory or progress.csv")

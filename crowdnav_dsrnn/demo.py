@@ -21,8 +21,7 @@ from crowdnav_dsrnn.paths import EXPERIMENTS
 
 
 def _shipped_model() -> Path | None:
-    from crowdnav_dsrnn.graph import DEFAULT_MODEL
-    from crowdnav_dsrnn.paths import models_dir
+    from crowdnav_dsrnn.paths import DEFAULT_MODEL, models_dir
 
     try:
         path = models_dir() / DEFAULT_MODEL

@@ -238,16 +238,19 @@ def perception_status(node: str, *, fps: float, totals: dict[str, int], skipped:
 
 
 def simulation_status(node: str, *, phase: str, episode: int, episodes: int, outcomes: dict[str, int],
-                      answer_timeouts: int, ack_timeouts: int, peer_lost: str | None = None) -> Status:
-    """``"<node>: simulation"``: the episode being played and the outcomes so far. Level: ERROR
-    once the policy counts as dead (``peer_lost``: why; the run has stopped), WARN once the
-    simulator stepped without the policy's answer or started without its acknowledgement (the run
-    is then not step-for-step the simulator's), else OK."""
+                      answer_timeouts: int, ack_timeouts: int, peer_lost: str | None = None,
+                      unscored: int = 0) -> Status:
+    """``"<node>: simulation"``: the episode being played and the outcomes so far (of the scored
+    episodes; ``unscored``: played but not scored, :mod:`sim_bridge.episodes`). Level: ERROR once
+    the policy counts as dead (``peer_lost``: why; the run has stopped), WARN once the simulator
+    stepped without the policy's answer or started without its acknowledgement (the run is then not
+    step-for-step the simulator's), else OK."""
     values = {"phase": phase, "episode": str(episode), "episodes": str(episodes),
-              "answer timeouts": str(answer_timeouts), "goal acknowledgement timeouts": str(ack_timeouts)}
+              "answer timeouts": str(answer_timeouts), "goal acknowledgement timeouts": str(ack_timeouts),
+              "episodes not scored": str(unscored)}
     values.update({f"outcomes: {outcome}": str(count) for outcome, count in sorted(outcomes.items())})
-    played = sum(outcomes.values())
-    message = f"{played} of {episodes} episodes played"
+    played = sum(outcomes.values()) + unscored
+    message = f"{played} of {episodes} episodes played" + (f" ({unscored} not scored)" if unscored else "")
     if peer_lost is not None:
         return Status(f"{node}: simulation", ERROR, f"{message}; stopped: {peer_lost}", values)
     if answer_timeouts or ack_timeouts:

@@ -2,8 +2,10 @@
 
 ``ros2 launch`` is not on PyPI, so ``crowdnav graph`` starts the nodes itself; the installed
 launch files (``share/crowdnav_dsrnn/launch/*.launch.py``) build their ``launch_ros`` actions from
-the same :class:`NodeSpec` lists, so node names, executables, parameter files and remaps cannot
-drift apart. Each node also lists the topics it publishes (:class:`Topic`), which ``crowdnav graph
+the same :class:`NodeSpec` lists and declare the :class:`LaunchArgument` lists here
+(:data:`SIM_ARGUMENTS`, :data:`TURTLEBOT_ARGUMENTS`: ``turtlebot.launch.py lifecycle:=true`` starts
+the managed :data:`POLICY_LIFECYCLE`), so node names, executables, parameter files, remaps and
+arguments cannot drift apart. Each node also lists the topics it publishes (:class:`Topic`), which ``crowdnav graph
 --record`` records and the RViz config (``config/crowdnav.rviz``) shows. This module is plain
 Python (no ``launch`` import): tests check every name in it against a ``colcon build`` and the
 topics against the running nodes.
@@ -70,6 +72,18 @@ class NodeSpec:
     """(name, value) parameters set on top of ``params_file``: what this graph needs of the node."""
     publishes: tuple[Topic, ...] = ()
     """The topics the node publishes (before remaps)."""
+    managed: bool = False
+    """A managed (lifecycle) node: the launch files start it as ``launch_ros.actions.LifecycleNode``;
+    it starts unconfigured, for a lifecycle manager or ``ros2 lifecycle set``."""
+
+
+@dataclass(frozen=True)
+class LaunchArgument:
+    """A launch file's argument (``ros2 launch crowdnav_dsrnn <file> name:=value``)."""
+
+    name: str
+    default: str
+    description: str
 
 
 LOCALIZATION = NodeSpec("localization_node", "crowdnav_dsrnn", "localization_node",
@@ -81,6 +95,10 @@ PERCEPTION = NodeSpec("perception_node", "crowdnav_dsrnn", "perception_node", "p
                       "config/perception_node.yaml", publishes=PERCEPTION_TOPICS)
 CROWDSIM = NodeSpec("crowdsim_node", "sim_bridge", "crowdsim_node", "sim_bridge.crowdsim_node",
                     "config/crowdsim_node.yaml", publishes=CROWDSIM_TOPICS)
+POLICY_LIFECYCLE = replace(POLICY, executable="policy_lifecycle_node",
+                           module="crowdnav_dsrnn.nodes.policy_lifecycle_node", managed=True)
+"""policy_node as a managed node (:mod:`crowdnav_dsrnn.nodes.policy_lifecycle_node`): the same node
+name, parameters and topics; ``configure`` loads the model, ``activate`` starts commanding."""
 ALL_NODES = (LOCALIZATION, POLICY, PERCEPTION, CROWDSIM)
 
 REALSENSE_4X = (
@@ -101,6 +119,10 @@ KOBUKI_CMD_VEL = "/commands/velocity"
 """The Kobuki driver's velocity input."""
 WHEEL_ODOMETRY = "/odom"
 """The Kobuki driver's wheel odometry."""
+ROBOT_NAV_FRAME = (("nav_frame", "crowdnav_odom"),)
+"""The robot graph's navigation frame. The Kobuki driver already owns ``odom`` (``odom ->
+base_footprint``), and ours is another frame (re-zeroed where the graph starts, or the odometry
+source's own): one name each, so that RViz and tf users never take one for the other."""
 
 
 def sim_graph(perception: bool = False) -> list[NodeSpec]:
@@ -116,13 +138,41 @@ def sim_graph(perception: bool = False) -> list[NodeSpec]:
     return [CROWDSIM, localization, replace(policy, remaps=((ri.HUMANS, ri.SIM_HUMANS),))]
 
 
-def turtlebot_graph(odometry: str = WHEEL_ODOMETRY, cmd_vel: str = KOBUKI_CMD_VEL) -> list[NodeSpec]:
+SIM_ARGUMENTS = (
+    LaunchArgument("perception", "false", "true: humans from perception_node on the synthetic camera"),
+)
+"""sim.launch.py's arguments."""
+TURTLEBOT_ARGUMENTS = (
+    LaunchArgument("odometry", WHEEL_ODOMETRY, "nav_msgs/Odometry topic"),
+    LaunchArgument("cmd_vel", KOBUKI_CMD_VEL, "the base's velocity input"),
+    LaunchArgument("lifecycle", "false",
+                   "true: the policy as a managed node (policy_lifecycle_node, same name, parameters and topics), "
+                   "which starts unconfigured and commands once configured and activated (a lifecycle manager, or "
+                   "ros2 lifecycle set /policy_node configure, then activate); false: policy_node, commanding at once"),
+)
+"""turtlebot.launch.py's arguments, in :func:`turtlebot_graph`'s order."""
+
+
+def launch_flag(name: str, text: str) -> bool:
+    """A launch argument's boolean value (true / false, as ``ros2 launch`` users write it; also 1 / 0)."""
+    value = text.strip().lower()
+    if value not in ("true", "false", "1", "0"):
+        raise ValueError(f"launch argument {name}:={text!r}: must be true or false")
+    return value in ("true", "1")
+
+
+def turtlebot_graph(odometry: str = WHEEL_ODOMETRY, cmd_vel: str = KOBUKI_CMD_VEL,
+                    lifecycle: bool = False) -> list[NodeSpec]:
     """The real TurtleBot: localization on the base's odometry, perception on realsense-ros 4.x,
-    the policy with ``config/turtlebot.yaml`` into the Kobuki's velocity input."""
+    the policy with ``config/turtlebot.yaml`` into the Kobuki's velocity input (with ``lifecycle``
+    the managed :data:`POLICY_LIFECYCLE`; arguments: :data:`TURTLEBOT_ARGUMENTS`), all three in
+    the navigation frame :data:`ROBOT_NAV_FRAME`."""
+    policy = POLICY_LIFECYCLE if lifecycle else POLICY
     return [
-        replace(LOCALIZATION, remaps=((ri.CAMERA_ODOM, odometry),)),
-        replace(PERCEPTION, remaps=REALSENSE_4X),
-        replace(POLICY, params_file="config/turtlebot.yaml", remaps=((ri.CMD_VEL, cmd_vel),)),
+        replace(LOCALIZATION, remaps=((ri.CAMERA_ODOM, odometry),), parameters=ROBOT_NAV_FRAME),
+        replace(PERCEPTION, remaps=REALSENSE_4X, parameters=ROBOT_NAV_FRAME),
+        replace(policy, params_file="config/turtlebot.yaml", remaps=((ri.CMD_VEL, cmd_vel),),
+                parameters=ROBOT_NAV_FRAME),
     ]
 
 

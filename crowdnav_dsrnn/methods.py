@@ -2,11 +2,14 @@
 
 Every entry point that runs "orca, sf or a model file" (``crowdnav sim``, ``crowdnav evaluate``,
 the policy node, ``crowdnav graph``'s simulator comparison, the report's figures) resolves it
-here, so they all drive the same policy on the same experiment.
+here, so they all drive the same policy on the same experiment. ``crowdnav graph``, which hands
+the method to its policy node, reads what it names with :func:`method_source`.
 
 A model plays its training experiment unless another one is given; then it must fit that robot
 (:func:`check_model_fits`), and a holonomic model on a differential-drive robot goes through
-:class:`~crowdnav_dsrnn.policies.DiffDriveAdapter` (:func:`model_policy`). Networks are wrapped in
+:class:`~crowdnav_dsrnn.policies.DiffDriveAdapter` (:func:`model_policy`). Whatever it plays, a
+model keeps the observation convention it was trained with, its heading rule
+(:func:`with_model_convention`). Networks are wrapped in
 :class:`~crowdnav_dsrnn.rl.rollout.TorchPolicyAdapter` (the mean action, hidden state kept).
 """
 
@@ -15,11 +18,12 @@ from __future__ import annotations
 import dataclasses
 import os
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any
 
 from crowdnav_dsrnn.paths import resolve_model
 from crowdnav_dsrnn.policies import BASELINES, make_baseline
-from crowdnav_dsrnn.sim.config import SimConfig, from_dict, load_sim_config, to_dict, with_sensing
+from crowdnav_dsrnn.sim.config import SimConfig, from_dict, load_sim_config, to_dict, with_fidelity, with_sensing
 
 BASELINE_NAMES = tuple(BASELINES)
 
@@ -41,6 +45,16 @@ class Method:
     """The checkpoint's metadata (:func:`~crowdnav_dsrnn.rl.checkpoint.load_policy`); None for a baseline."""
     extra: dict[str, Any] = field(default_factory=dict)
     """Notes for an evaluation summary (the adapter used)."""
+
+
+def with_model_convention(trained: SimConfig, target: SimConfig) -> SimConfig:
+    """``target`` with the observation convention a model was trained with (``trained``): its
+    heading rule (``fidelity.heading``), whatever the experiment or the command line asks for, so
+    the network always sees the robot node's theta and the FoV the way it learned them. A
+    checkpoint written before the switch existed has our rule (the default)."""
+    if target.fidelity.heading == trained.fidelity.heading:
+        return target
+    return dataclasses.replace(target, fidelity=dataclasses.replace(target.fidelity, heading=trained.fidelity.heading))
 
 
 def check_model_fits(path, trained: SimConfig, target: SimConfig) -> None:
@@ -96,8 +110,42 @@ def value_policy(network, meta: dict[str, Any], sim_config: SimConfig):
             {**extra, "adapter": "holonomic planner on a diff-drive robot (DiffDriveAdapter)"})
 
 
+@dataclass(frozen=True)
+class MethodSource:
+    """What a method spec names, read without building its policy (:func:`method_source`): for
+    callers that hand the method on to another process, such as ``crowdnav graph``'s nodes."""
+
+    spec: str
+    """The baseline's name, or the checkpoint's absolute path."""
+    experiment: str
+    """The name of the experiment it plays by default: the stem of a model's training experiment
+    (``model`` if its training config names none), fov360 for a baseline."""
+    sim_config: dict[str, Any] | None
+    """That experiment as the checkpoint stores it (the simulator's config as a dict); None for a
+    baseline, whose fov360 is read from ``config/``."""
+
+
+def method_source(spec: str | os.PathLike) -> MethodSource:
+    """The baseline or checkpoint ``spec`` names (as :func:`load_method` resolves it) and the
+    experiment it was trained on.
+
+    Raises
+    ------
+    crowdnav_dsrnn.paths.ModelNotFoundError, crowdnav_dsrnn.rl.checkpoint.CheckpointError
+        No such model file; not a checkpoint.
+    """
+    if str(spec) in BASELINE_NAMES:
+        return MethodSource(str(spec), "fov360", None)
+    from crowdnav_dsrnn.rl.checkpoint import load_checkpoint
+
+    path = resolve_model(spec).resolve()
+    payload = load_checkpoint(path)
+    name = Path(str((payload.get("config") or {}).get("experiment") or "model")).stem
+    return MethodSource(str(path), name, payload["sim_config"])
+
+
 def load_method(spec: str | os.PathLike, experiment: str | os.PathLike | SimConfig | None = None,
-                sensing: str | os.PathLike | None = None) -> Method:
+                sensing: str | os.PathLike | None = None, fidelity: str | None = None) -> Method:
     """The method ``spec`` names: ``orca``, ``sf``, or a checkpoint (a path, or a file in models/).
 
     Parameters
@@ -107,6 +155,10 @@ def load_method(spec: str | os.PathLike, experiment: str | os.PathLike | SimConf
     experiment : what it plays (a name, a YAML path or a SimConfig); default: a model's training
         experiment, fov360 for a baseline.
     sensing : a sensing model (name or YAML path) replacing the experiment's (None: keep it).
+    fidelity : the reference-code switches replacing the experiment's: a preset (``ours``,
+        ``reference``) or a comma-separated list of switches
+        (:func:`~crowdnav_dsrnn.sim.config.fidelity_config`); None keeps the experiment's. A model
+        keeps its own heading rule either way (:func:`with_model_convention`).
 
     Raises
     ------
@@ -120,7 +172,8 @@ def load_method(spec: str | os.PathLike, experiment: str | os.PathLike | SimConf
 
     if str(spec) in BASELINE_NAMES:
         name = str(spec)
-        sim_config = with_sensing(as_config(experiment if experiment is not None else "fov360"), sensing)
+        sim_config = with_fidelity(with_sensing(as_config(experiment if experiment is not None else "fov360"),
+                                                sensing), fidelity)
         where = experiment if isinstance(experiment, (str, os.PathLike)) else "the given experiment"
         return Method(make_baseline(name, sim_config), sim_config, name, f"{name} baseline on {where or 'fov360'}")
     from crowdnav_dsrnn.rl.checkpoint import load_policy
@@ -129,7 +182,8 @@ def load_method(spec: str | os.PathLike, experiment: str | os.PathLike | SimConf
     path = resolve_model(spec)
     network, meta = load_policy(path)
     trained = meta["sim_config"]
-    target = with_sensing(trained if experiment is None else as_config(experiment), sensing)
+    target = with_fidelity(with_sensing(trained if experiment is None else as_config(experiment), sensing), fidelity)
+    target = with_model_convention(trained, target)
     check_model_fits(path, trained, target)
     kind = meta["network_config"].kind
     if kind in VALUE_KINDS:

@@ -211,7 +211,8 @@ def tracked_humans_to_markers(stamp: Time, frame_id: str, ids, positions, diamet
 
 # -- localization node ------------------------------------------------------------------------------
 def odometry_to_camera(msg: Odometry) -> CameraOdometry:
-    """A T265 odometry message; the position variance is max(var x, var y) of the pose covariance."""
+    """A T265 odometry message; the position variance is max(var x, var y) of the pose covariance
+    (NaN if either is)."""
     p, q = msg.pose.pose.position, msg.pose.pose.orientation
     v, w = msg.twist.twist.linear, msg.twist.twist.angular
     covariance = msg.pose.covariance
@@ -219,7 +220,7 @@ def odometry_to_camera(msg: Odometry) -> CameraOdometry:
         stamp=stamp_to_seconds(msg.header.stamp),
         position=np.array([p.x, p.y, p.z]), orientation=np.array([q.x, q.y, q.z, q.w]),
         linear=np.array([v.x, v.y, v.z]), angular=np.array([w.x, w.y, w.z]),
-        position_variance=float(max(covariance[0], covariance[7])))
+        position_variance=float(np.max([covariance[0], covariance[7]])))
 
 
 def planar_state_to_odometry(state: PlanarState, stamp: Time, nav_frame: str, base_frame: str,

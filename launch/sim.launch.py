@@ -2,8 +2,8 @@
 
 crowdsim_node, localization_node and policy_node (and perception_node on the synthetic camera with
 perception:=true), with the parameter files of share/crowdnav_dsrnn/config. The node list, the
-parameter files, the parameters set on top of them (reliable inputs) and the remaps come from
-crowdnav_dsrnn.launch_spec, which `crowdnav graph` uses too.
+arguments, the parameter files, the parameters set on top of them (reliable inputs) and the remaps
+come from crowdnav_dsrnn.launch_spec, which `crowdnav graph` uses too.
 """
 
 import os
@@ -14,12 +14,12 @@ from launch.actions import DeclareLaunchArgument, OpaqueFunction
 from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
 
-from crowdnav_dsrnn.launch_spec import sim_graph
+from crowdnav_dsrnn.launch_spec import SIM_ARGUMENTS, launch_flag, sim_graph
 
 
 def _nodes(context):
     share = get_package_share_directory("crowdnav_dsrnn")
-    perception = LaunchConfiguration("perception").perform(context).lower() in ("1", "true", "yes")
+    perception = launch_flag("perception", LaunchConfiguration("perception").perform(context))
     overrides = {"crowdsim_node": {"camera": perception}} if perception else {}
     return [Node(package=spec.package, executable=spec.executable, name=spec.name, output="screen",
                  parameters=[os.path.join(share, spec.params_file), dict(spec.parameters),
@@ -30,7 +30,7 @@ def _nodes(context):
 
 def generate_launch_description():
     return LaunchDescription([
-        DeclareLaunchArgument("perception", default_value="false",
-                              description="humans from perception_node on the synthetic camera"),
+        *(DeclareLaunchArgument(argument.name, default_value=argument.default, description=argument.description)
+          for argument in SIM_ARGUMENTS),
         OpaqueFunction(function=_nodes),
     ])

@@ -1,9 +1,11 @@
-"""The real TurtleBot 2i: `ros2 launch crowdnav_dsrnn turtlebot.launch.py [odometry:=/odom] [cmd_vel:=/commands/velocity]`.
+"""The real TurtleBot 2i: `ros2 launch crowdnav_dsrnn turtlebot.launch.py [odometry:=/odom] [cmd_vel:=/commands/velocity] [lifecycle:=true]`.
 
 Starts localization_node on the base's odometry, perception_node on realsense-ros 4.x's D435 topics
 (start the camera with `ros2 launch realsense2_camera rs_launch.py align_depth.enable:=true`) and
 policy_node with config/turtlebot.yaml (models/dsrnn_turtlebot.pt, the Kobuki's limits) into the
-Kobuki driver's velocity input. Node list, parameter files and remaps: crowdnav_dsrnn.launch_spec.
+Kobuki driver's velocity input; with lifecycle:=true the policy is the managed
+policy_lifecycle_node, which waits unconfigured for a lifecycle manager. Node list, arguments,
+parameter files and remaps: crowdnav_dsrnn.launch_spec.
 """
 
 import os
@@ -12,24 +14,28 @@ from ament_index_python.packages import get_package_share_directory
 from launch import LaunchDescription
 from launch.actions import DeclareLaunchArgument, OpaqueFunction
 from launch.substitutions import LaunchConfiguration
-from launch_ros.actions import Node
+from launch_ros.actions import LifecycleNode, Node
 
-from crowdnav_dsrnn.launch_spec import KOBUKI_CMD_VEL, WHEEL_ODOMETRY, turtlebot_graph
+from crowdnav_dsrnn.launch_spec import TURTLEBOT_ARGUMENTS, launch_flag, turtlebot_graph
 
 
 def _nodes(context):
     share = get_package_share_directory("crowdnav_dsrnn")
-    specs = turtlebot_graph(LaunchConfiguration("odometry").perform(context),
-                            LaunchConfiguration("cmd_vel").perform(context))
-    return [Node(package=spec.package, executable=spec.executable, name=spec.name, output="screen",
-                 parameters=[os.path.join(share, spec.params_file), dict(spec.parameters)],
-                 remappings=list(spec.remaps))
-            for spec in specs]
+    values = {argument.name: LaunchConfiguration(argument.name).perform(context) for argument in TURTLEBOT_ARGUMENTS}
+    specs = turtlebot_graph(values["odometry"], values["cmd_vel"],
+                            lifecycle=launch_flag("lifecycle", values["lifecycle"]))
+    actions = []
+    for spec in specs:
+        common = dict(package=spec.package, executable=spec.executable, name=spec.name, output="screen",
+                      parameters=[os.path.join(share, spec.params_file), dict(spec.parameters)],
+                      remappings=list(spec.remaps))
+        actions.append(LifecycleNode(namespace="", **common) if spec.managed else Node(**common))
+    return actions
 
 
 def generate_launch_description():
     return LaunchDescription([
-        DeclareLaunchArgument("odometry", default_value=WHEEL_ODOMETRY, description="nav_msgs/Odometry topic"),
-        DeclareLaunchArgument("cmd_vel", default_value=KOBUKI_CMD_VEL, description="the base's velocity input"),
+        *(DeclareLaunchArgument(argument.name, default_value=argument.default, description=argument.description)
+          for argument in TURTLEBOT_ARGUMENTS),
         OpaqueFunction(function=_nodes),
     ])

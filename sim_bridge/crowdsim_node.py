@@ -2,12 +2,14 @@
 
 Publishes ``/clock`` (rosgraph_msgs/Clock: run the other nodes with ``use_sim_time``),
 ``camera/odom/sample`` (T265-style nav_msgs/Odometry: camera = base, pose in the world frame,
-twist in the body frame), ``goal_pose`` (geometry_msgs/PoseStamped, once per episode, latched),
+twist in the body frame), ``goal_pose`` (geometry_msgs/PoseStamped, one per episode, latched;
+re-sent each second while the policy's acknowledgement, or in real time any word from it, is due),
 ``crowdsim/humans`` (ground-truth humans as tracked humans, id = slot; remap the policy's
 ``crowdnav/humans`` to it to bypass perception), ``crowdsim/markers`` (RViz scene) and
 ``crowdsim/episode`` (std_msgs/String, one JSON record per finished episode with the keys of
-:func:`crowdnav_dsrnn.rl.rollout.run_episodes` plus ``episode``, ``case`` and ``gif``; latched,
-depth 1000). Subscribes ``cmd_vel`` (geometry_msgs/Twist, base frame) and
+:func:`crowdnav_dsrnn.rl.rollout.run_episodes` plus ``episode``, ``case``, ``gif``,
+``answer_timeouts``, ``goal_acknowledged`` and ``scored``; latched, depth 1000). Subscribes
+``cmd_vel`` (geometry_msgs/Twist, base frame) and
 ``crowdnav/goal_status`` (the policy's goal acknowledgement).
 
 With ``camera: true`` it also publishes what a RealSense D435 on the robot (mount ``camera_xyz``,
@@ -25,10 +27,13 @@ inputs, the phase, the episode, outcomes so far and answer / acknowledgement tim
 (:func:`crowdnav_dsrnn.health.simulation_status`).
 
 A dead policy (nothing from it for ``peer_timeout`` wall seconds while the simulator waits on it,
-:class:`~sim_bridge.episodes.Stepper`) ends the run: the node logs the reason once at ERROR (its
-/diagnostics status turns ERROR, phase ``peer_lost``), plays no further step and exits with code 1
-(:attr:`CrowdSimNode.finished`), which ``crowdnav graph`` reports as a failed run with the node's
-last log lines.
+:class:`~sim_bridge.episodes.Stepper`; in real time that is all through an episode, the goal
+re-published after each second of silence as a probe the policy answers) ends the run: the node
+logs the reason once at ERROR (its /diagnostics status turns ERROR, phase ``peer_lost``), plays no
+further step and exits with code 1 (:attr:`CrowdSimNode.finished`), which ``crowdnav graph``
+reports as a failed run with the node's last log lines. An episode the policy did not drive
+throughout (missed commands, or no goal acknowledgement: the Stepper's scoring rule) is published
+with ``"scored": false``, logged at WARN with the reason and counted apart in /diagnostics.
 """
 
 from __future__ import annotations
@@ -98,7 +103,8 @@ class CrowdSimNode(Node):
             self._colour_pub = self.create_publisher(Image, ri.COLOUR_IMAGE, qos.IMAGE_QOS)
             self._depth_pub = self.create_publisher(Image, ri.DEPTH_IMAGE, qos.IMAGE_QOS)
             self._info_pub = self.create_publisher(CameraInfo, ri.CAMERA_INFO, qos.IMAGE_QOS)
-        self._outcomes: dict[str, int] = {}
+        self._outcomes: dict[str, int] = {}  # of the scored episodes
+        self._unscored = 0
         self._timeouts = {"answer timeout": 0, "ack timeout": 0}
         # Nothing comes at a rate of its own here (the simulator waits): no silence warnings.
         self._health = NodeHealth(self, self._throttle, self._diagnostics, lambda: None)
@@ -149,9 +155,14 @@ class CrowdSimNode(Node):
             self._timeouts[kind] = self._timeouts.get(kind, 0) + 1
             self._throttle.warn(kind, warning)
         for record in events.outcomes:
-            self._outcomes[record["outcome"]] = self._outcomes.get(record["outcome"], 0) + 1
             self._episode_pub.publish(ri.json_message(record))
-            self.get_logger().info(f"case {record['case']}: {record['outcome']} after {record['time']:.2f} s")
+            played = f"case {record['case']}: {record['outcome']} after {record['time']:.2f} s"
+            if record["scored"]:
+                self._outcomes[record["outcome"]] = self._outcomes.get(record["outcome"], 0) + 1
+                self.get_logger().info(played)
+            else:
+                self._unscored += 1
+                self.get_logger().warning(f"{played}, not scored: {_unscored_reason(record)}")
         if events.publish_goal or events.publish_state:
             frame = self._runner.frame()
             nav_frame = self._params.config.nav_frame
@@ -167,6 +178,10 @@ class CrowdSimNode(Node):
                 self._scene_pub.publish(sm.scene_markers(frame, nav_frame))
             # Time t starts once its data is out: a policy timer on sim time then finds it waiting.
             self._clock_pub.publish(Clock(clock=ri.ns_to_stamp(frame.stamp_ns)))
+        if events.probe_goal and not events.publish_goal:
+            # The goal alone (no clock: in real time it already ticked half a step on).
+            self._goal_pub.publish(sm.goal_to_pose(self._runner.frame().goal, self._stepper.goal_stamp_ns,
+                                                   self._params.config.nav_frame))
         if events.clock_ns is not None:
             self._clock_pub.publish(Clock(clock=ri.ns_to_stamp(events.clock_ns)))
         if events.done and not self._done_logged:
@@ -177,7 +192,8 @@ class CrowdSimNode(Node):
         return [simulation_status(self.get_name(), phase=self._stepper.phase, episode=self._runner.index,
                                   episodes=self._params.config.num_episodes, outcomes=self._outcomes,
                                   answer_timeouts=self._timeouts["answer timeout"],
-                                  ack_timeouts=self._timeouts["ack timeout"], peer_lost=self._peer_lost)]
+                                  ack_timeouts=self._timeouts["ack timeout"], peer_lost=self._peer_lost,
+                                  unscored=self._unscored)]
 
     def _camera_info(self, stamp_ns: int) -> CameraInfo:
         return camera_messages.intrinsics_to_camera_info(self._camera.intrinsics, ri.ns_to_stamp(stamp_ns),
@@ -191,6 +207,13 @@ class CrowdSimNode(Node):
         self._info_pub.publish(self._camera_info(frame.stamp_ns))
         self._colour_pub.publish(camera_messages.numpy_to_image(rgb, "rgb8", stamp, ri.CAMERA_FRAME))
         self._depth_pub.publish(camera_messages.numpy_to_image(depth, "16UC1", stamp, ri.CAMERA_FRAME))
+
+
+def _unscored_reason(record: dict) -> str:
+    reasons = [f"{record['answer_timeouts']} steps without the policy's command"] if record["answer_timeouts"] else []
+    if not record["goal_acknowledged"]:
+        reasons.append("started without the policy's goal acknowledgement")
+    return "; ".join(reasons)
 
 
 def main(args=None) -> int:

@@ -21,9 +21,20 @@ nanoseconds. An episode goes
      with both the odometry and the humans of the last one in, as on an unsynchronised robot
      (on the grid it would fire as the data goes out, and pair new humans with old odometry);
 3. the step that ends the episode publishes its outcome instead of a state (the policy never
-   answers a terminal state, so no command is in flight when the next episode starts); in
-   lockstep the record also counts the states that went unanswered (``answer_timeouts``: 0 in a
-   run whose every step the policy decided).
+   answers a terminal state, so no command is in flight when the next episode starts).
+
+**Scored episodes.** An outcome is the policy's only if the policy drove the whole episode. A step
+whose action the simulator had to make up is a *missed command*: in lockstep a state not answered
+within ``answer_timeout``; in real time a step at which the policy's last command of the episode
+is older than ``answer_timeout`` and was not a stop (the policy node, stopped, sends one zero
+command and then nothing: holding it is the policy's decision), or at which no command has come
+for ``answer_timeout`` since the episode's first state (until then the robot waits for the first
+command, as a robot does; the previous episode's command is not used). Each record carries
+``answer_timeouts`` (the missed commands), ``goal_acknowledged`` (the policy acknowledged the goal
+before the first state, so it knew where to go) and ``scored``: both held. An episode that is not
+scored keeps its outcome and metrics in the record, is logged with the reason, is counted apart
+in /diagnostics, and is left out of every rate and mean of
+:func:`crowdnav_dsrnn.eval.evaluate.summarize`, which reports the number (``unscored``).
 
 Before the first episode, lockstep also waits for the graph (the node reports when its
 publishers and the cmd_vel subscription are matched). In lockstep without timeouts the
@@ -31,14 +42,18 @@ episode depends on nothing but the seed and the policy, whatever the machine's s
 
 A policy that stopped answering (killed, hung, or ignoring the simulator's messages) is a dead
 peer. The stepper waits on the policy for its goal acknowledgement, in lockstep for each answer,
-and in real time, after an acknowledgement timeout, for any message at all. When, during such a
-wait, nothing has come from the policy (no cmd_vel, no goal status) for ``peer_timeout`` wall
-seconds, counted from its last message or the wait's beginning if later, the phase becomes
-``peer_lost`` and the run stops there: the episode in play gets no outcome (a frozen robot's
-episode is no result), and the node exits with an error. Answer timeouts before that still step
-with a zero action, as above. Time the stepper spends on its own (pacing after an answer,
-real-time stepping after an acknowledgement) is not a wait, and a policy never heard from nor
-connected is absent, not dead (real time has no graph wait: the policy may start later).
+and in real time for the whole episode: a policy that drives sends a command every control period,
+and when nothing has come from it for :data:`PROBE_PERIOD` the stepper re-publishes the goal
+(``probe_goal``, once per period), which a live policy node answers with its goal status (it
+answers every goal message, repeats included, without resetting), so a stopped policy stays
+heard. When, during a wait, nothing has come from the policy (no cmd_vel, no goal status) for
+``peer_timeout`` wall seconds, counted from its last message or the wait's beginning if later,
+the phase becomes ``peer_lost`` and the run stops there, mid-episode too: the episode in play gets
+no outcome (a frozen robot's episode is no result), and the node exits with an error. Missed
+commands before that step with a zero action, as above. Time the lockstep stepper spends on its
+own (pacing after an answer) is not a wait, and a policy never heard from nor connected is
+absent, not dead (real time has no graph wait: the policy may start later); its episodes are not
+scored.
 """
 
 from __future__ import annotations
@@ -59,6 +74,9 @@ from crowdnav_dsrnn.sim.metrics import EpisodeMeter
 from perception.camera import CameraMount
 
 GOAL_REPUBLISH_PERIOD = 1.0  # s (wall) between goal re-publications while waiting for the ack
+PROBE_PERIOD = 1.0
+"""Wall s of silence from the policy, in real time, after which the goal is re-published as a
+liveness probe (and again each period): far below ``peer_timeout``, far above a control period."""
 WATCHDOG_PERIOD = 0.05  # s (wall): timeouts and goal re-publication checks in lockstep
 
 
@@ -84,8 +102,9 @@ class CrowdSimNodeConfig:
     """Wall seconds to wait for the policy's goal acknowledgement before starting anyway."""
     peer_timeout: float = 60.0
     """Wall seconds without a cmd_vel or goal status from the policy while waiting on it (its goal
-    acknowledgement, its answer in lockstep) after which it counts as dead: logged once, no outcome
-    for the episode in play, and the node exits with code 1."""
+    acknowledgement, its answer in lockstep, its commands or its answers to the goal re-published
+    each second of silence in real time) after which it counts as dead: logged once, no outcome for
+    the episode in play, and the node exits with code 1."""
     apply_fov: bool = False
     """Publish only the humans inside the robot's FoV (as a camera would); False = all (the policy
     applies its FoV itself, exactly as the simulator does)."""
@@ -269,6 +288,8 @@ class Events:
     """Publish the current state: clock, odometry, humans, scene."""
     clock_ns: int | None = None
     """Publish only the clock, at this time (real time: the mid-step tick)."""
+    probe_goal: bool = False
+    """Re-publish the current episode's goal alone (real time: a liveness probe, not a new episode)."""
     warnings: list[tuple[str, str]] = field(default_factory=list)
     """(kind, message): kinds "ack timeout", "answer timeout"."""
     peer_lost: str | None = None
@@ -295,10 +316,13 @@ class Stepper:
         self._ack_start = self._goal_time = -math.inf
         self._goal_stamp_ns = -1
         self._mid_step_pending = False
-        self._timeouts = 0
+        self._timeouts = 0  # the episode's missed commands
+        self._acknowledged = False  # the episode's goal, before its first state
+        self._episode_time = -math.inf  # wall time of the episode's first state
         self._heard = -math.inf  # wall time of the policy's last message (or of its connection)
         self._waiting = False  # the stepper waits on the policy
         self._wait_start = -math.inf
+        self._probe_time = -math.inf
 
     @property
     def goal_stamp_ns(self) -> int:
@@ -339,8 +363,9 @@ class Stepper:
         elif self.phase == self.WAIT_ACK:
             if now - self._ack_start > self.config.goal_ack_timeout:
                 events.warnings.append(("ack timeout", "no goal acknowledgement from the policy within "
-                                        f"{self.config.goal_ack_timeout} s; starting the episode anyway"))
-                self._publish_state(now, events)
+                                        f"{self.config.goal_ack_timeout} s; starting the episode anyway "
+                                        "(it will not be scored)"))
+                self._first_state(now, events)
             elif now - self._goal_time >= GOAL_REPUBLISH_PERIOD:
                 self._goal_time = now
                 events.publish_goal = True
@@ -350,7 +375,8 @@ class Stepper:
                     self._advance(self._cmd, now, events)
             elif now - self._state_time > self.config.answer_timeout:
                 events.warnings.append(("answer timeout", f"no cmd_vel within {self.config.answer_timeout} s; "
-                                                          "stepping with a zero action"))
+                                                          "stepping with a zero action (the episode will not be "
+                                                          "scored)"))
                 self._timeouts += 1
                 self._advance(np.zeros(3), now, events)
         elif self.phase == self.RUNNING:
@@ -358,9 +384,24 @@ class Stepper:
                 self._mid_step_pending = False
                 events.clock_ns = self.runner.stamp_ns + self.runner.dt_ns // 2
             else:
-                fresh = now - self._cmd_time <= self.config.answer_timeout
-                self._advance(self._cmd if fresh else np.zeros(3), now, events)
+                self._advance(self._real_time_action(now, events), now, events)
+            if self.phase == self.RUNNING and now - max(self._heard, self._probe_time) >= PROBE_PERIOD:
+                self._probe_time = now
+                events.probe_goal = True
         return events
+
+    def _real_time_action(self, now: float, events: Events) -> np.ndarray:
+        """The latest command while it is fresh, else zero (a missed command unless the policy's
+        last word was a stop, or the episode's first command is not due yet)."""
+        timeout = self.config.answer_timeout
+        if now - self._cmd_time <= timeout:
+            return self._cmd
+        silence = now - max(self._cmd_time, self._episode_time)
+        if silence > timeout and (self._cmd_time < self._episode_time or np.any(self._cmd)):
+            self._timeouts += 1
+            events.warnings.append(("answer timeout", f"no cmd_vel for {silence:.1f} s (answer_timeout "
+                                                      f"{timeout:g} s); stepping with a zero action"))
+        return np.zeros(3)
 
     def on_goal_status(self, goal_stamp_ns: int | None, now: float) -> Events:
         """The policy reports the goal it is driving to (its stamp), or None."""
@@ -368,7 +409,8 @@ class Stepper:
         self._heard = now
         if self.phase == self.WAIT_ACK and goal_stamp_ns == self._goal_stamp_ns:
             self._waiting = False
-            self._publish_state(now, events)
+            self._acknowledged = True
+            self._first_state(now, events)
         return events
 
     def on_cmd(self, linear_x: float, linear_y: float, angular_z: float, now: float) -> Events:
@@ -376,8 +418,6 @@ class Stepper:
         self._heard = now
         self._cmd = np.array([linear_x, linear_y, angular_z], dtype=np.float64)
         self._cmd_time = now
-        if self.phase == self.RUNNING:
-            self._waiting = False
         if self.phase == self.WAIT_ANSWER and not self._answered:
             self._answered = True
             self._waiting = False
@@ -403,10 +443,18 @@ class Stepper:
             return
         self._goal_stamp_ns = self.runner.stamp_ns
         self._timeouts = 0
+        self._acknowledged = False
         self.phase = self.WAIT_ACK
         self._ack_start = self._goal_time = now
         self._wait_on_peer(now)
         events.publish_goal = True
+
+    def _first_state(self, now: float, events: Events) -> None:
+        """The episode's first state: from now on the policy commands this episode."""
+        self._episode_time = now
+        if not self.config.lockstep:
+            self._cmd, self._cmd_time = np.zeros(3), -math.inf
+        self._publish_state(now, events)
 
     def _publish_state(self, now: float, events: Events) -> None:
         events.publish_state = True
@@ -414,15 +462,15 @@ class Stepper:
         self._answered = False
         self._mid_step_pending = True
         self.phase = self.WAIT_ANSWER if self.config.lockstep else self.RUNNING
-        if self.config.lockstep:
-            self._wait_on_peer(now)
+        self._wait_on_peer(now)
 
     def _advance(self, cmd: np.ndarray, now: float, events: Events) -> None:
         record = self.runner.step(self.runner.action_from_twist(*cmd))
         if record is None:
             self._publish_state(now, events)
             return
-        if self.config.lockstep:
-            record["answer_timeouts"] = self._timeouts
+        record["answer_timeouts"] = self._timeouts
+        record["goal_acknowledged"] = self._acknowledged
+        record["scored"] = self._acknowledged and self._timeouts == 0
         events.outcomes.append(record)
         self._start_episode(now, events)

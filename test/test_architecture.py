@@ -16,7 +16,7 @@ PACKAGES = ("crowdnav_dsrnn", "perception", "sim_bridge")
 # Lowest first. A module is placed by the longest prefix of its dotted name found here.
 LAYERS = (
     ("base", ("crowdnav_dsrnn.frames", "crowdnav_dsrnn.paths", "crowdnav_dsrnn.seeds", "crowdnav_dsrnn.strict_json",
-              "crowdnav_dsrnn.argtypes", "crowdnav_dsrnn.health", "crowdnav_dsrnn.bags")),
+              "crowdnav_dsrnn.argtypes", "crowdnav_dsrnn.health", "crowdnav_dsrnn.bags", "crowdnav_dsrnn.config")),
     ("simulator", ("crowdnav_dsrnn.sim", "crowdnav_dsrnn.envs", "crowdnav_dsrnn")),
     ("policies", ("crowdnav_dsrnn.policies",)),
     ("learning", ("crowdnav_dsrnn.rl",)),
@@ -25,7 +25,8 @@ LAYERS = (
                        "perception")),
     ("sim bridge and evaluation", ("sim_bridge", "crowdnav_dsrnn.eval")),
     ("nodes", ("crowdnav_dsrnn.nodes", "perception.perception_node", "sim_bridge.crowdsim_node")),
-    ("commands", ("crowdnav_dsrnn.graph", "crowdnav_dsrnn.replay", "crowdnav_dsrnn.demo", "crowdnav_dsrnn.cli",
+    ("commands", ("crowdnav_dsrnn.graph", "crowdnav_dsrnn.graph_processes", "crowdnav_dsrnn.graph_monitor",
+                  "crowdnav_dsrnn.replay", "crowdnav_dsrnn.demo", "crowdnav_dsrnn.cli",
                   "crowdnav_dsrnn.eval.deploy", "crowdnav_dsrnn.eval.report")),
 )
 ROS_LAYERS = ("nodes", "commands")

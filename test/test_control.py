@@ -392,6 +392,9 @@ def test_goal_reached_stops_and_clears_the_goal():
     command = ctl.step(0.0)
     assert command.stop_reason == "goal reached" and ctl.status == "reached" and ctl.goal is None
     assert ctl.step(0.1).stop_reason == "no goal"
+    # The same goal message again (the sim bridge's liveness probe) is no new goal; a new one is.
+    assert not ctl.set_goal(Goal(0.0, (1.0, 0.0))) and ctl.status == "reached" and ctl.goal is None
+    assert ctl.set_goal(Goal(0.5, (1.0, 0.0))) and ctl.status == "active"
 
 
 def test_holonomic_commands_are_in_the_base_frame_and_limited():
@@ -510,7 +513,7 @@ def test_localizer_reports_bad_input():
     jump = localizer.update(_camera_message(0.1, (1.0, 0.0), 0.0, (0.0, 0.0), 0.0, cfg))
     assert jump.state is not None and [kind for kind, _ in jump.warnings] == ["jump"]
     unsure = localizer.update(_camera_message(0.2, (1.0, 0.0), 0.0, (0.0, 0.0), 0.0, cfg, variance=1.0))
-    assert unsure.state is not None and [kind for kind, _ in unsure.warnings] == ["confidence"]
+    assert unsure.state is None and [kind for kind, _ in unsure.warnings] == ["confidence"]  # not forwarded
 
 
 def test_localizer_drops_reorders_and_restarts_after_a_clock_jump():

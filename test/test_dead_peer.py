@@ -111,18 +111,47 @@ def test_real_time_counts_only_waits_on_a_policy_once_heard():
     stopped.on_timer(0.0)
     assert stopped.on_goal_status(stopped.goal_stamp_ns, 0.1).publish_state
     stopped.on_cmd(0.0, 0.0, 0.0, 0.2)  # one zero command, then silence: a stopped policy, not a dead one
+    probes = 0
     for k in range(2, 100):
         t = 0.125 * k
         events = stopped.on_timer(t)
         assert not events.peer_lost
-        if events.publish_goal:  # a new episode (the frozen robot was hit): acknowledged
+        # A new episode (the frozen robot was hit) or a probe: the policy node answers each goal message.
+        if events.publish_goal or events.probe_goal:
+            probes += events.probe_goal
             stopped.on_goal_status(stopped.goal_stamp_ns, t)
+    assert probes >= 10  # one per second of silence
 
     dead = Stepper(CrowdSimNodeConfig(**config), _runner())
     dead.on_timer(0.0, graph_ready=True)  # connected, then never a word: no ack, running without it
     events = [dead.on_timer(0.125 * k) for k in range(1, 40)]
     assert any(kind == "ack timeout" for e in events for kind, _ in e.warnings)
     assert [0.125 * (k + 1) for k, e in enumerate(events) if e.peer_lost] == [3.125]
+
+
+def test_real_time_a_policy_that_dies_mid_episode_is_lost_during_the_episode():
+    """The policy drives (a command each tick), then dies at 2 s: the goal is re-published as a
+    probe after each second of silence, nobody answers, and peer_timeout after its last command
+    the run stops in the middle of the episode, which gets no outcome."""
+    config = CrowdSimNodeConfig(real_time_factor=1.0, lockstep=False, answer_timeout=0.5, goal_ack_timeout=1.0,
+                                peer_timeout=3.0)
+    stepper = Stepper(config, _runner())
+    stepper.on_timer(0.0, graph_ready=True)
+    assert stepper.on_goal_status(stepper.goal_stamp_ns, 0.0).publish_state
+    probes, lost, outcomes = [], [], []
+    for k in range(1, 80):
+        t = 0.125 * k
+        events = stepper.on_timer(t)
+        outcomes += events.outcomes
+        if events.probe_goal:
+            probes.append(t)
+        if events.peer_lost:
+            lost.append((t, events.peer_lost))
+        if t <= 2.0 and stepper.phase == Stepper.RUNNING:
+            stepper.on_cmd(0.3, 0.0, 0.0, t)
+    assert not outcomes and probes == [3.0, 4.0, 5.0]
+    assert [t for t, _ in lost] == [5.125] and "episode 0 (case 0) is not scored" in lost[0][1]
+    assert stepper.phase == Stepper.PEER_LOST and stepper.runner.index == 0
 
 
 @pytest.mark.parametrize("bad", [0.0, -1.0, float("nan"), float("inf")])
@@ -161,6 +190,7 @@ class FakePolicy(Probe):
         super().__init__(make, "fake_policy")
         self.answers = answers
         self.states = 0
+        self.goals = 0
         self.cmd_pub = self.publisher(Twist, ri.CMD_VEL, qos.COMMAND_QOS)
         self.status_pub = self.publisher(String, ri.GOAL_STATUS, qos.LATCHED_QOS)
         self.record(Odometry, ri.CAMERA_ODOM, callback=self._on_state)
@@ -169,6 +199,7 @@ class FakePolicy(Probe):
         self.node.create_subscription(PoseStamped, ri.GOAL, self._on_goal, qos.LATCHED_QOS)
 
     def _on_goal(self, msg):
+        self.goals += 1
         if self.states < self.answers:
             stamp = ri.stamp_to_ns(msg.header.stamp)
             self.status_pub.publish(String(data=json.dumps({"status": "active", "goal_stamp_ns": stamp})))
@@ -200,6 +231,64 @@ def test_crowdsim_node_reports_a_policy_that_falls_silent_once_and_finishes_with
     lines = [log for log in watcher.logs if log.name == "crowdsim_node" and LOST in log.msg]
     assert len(lines) == 1 and lines[0].level == 40  # ERROR, once
     assert policy.states == 4  # and nothing was stepped since
+
+
+@pytest.mark.ros
+def test_crowdsim_node_in_real_time_notices_a_policy_that_dies_mid_episode(ros):
+    """Real time: the fake policy acknowledges, answers 8 states with a stop, then dies. The node
+    probes it with the goal, and peer_timeout later ends the run within that episode (case 0: a
+    frozen robot times out after 50 s, it is not hit first), with code 1 and no outcome."""
+    from sim_bridge.crowdsim_node import CrowdSimNode
+
+    make, executor = ros
+    node = make(CrowdSimNode, parameter_overrides=[
+        Parameter("num_episodes", value=1), Parameter("lockstep", value=False),
+        Parameter("real_time_factor", value=1.0), Parameter("goal_ack_timeout", value=HANG_BOUND_S),
+        Parameter("peer_timeout", value=IN_PROCESS_PEER_TIMEOUT)])
+    policy = FakePolicy(make, answers=8)
+    spin_until(executor, node.finished.done, "the dead-peer verdict")
+    assert node.finished.result() == 1 and not policy.received[ri.SIM_EPISODE]
+    assert policy.states > 8 and policy.goals >= 2  # stepped on after its death, and probed
+    assert node._stepper.phase == "peer_lost" and node._runner.index == 0
+
+
+@pytest.mark.ros
+def test_a_policy_node_stopped_at_its_goal_answers_the_probes_in_real_time(ros, tmp_path):
+    """Real time with the real nodes; the policy counts the goal as reached at once (tolerance
+    100 m), sends one zero command and falls silent for the rest of the 6 s episode (case 0: the
+    frozen robot is not hit). It answers each re-published goal with its status, without taking
+    the goal again: no dead-peer verdict, and the episode is scored (the stop held is its own)."""
+    import yaml
+
+    from crowdnav_dsrnn.nodes.localization_node import LocalizationNode
+    from crowdnav_dsrnn.nodes.policy_node import PolicyNode
+    from crowdnav_dsrnn.sim.config import to_dict
+    from sim_bridge.crowdsim_node import CrowdSimNode
+
+    make, executor = ros
+    experiment = tmp_path / "fov360_6s.yaml"
+    experiment.write_text(yaml.safe_dump(to_dict(dataclasses.replace(load_sim_config("fov360"), time_limit=6.0))))
+    sim_time, reliable = Parameter("use_sim_time", value=True), Parameter("reliable_inputs", value=True)
+    node = make(CrowdSimNode, parameter_overrides=[
+        Parameter("experiment", value=str(experiment)), Parameter("num_episodes", value=1),
+        Parameter("lockstep", value=False), Parameter("real_time_factor", value=1.0),
+        Parameter("goal_ack_timeout", value=HANG_BOUND_S), Parameter("peer_timeout", value=IN_PROCESS_PEER_TIMEOUT)])
+    make(LocalizationNode, parameter_overrides=[Parameter("zero_on_start", value=False), sim_time, reliable])
+    make(PolicyNode, parameter_overrides=[Parameter("model", value="orca"), Parameter("goal_tolerance", value=100.0),
+                                          sim_time, reliable],
+         cli_args=["--ros-args", "-r", f"{ri.HUMANS}:={ri.SIM_HUMANS}"])
+    probe = Probe(make)
+    probe.record(String, ri.SIM_EPISODE, qos.EPISODE_QOS)
+    probe.record(String, ri.GOAL_STATUS, qos.LATCHED_QOS)
+    probe.record(PoseStamped, ri.GOAL, qos.LATCHED_QOS)
+    spin_until(executor, lambda: probe.received[ri.SIM_EPISODE] or node.finished.done(), "the episode's outcome")
+    assert not node.finished.done(), node._peer_lost
+    record = json.loads(probe.received[ri.SIM_EPISODE][0].data)
+    assert (record["outcome"], record["answer_timeouts"], record["goal_acknowledged"], record["scored"]) == \
+        ("timeout", 0, True, True)
+    statuses = [json.loads(m.data)["status"] for m in probe.received[ri.GOAL_STATUS]]
+    assert len(probe.received[ri.GOAL]) >= 3  # the goal and at least two probes in 6 s
+    assert statuses[-1] == "reached" and "active" not in statuses[statuses.index("reached"):]
 
 
 @pytest.mark.ros

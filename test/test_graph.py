@@ -10,15 +10,13 @@ still holds.
 from __future__ import annotations
 
 import dataclasses
-import math
 
-import numpy as np
 import pytest
 
 pytest.importorskip("rclpy")
 
 from crowdnav_dsrnn.eval import evaluate  # noqa: E402
-from crowdnav_dsrnn.graph import perception_accuracy, run_graph  # noqa: E402
+from crowdnav_dsrnn.graph import run_graph  # noqa: E402
 from crowdnav_dsrnn.policies import make_baseline  # noqa: E402
 from crowdnav_dsrnn.rl.checkpoint import save_checkpoint  # noqa: E402
 from crowdnav_dsrnn.rl.rollout import run_episodes  # noqa: E402
@@ -82,15 +80,3 @@ def test_graph_with_perception_in_the_loop(tmp_path, yolo_files):
     assert states // 2 <= accuracy["frames"] <= states
     assert node["totals"]["published"] > 0 and accuracy["perceived_per_frame"] > 0.0
     assert accuracy["precision"] > 0.8 and accuracy["error_median_m"] < 0.3
-
-
-def test_perception_accuracy_counts_matches_by_stamp():
-    truth = {1: np.array([[2.0, 0.0], [0.0, 3.0]]), 2: np.array([[2.0, 0.0]]), 3: np.array([[1.0, 1.0]])}
-    perceived = {1: np.array([[2.1, 0.0], [9.0, 9.0]]), 2: np.zeros((0, 2))}
-    poses = {1: (0.0, 0.0, 0.0), 2: (0.0, 0.0, math.pi)}  # looking along +x, then -x
-    got = perception_accuracy(truth, perceived, poses, hfov=math.radians(69.4))
-    assert got["frames"] == 2  # stamp 3 has no perceived humans message
-    assert got["ground_truth_per_frame"] == 1.5 and got["perceived_per_frame"] == 1.0
-    assert got["precision"] == 0.5 and got["recall"] == pytest.approx(1 / 3, abs=1e-4)
-    assert got["recall_in_view"] == 1.0  # only (2, 0) at stamp 1 is in view
-    assert got["error_median_m"] == pytest.approx(0.1)

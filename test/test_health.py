@@ -132,7 +132,7 @@ def test_the_simulated_graph_subscribes_reliable(tmp_path):
     import yaml
 
     from crowdnav_dsrnn import launch_spec
-    from crowdnav_dsrnn.graph import write_params
+    from crowdnav_dsrnn.graph_processes import write_params
 
     for perception in (False, True):
         specs = launch_spec.sim_graph(perception)
@@ -143,4 +143,4 @@ def test_the_simulated_graph_subscribes_reliable(tmp_path):
                                               perception=perception).read_text())
         assert all(written[spec.name]["ros__parameters"]["reliable_inputs"] for spec in specs
                    if spec.name != "crowdsim_node")
-    assert not any(spec.parameters for spec in launch_spec.turtlebot_graph())
+    assert not any(dict(spec.parameters).get("reliable_inputs") for spec in launch_spec.turtlebot_graph())

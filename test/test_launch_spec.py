@@ -105,3 +105,125 @@ def test_spec_lists_what_each_node_publishes(ros, yolo_files):
     spin_until(executor, lambda: all(published(name) >= topics for name, topics in want.items()),
                "the nodes' publishers in the graph")
     assert {name: published(name) for name in want} == want
+
+
+# -- the launch files, run on stand-ins for launch / launch_ros (not on PyPI) -------------------------------
+class _Action:
+    """A stand-in for a launch or launch_ros action: keeps what it was given."""
+
+    def __init__(self, *args, **kwargs):
+        self.args, self.kwargs = args, kwargs
+
+
+class _Node(_Action):
+    pass
+
+
+class _LifecycleNode(_Action):
+    def __init__(self, *, name, namespace, **kwargs):  # Jazzy's launch_ros: both required
+        super().__init__(name=name, namespace=namespace, **kwargs)
+
+
+class _LaunchConfiguration:
+    def __init__(self, name):
+        self.name = name
+
+    def perform(self, context):
+        return context[self.name]
+
+
+def _run_launch_file(monkeypatch, name: str, **arguments: str) -> tuple[list[_Action], list]:
+    """Its declared arguments, and the node actions it makes given ``arguments`` (else the defaults)."""
+    import runpy
+    import sys
+    import types
+
+    import ament_index_python.packages
+
+    modules = {
+        "launch": {"LaunchDescription": _Action},
+        "launch.actions": {"DeclareLaunchArgument": _Action, "OpaqueFunction": _Action},
+        "launch.substitutions": {"LaunchConfiguration": _LaunchConfiguration},
+        "launch_ros": {},
+        "launch_ros.actions": {"Node": _Node, "LifecycleNode": _LifecycleNode},
+    }
+    for module_name, attributes in modules.items():
+        module = types.ModuleType(module_name)
+        module.__dict__.update(attributes)
+        monkeypatch.setitem(sys.modules, module_name, module)
+    monkeypatch.setattr(ament_index_python.packages, "get_package_share_directory", lambda package: f"/share/{package}")
+    description = runpy.run_path(str(REPO / "launch" / name))["generate_launch_description"]()
+    actions = description.args[0]
+    declared = [a for a in actions if "default_value" in a.kwargs]
+    (opaque,) = [a for a in actions if "function" in a.kwargs]
+    context = {a.args[0]: a.kwargs["default_value"] for a in declared} | arguments
+    return declared, opaque.kwargs["function"](context)
+
+
+def _as_specs(actions) -> list[tuple]:
+    return [(type(a), a.kwargs["package"], a.kwargs["executable"], a.kwargs["name"], a.kwargs["parameters"],
+             a.kwargs["remappings"]) for a in actions]
+
+
+def _expected(specs) -> list[tuple]:
+    return [(_LifecycleNode if s.managed else _Node, s.package, s.executable, s.name,
+             [f"/share/crowdnav_dsrnn/{s.params_file}", dict(s.parameters)], list(s.remaps)) for s in specs]
+
+
+def test_turtlebot_launch_file_starts_the_spec_s_nodes_and_the_managed_policy_on_request(monkeypatch):
+    declared, default = _run_launch_file(monkeypatch, "turtlebot.launch.py")
+    assert [(a.args[0], a.kwargs["default_value"], a.kwargs["description"]) for a in declared] == \
+        [(a.name, a.default, a.description) for a in launch_spec.TURTLEBOT_ARGUMENTS]
+    assert _as_specs(default) == _expected(launch_spec.turtlebot_graph())
+    _, managed = _run_launch_file(monkeypatch, "turtlebot.launch.py", lifecycle="true", odometry="/odometry/filtered")
+    assert _as_specs(managed) == _expected(launch_spec.turtlebot_graph("/odometry/filtered", lifecycle=True))
+    policy = managed[-1]
+    assert isinstance(policy, _LifecycleNode) and policy.kwargs["namespace"] == ""
+    assert (policy.kwargs["executable"], policy.kwargs["name"]) == ("policy_lifecycle_node", "policy_node")
+    with pytest.raises(ValueError, match=r"lifecycle:='maybe': must be true or false"):
+        _run_launch_file(monkeypatch, "turtlebot.launch.py", lifecycle="maybe")
+
+
+def test_sim_launch_file_starts_the_simulated_graph(monkeypatch):
+    declared, plain = _run_launch_file(monkeypatch, "sim.launch.py")
+    assert [a.args[0] for a in declared] == [a.name for a in launch_spec.SIM_ARGUMENTS]
+    assert [a[:4] for a in _as_specs(plain)] == [e[:4] for e in _expected(launch_spec.sim_graph(False))]
+    _, perceiving = _run_launch_file(monkeypatch, "sim.launch.py", perception="True")
+    assert [a.kwargs["name"] for a in perceiving] == [s.name for s in launch_spec.sim_graph(True)]
+    crowdsim = next(a for a in perceiving if a.kwargs["name"] == "crowdsim_node")
+    assert crowdsim.kwargs["parameters"][-1] == {"camera": True}
+
+
+def test_the_managed_policy_is_the_policy_node_but_its_executable():
+    """policy_lifecycle_node differs from policy_node in its executable and module only, both are
+    setup.py executables, and only the managed one is an rclpy LifecycleNode."""
+    import dataclasses
+    import importlib
+
+    from test_packaging import EXECUTABLES
+
+    plain, managed = launch_spec.turtlebot_graph()[-1], launch_spec.turtlebot_graph(lifecycle=True)[-1]
+    assert dataclasses.replace(managed, executable=plain.executable, module=plain.module, managed=False) == plain
+    for spec in (plain, managed):
+        assert (spec.package, spec.executable, f"{spec.module}:main") in EXECUTABLES
+    pytest.importorskip("rclpy")
+    from rclpy.lifecycle import LifecycleNode
+
+    def is_lifecycle(module: str) -> bool:
+        return any(isinstance(value, type) and issubclass(value, LifecycleNode) and value.__module__ == module
+                   for value in vars(importlib.import_module(module)).values())
+
+    assert is_lifecycle(managed.module) and not is_lifecycle(plain.module)
+    assert launch_spec.launch_flag("x", " TRUE ") and not launch_spec.launch_flag("x", "0")
+
+
+def test_the_robot_graph_keeps_off_the_base_drivers_odom_frame():
+    """On the TurtleBot the Kobuki driver owns ``odom``; every node of the robot graph, and the
+    robot's policy parameters, use the graph's own navigation frame."""
+    frame = dict(launch_spec.ROBOT_NAV_FRAME)["nav_frame"]
+    assert frame != "odom"
+    for lifecycle in (False, True):
+        for spec in launch_spec.turtlebot_graph(lifecycle=lifecycle):
+            assert dict(spec.parameters)["nav_frame"] == frame, spec.name
+    robot = yaml.safe_load((REPO / "config" / "turtlebot.yaml").read_text())
+    assert robot["policy_node"]["ros__parameters"]["nav_frame"] == frame

@@ -6,6 +6,7 @@ test_control.py.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -158,3 +159,121 @@ def test_sim_bridge_episodes_jump_at_their_start_only():
                 break
     assert jumps_at and set(jumps_at) <= set(starts[1:]), (jumps_at, starts)
     assert localizer.pose_jumps == len(jumps_at)
+
+
+# -- low-confidence poses (the pose covariance) ------------------------------------------------------
+KOBUKI_VARIANCE = 0.1
+"""m^2: kobuki_node's fixed var x = var y of its wheel odometry."""
+
+
+def t265_variance(confidence: int) -> float:
+    """realsense-ros's T265 pose variance at tracker confidence 0 (failed) .. 3 (high)."""
+    return 0.01 * 10.0 ** (3 - confidence)
+
+
+@pytest.mark.parametrize("variance, kind", [
+    (0.0, None),  # a driver that leaves the covariance empty
+    (t265_variance(3), None), (t265_variance(2), None), (KOBUKI_VARIANCE, None),
+    (t265_variance(1), "confidence"), (t265_variance(0), "confidence"), (math.inf, "confidence"),
+    (math.nan, "invalid"), (-1.0, "invalid"),
+])
+def test_the_default_rule_takes_the_usual_sources_and_drops_lost_tracking(variance, kind):
+    localizer = Localizer(LocalizationConfig())
+    assert localizer.config.max_position_std == 0.5
+    result = localizer.update(dataclasses.replace(odometry(0.0, (1.0, 2.0), 0.3), position_variance=variance))
+    if kind is None:
+        assert result.state is not None and result.warnings == []
+    else:
+        assert result.state is None and kinds(result) == [kind]
+        assert ("pose dropped" if kind == "confidence" else "message dropped") in result.warnings[0][1]
+    assert localizer.low_confidence == (kind == "confidence")
+
+
+def test_low_confidence_poses_leave_the_state_as_it_was():
+    """A T265 loses tracking for a while (low confidence, and its pose drifts away) and finds it
+    again: nothing of the lost stretch reaches the robot state, not even its stamps (a far-future
+    one is no clock jump) or the re-zero asked for meanwhile, which the next trusted pose takes."""
+    localizer = Localizer(LocalizationConfig(max_position_std=0.4))
+    velocity = (0.5, 0.0)
+    drive(localizer, [0.0, 0.1, 0.2], (0.0, 0.0), 0.0, velocity)
+    localizer.request_rezero()
+    for k, t in enumerate((0.3, 0.4, 1e6)):
+        lost = dataclasses.replace(odometry(t, (5.0 + k, -3.0), 1.0), position_variance=t265_variance(1))
+        result = localizer.update(lost)
+        assert result.state is None and kinds(result) == ["confidence"] and "0.4 m" in result.warnings[0][1]
+    assert localizer.low_confidence == 3 and localizer.last.stamp == pytest.approx(0.2)
+    found = localizer.update(odometry(0.5, (0.25, 0.0), 0.0, velocity))
+    assert found.warnings == [] and found.state.stamp == 0.5
+    assert tuple(found.state.position) == pytest.approx((0.0, 0.0))  # re-zeroed here, at initial_pose
+    assert localizer.pose_jumps == 0
+
+
+def test_max_position_std_must_be_positive():
+    for bad in (0.0, -0.5, math.nan, math.inf):
+        with pytest.raises(ValueError, match="max_position_std"):
+            LocalizationConfig(max_position_std=bad)
+
+
+def test_the_odometry_message_gives_its_largest_position_variance_nan_included():
+    pytest.importorskip("nav_msgs")
+    import sys
+
+    from nav_msgs.msg import Odometry
+
+    from crowdnav_dsrnn import ros_interface as ri
+
+    msg = Odometry()
+    msg.pose.pose.orientation.w = 1.0
+    # kobuki_node: x, y 0.1; z, roll, pitch "unused" (DBL_MAX); yaw 0.2.
+    msg.pose.covariance[0] = msg.pose.covariance[7] = KOBUKI_VARIANCE
+    msg.pose.covariance[14] = msg.pose.covariance[21] = msg.pose.covariance[28] = sys.float_info.max
+    msg.pose.covariance[35] = 0.2
+    assert ri.odometry_to_camera(msg).position_variance == KOBUKI_VARIANCE
+    assert Localizer(LocalizationConfig()).update(ri.odometry_to_camera(msg)).state is not None
+    for index in (0, 7):  # a NaN in either place, whatever the other holds
+        bad = Odometry()
+        bad.pose.covariance[index] = math.nan
+        assert math.isnan(ri.odometry_to_camera(bad).position_variance)
+
+
+@pytest.mark.ros
+def test_localization_node_does_not_forward_low_confidence_poses(ros):
+    """The node publishes a robot state for each trusted pose only; the dropped ones are counted
+    in /diagnostics and said in a (throttled) warning."""
+    from nav_msgs.msg import Odometry
+    from rclpy.parameter import Parameter
+
+    from crowdnav_dsrnn import ros_interface as ri
+    from crowdnav_dsrnn.nodes.localization_node import LocalizationNode
+    from ros_helpers import Probe, spin_until
+    from test_node_io import Watcher
+
+    make, executor = ros
+    make(LocalizationNode, parameter_overrides=[Parameter("reliable_inputs", value=True)])
+    watcher = Watcher(make)
+    probe = Probe(make)
+    odom_pub = probe.publisher(Odometry, ri.CAMERA_ODOM)
+    probe.record(Odometry, ri.ROBOT_STATE)
+    states = probe.received[ri.ROBOT_STATE]
+    spin_until(executor, lambda: odom_pub.get_subscription_count() > 0)
+
+    def message(stamp_ns: int, x: float, variance: float) -> Odometry:
+        msg = Odometry()
+        msg.header.stamp = ri.ns_to_stamp(stamp_ns)
+        msg.pose.pose.position.x = x
+        msg.pose.pose.orientation.w = 1.0
+        msg.pose.covariance[0] = msg.pose.covariance[7] = variance
+        return msg
+
+    odom_pub.publish(message(1_000_000_000, 0.0, KOBUKI_VARIANCE))
+    for k in range(1, 4):
+        odom_pub.publish(message(1_000_000_000 + 100_000_000 * k, 3.0, t265_variance(0)))
+    odom_pub.publish(message(1_400_000_000, 0.1, KOBUKI_VARIANCE))
+    spin_until(executor, lambda: len(states) == 2, "the trusted poses' robot states")
+    assert [ri.stamp_to_ns(s.header.stamp) for s in states] == [1_000_000_000, 1_400_000_000]
+    assert states[1].pose.pose.position.x == pytest.approx(0.1)
+    name = "localization_node: odometry"
+    spin_until(executor, lambda: name in watcher.statuses
+               and watcher.values(name).get("warnings: confidence") == "3", "the count in /diagnostics")
+    spin_until(executor, lambda: watcher.logged("localization_node", "low tracking confidence", "pose dropped"))
+    assert len(states) == 2

@@ -242,7 +242,7 @@ def test_launch_files_name_only_what_colcon_installed(colcon_install) -> None:
     for launch in ("sim.launch.py", "turtlebot.launch.py"):
         source = (share / "launch" / launch).read_text(encoding="utf-8")
         compile(source, launch, "exec")
-    specs = sim_graph(False) + sim_graph(True) + turtlebot_graph()
+    specs = sim_graph(False) + sim_graph(True) + turtlebot_graph() + turtlebot_graph(lifecycle=True)
     assert {s.name for s in specs} == {"crowdsim_node", "localization_node", "perception_node", "policy_node"}
     for spec in specs:
         assert (prefix / "lib" / spec.package / spec.executable).is_file(), spec

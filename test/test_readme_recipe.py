@@ -78,7 +78,7 @@ def test_readme_recipe_completes_an_episode(ros, tmp_path, monkeypatch):
 
     from ament_index_python.packages import get_package_prefix
 
-    from crowdnav_dsrnn.graph import _Processes
+    from crowdnav_dsrnn.graph_processes import NodeProcesses
 
     if not list(importlib.metadata.distributions(name="crowdnav_dsrnn", path=[sysconfig.get_path("purelib")])):
         pytest.skip("crowdnav_dsrnn is not installed in this interpreter (run through `make test`)")
@@ -87,7 +87,7 @@ def test_readme_recipe_completes_an_episode(ros, tmp_path, monkeypatch):
     outcomes = []
     probe.record(String, ri.SIM_EPISODE, qos.EPISODE_QOS, callback=lambda m: outcomes.append(json.loads(m.data)))
     monkeypatch.setenv("AMENT_PREFIX_PATH", sys.prefix)  # what `source install/setup.bash` would set
-    processes = _Processes(params=None, log_dir=tmp_path, env=None)
+    processes = NodeProcesses(params=None, log_dir=tmp_path, env=None)
     try:
         for command in recipe_commands():
             package, executable = command[2], command[3]

@@ -197,7 +197,7 @@ def test_closed_loop_graph_in_real_time_mode(tmp_path, yolo_files):
 def test_realtime_graph_params_turn_lockstep_off(tmp_path):
     import yaml
 
-    from crowdnav_dsrnn.graph import REALTIME_PERCEPTION_INPUT_TIMEOUT, write_params
+    from crowdnav_dsrnn.graph_processes import REALTIME_PERCEPTION_INPUT_TIMEOUT, write_params
 
     def params(**kwargs):
         path = write_params(tmp_path / "p.yaml", model="orca", experiment="turtlebot", first_case=0, episodes=1,

@@ -338,3 +338,30 @@ def test_the_policy_node_controller_plays_the_planner_as_the_simulator_does():
         np.testing.assert_allclose(command.action, action, atol=1e-6, err_msg=f"step {k}")
         sim.step(base_to_world((command.linear_x, command.linear_y), s.robot_theta[0])[None])
         stamp += cfg.time_step
+
+
+def test_a_value_network_run_ships_like_a_ppo_run(tmp_path, capsys):
+    """crowdnav export takes a Deep V-Learning run (its curve shows the imitation phase, the
+    re-validation plays the planner), the models table says how it was trained, and
+    ``crowdnav evaluate --method cadrl`` names what is shipped when a model is missing."""
+    from crowdnav_dsrnn.cli import main
+    from crowdnav_dsrnn.eval.curves import read_progress
+    from crowdnav_dsrnn.eval.shipping import export_run, read_shipped_model
+
+    cfg = dvl.DVLConfig(sim={"humans.num_humans": 2, "time_limit": 10.0}, network=ValueNetworkConfig(kind="cadrl"),
+                        num_envs=4, il_episodes=4, il_epochs=1, rl_episodes=8, train_batches=2, validate_every=1,
+                        val_episodes=2, val_num_envs=2, steps_per_iteration=5, run_dir=str(tmp_path / "run"))
+    run = dvl.train(cfg, progress=False)
+    phases = read_progress(run / "progress.csv")["phase"]
+    assert phases[0] == "il" and phases[-1] == "rl"
+    written = export_run(run, tmp_path / "models" / "cadrl_fov360.pt", revalidate_episodes=2, num_envs=2)
+    assert written["curve"].is_file() and written["selection"].is_file()
+    assert all(c["revalidation"]["success_rate"] + c["revalidation"]["collision_rate"]
+               + c["revalidation"]["timeout_rate"] == pytest.approx(1.0) for c in written["candidates"])
+    shipped = read_shipped_model(written["model"])
+    assert shipped.kind == "cadrl" and shipped.experiments == ("fov360",)
+    assert "Deep V-Learning: imitation of 4 ORCA episodes" in shipped.training
+    capsys.readouterr()
+    assert main(["evaluate", "--method", "cadrl", "--experiment", "fov90", "--episodes", "1", "--quiet"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "--method cadrl: no shipped CADRL model for the experiment 'fov90' (shipped for: fov360)" in err[0]

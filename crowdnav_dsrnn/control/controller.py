@@ -6,7 +6,8 @@ goal into a velocity command:
 1. safety checks: a goal exists, robot state and humans are at most ``input_timeout`` old
    (everything reaching the controller has already been checked for NaN / inf, also in float32,
    and so is the observation); otherwise a zero command with the reason;
-2. goal reached (distance < ``goal_tolerance``): zero command, status "reached", goal cleared;
+2. goal reached (distance < ``goal_tolerance``): zero command, status "reached", goal cleared (the
+   same goal message again is no new goal);
 3. the observation, built by the simulator's own
    :func:`~crowdnav_dsrnn.sim.observation.build_observation` from the human slots of
    :class:`~crowdnav_dsrnn.control.tracks.TrackSlots` and the human memory (FoV, last-seen
@@ -219,6 +220,7 @@ class PolicyController:
         self.holonomic = sim_config.robot.kinematics == "holonomic"
         self.slots = TrackSlots(sim_config.humans.max_humans, config.track_timeout)
         self.goal: Goal | None = None
+        self._reached: Goal | None = None  # the goal last reached (cleared from self.goal)
         self.status = "idle"
         self.robot: RobotState | None = None
         self.humans_stamp: float | None = None
@@ -239,14 +241,16 @@ class PolicyController:
         self.slots.timeout = config.track_timeout
 
     def set_goal(self, goal: Goal) -> bool:
-        """Take a goal; returns False for a repeat of the current goal (same stamp and position).
+        """Take a goal; returns False for a repeat (same stamp and position) of the current goal or
+        of the goal just reached (the same message again, as the sim bridge re-publishes it to
+        probe that the policy is alive: it must not send a robot at its goal off once more).
 
         A new goal resets the hidden state, the human memory and the slots; the robot waits for
         the next humans message before it moves.
         """
-        if goal.same_as(self.goal):
+        if goal.same_as(self.goal) or goal.same_as(self._reached):
             return False
-        self.goal = goal
+        self.goal, self._reached = goal, None
         self.status = "active"
         self._reset_episode()
         return True
@@ -312,7 +316,7 @@ class PolicyController:
             return self._stop("humans missing or older than input_timeout")
         robot = self.robot
         if float(np.hypot(*(self.goal.position - robot.position))) < cfg.goal_tolerance:
-            self.goal = None
+            self.goal, self._reached = None, self.goal
             self.status = "reached"
             return self._stop("goal reached")
 
@@ -387,7 +391,7 @@ class PolicyController:
             robot.position[None], robot.velocity[None], np.array([robot.theta]), r.radius, r.v_pref,
             self.goal.position[None], human_pos[None], human_vel[None], human_radius[None], present[None],
             self.fov, mem, np.array([elapsed]), self.sim_config.dummy_position, r.camera_yaw,
-            frame=self.sim_config.observation_frame)
+            frame=self.sim_config.observation_frame, fixed_heading=self.sim_config.fixed_heading)
         obs["visible"][0, lost] = 0.0
         return obs
 

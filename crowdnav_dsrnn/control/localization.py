@@ -10,12 +10,22 @@ twist in the body frame (REP 105; some realsense-ros versions use the odometry f
 2. projects onto the plane (x, y, yaw) and applies the navigation frame: an SE(2) offset that
    the *re-zero* sets so that the robot's current pose becomes ``initial_pose`` (at the first
    message when ``zero_on_start``, and whenever :meth:`Localizer.request_rezero` is called);
-3. reports a pose variance above ``max_position_variance`` (the T265's confidence drop:
-   realsense-ros sets it to 0.01 x 10^(3 - confidence)) without stopping. Messages with NaN / inf,
-   with a position more than :data:`MAX_POSITION` from the odometry origin (which no true pose
-   is) or with a reordered stamp are dropped; a clock jump (a stamp more than
-   :data:`~crowdnav_dsrnn.control.stamps.CLOCK_JUMP` behind the newest) restarts the stream from it.
-   A silent input is the node's to report (:mod:`crowdnav_dsrnn.health`).
+3. drops what cannot be believed. Messages with NaN / inf, with a position more than
+   :data:`MAX_POSITION` from the odometry origin (which no true pose is) or with a reordered stamp
+   are dropped; a clock jump (a stamp more than :data:`~crowdnav_dsrnn.control.stamps.CLOCK_JUMP`
+   behind the newest) restarts the stream from it. A pose its source does not trust is dropped
+   too: nav_msgs/Odometry carries the pose covariance, and a tracker that loses track says so
+   with a large one (realsense-ros's T265 sets var x = var y = 0.01 x 10^(3 - confidence): 0.01 m^2
+   at high confidence, 0.1 at medium, 1 at low, 10 when tracking failed; an EKF's grows while it
+   dead-reckons). **The rule**: a pose whose position standard deviation
+   sqrt(max(var x, var y)) is above ``max_position_std`` is low confidence ("confidence" warning,
+   counted in :attr:`Localizer.low_confidence`); the default 0.5 m takes Kobuki wheel odometry
+   (a fixed 0.1 m^2: 0.32 m) and a T265 at high or medium confidence, and drops a T265 at low
+   confidence or lost. A zero covariance (a driver that does not fill it in) passes; a NaN or
+   negative variance is no variance ("invalid"). A source whose covariance grows without bound
+   (an EKF fed velocities only) needs a larger ``max_position_std``. Every dropped message leaves
+   the state as it was, stamp included: without fresh poses the policy stops the robot within its
+   ``input_timeout``. A silent input is the node's to report (:mod:`crowdnav_dsrnn.health`).
 4. handles a pose jump: a pose farther from the last one than ``max_speed`` allows (plus
    :data:`POSITION_JUMP_SLACK`), or turned more than :data:`HEADING_JUMP` away from the heading
    the yaw rate predicts. The odometry frame itself moved: an odometry reset (a driver or a T265
@@ -74,8 +84,10 @@ class LocalizationConfig:
     """child_frame_id of the published robot state."""
     max_speed: float = 3.0
     """Consecutive poses implying a faster motion (m/s) are a pose jump (see the module docstring)."""
-    max_position_variance: float = 0.05
-    """Warn when the input's x or y variance (m^2) exceeds this (low tracking confidence)."""
+    max_position_std: float = 0.5
+    """A pose whose x or y standard deviation (m, from the pose covariance) exceeds this is low
+    tracking confidence and is dropped; 0.5 takes Kobuki wheel odometry (0.32 m) and a T265 at high
+    or medium confidence (0.1 / 0.32 m), not at low (1 m)."""
 
     def __post_init__(self) -> None:
         for name in ("camera_xyz", "camera_rpy", "initial_pose"):
@@ -84,7 +96,7 @@ class LocalizationConfig:
                 raise ValueError(f"{name} must be 3 finite numbers, got {value}")
         if not self.nav_frame or not self.base_frame:
             raise ValueError("nav_frame and base_frame must not be empty")
-        for name in ("max_speed", "max_position_variance"):
+        for name in ("max_speed", "max_position_std"):
             value = getattr(self, name)
             if not (math.isfinite(value) and value > 0.0):
                 raise ValueError(f"{name} must be a positive number, got {value}")
@@ -105,7 +117,7 @@ class CameraOdometry:
     angular: np.ndarray
     """(3,) angular velocity (rad/s), same frame."""
     position_variance: float = 0.0
-    """max(var x, var y) of the pose covariance (m^2)."""
+    """max(var x, var y) of the pose covariance (m^2; 0 when the source does not fill it in)."""
 
 
 @dataclass
@@ -129,8 +141,8 @@ class LocalizationResult:
 
     state: PlanarState | None
     warnings: list[tuple[str, str]] = field(default_factory=list)
-    """(kind, message): kinds "invalid", "stamp", "clock jump", "confidence", "jump" (a pose jump,
-    once, at the message that jumped)."""
+    """(kind, message): kinds "invalid", "stamp", "confidence" (each a dropped message), "clock
+    jump", "jump" (a pose jump, once, at the message that jumped)."""
 
 
 class Localizer:
@@ -143,6 +155,8 @@ class Localizer:
         self.last: PlanarState | None = None
         self.pose_jumps = 0
         """Pose jumps seen (clock jumps: ``self._order.jumps``)."""
+        self.low_confidence = 0
+        """Poses dropped for their covariance (above ``max_position_std``)."""
         self._order = stamps.StampOrder()
         self._set_extrinsic()
 
@@ -174,6 +188,16 @@ class Localizer:
             r_odom_cam = quaternion_to_matrix(odom.orientation)
         except ValueError as exc:
             return LocalizationResult(None, [("invalid", f"odometry has an {exc}; message dropped")])
+        variance = float(odom.position_variance)
+        if math.isnan(variance) or variance < 0.0:
+            return LocalizationResult(None, [("invalid", f"odometry position variance {variance:.3g} m^2 is no "
+                                                         "variance; message dropped")])
+        std = math.sqrt(variance)
+        if std > self.config.max_position_std:
+            self.low_confidence += 1
+            return LocalizationResult(None, [("confidence", f"low tracking confidence: position std {std:.3g} m > "
+                                                            f"max_position_std {self.config.max_position_std:.3g} m; "
+                                                            "pose dropped")])
         newest = self._order.newest
         verdict = self._order.check(odom.stamp)
         if verdict in (stamps.STALE, stamps.REPEAT) and self.last is not None and not self._rezero_pending:
@@ -185,9 +209,6 @@ class Localizer:
             self.last = None
             warnings.append(("clock jump", f"clock jump: odometry stamp {odom.stamp:.3f} s is more than "
                                            f"{stamps.CLOCK_JUMP:g} s behind {newest:.3f} s; restarted from it"))
-        if not math.isfinite(odom.position_variance) or odom.position_variance > self.config.max_position_variance:
-            warnings.append(("confidence", f"low tracking confidence: position variance {odom.position_variance:.3g}"
-                                           f" m^2 > {self.config.max_position_variance:.3g}"))
 
         # Base pose and velocity in the odometry frame.
         r_odom_base = r_odom_cam @ self._r_base_cam.T

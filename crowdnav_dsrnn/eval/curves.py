@@ -7,26 +7,32 @@ import math
 from pathlib import Path
 
 
-def read_progress(path: str | Path) -> dict[str, list[float]]:
-    """Columns of a ``progress.csv`` as float lists (empty cells become NaN)."""
+def _number(value: str | None) -> float:
+    return float(value) if value not in ("", None) else math.nan
+
+
+def read_progress(path: str | Path) -> dict[str, list]:
+    """Columns of a ``progress.csv``: numeric columns as float lists (empty cells become NaN), text
+    columns (a Deep V-Learning run's ``phase``: ``il`` / ``rl``) as string lists."""
     with open(path, newline="", encoding="utf-8") as fh:
         rows = list(csv.DictReader(fh))
     if not rows:
         raise ValueError(f"{path}: no rows")
-    cols: dict[str, list[float]] = {k: [] for k in rows[0]}
-    for row in rows:
-        for k in cols:
-            v = row.get(k, "")
-            cols[k].append(float(v) if v not in ("", None) else math.nan)
+    cols: dict[str, list] = {}
+    for key in rows[0]:
+        raw = [row.get(key, "") for row in rows]
+        try:
+            cols[key] = [_number(v) for v in raw]
+        except ValueError:
+            cols[key] = raw
     return cols
 
 
 def plot_training_curve(progress_csv: str | Path, out_png: str | Path, title: str | None = None) -> Path:
     """Write a two-panel PNG: outcome rates (training, last 100 episodes; validation markers) and return."""
-    import matplotlib
+    from crowdnav_dsrnn.sim.render import pyplot
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = pyplot()
 
     c = read_progress(progress_csv)
     steps = [s / 1e6 for s in c["global_step"]]
@@ -36,6 +42,10 @@ def plot_training_curve(progress_csv: str | Path, out_png: str | Path, title: st
         val = [(s, v) for s, v in zip(steps, c[f"val_{key}"]) if not math.isnan(v)]
         if val:
             ax1.plot(*zip(*val), "o--", color=color, ms=4, lw=0.8, label=f"validation {key.split('_')[0]}")
+    if "phase" in c and "il" in c["phase"]:
+        # Deep V-Learning: imitation learning first (no env steps of its own), then RL.
+        il_end = max(s for s, phase in zip(steps, c["phase"]) if phase == "il")
+        ax1.axvline(il_end, color="grey", lw=0.8, ls=":", label="imitation learning ends")
     ax1.set_ylim(0, 1)
     ax1.set_ylabel("rate")
     ax1.grid(alpha=0.3)

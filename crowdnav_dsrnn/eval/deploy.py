@@ -53,9 +53,10 @@ def _cell(summary: dict[str, Any] | None) -> str:
 
 
 def success_on(summary: dict[str, Any], cases) -> float:
-    """Success rate of ``summary``'s records on test cases ``cases``."""
+    """Success rate of ``summary``'s scored records on test cases ``cases`` (a graph run leaves
+    episodes with missed commands unscored, :mod:`sim_bridge.episodes`)."""
     wanted = set(cases)
-    outcomes = [r["outcome"] for r in summary["records"] if r["case"] in wanted]
+    outcomes = [r["outcome"] for r in summary["records"] if r["case"] in wanted and r.get("scored", True)]
     if len(outcomes) != len(wanted):
         raise ValueError(f"{summary.get('method')}: {len(wanted) - len(outcomes)} of the cases have no record")
     return sum(o == "success" for o in outcomes) / len(outcomes)
@@ -86,7 +87,7 @@ def deploy_markdown(results_dir: Path) -> str:
         check(s >= GOALS["closed_loop_success"] and c <= GOALS["closed_loop_collision"],
               f"closed loop success {s:.2f} (goal >= 0.85), collision {c:.2f} (goal <= 0.10)")
         if ours["sim_noise"] is not None:
-            cases = [r["case"] for r in ours["closed_loop"]["records"]]
+            cases = [r["case"] for r in ours["closed_loop"]["records"] if r.get("scored", True)]
             noise = success_on(ours["sim_noise"], cases)
             gap = abs(noise - s)
             check(gap <= GOALS["gap"], f"|sim_noise - closed_loop| success = |{noise:.2f} - {s:.2f}| = {gap:.2f} on "
@@ -96,8 +97,30 @@ def deploy_markdown(results_dir: Path) -> str:
     if ours["sim"] is not None:
         s = ours["sim"]["success_rate"]
         check(s >= GOALS["sim_success"], f"sim success {s:.2f} (goal >= 0.90)")
-    ablation = ablation_markdown(results_dir)
-    return "\n".join(lines + (["", ablation] if ablation else []))
+    extra = [text for text in (ablation_markdown(results_dir), deploy_failures_markdown(results_dir)) if text]
+    return "\n".join(lines + [part for text in extra for part in ("", text)])
+
+
+def deploy_failures_markdown(results_dir: Path) -> str:
+    """The classified failures of each ``results/deploy/failures/<method>_<mode>.json``
+    (``crowdnav failures``) ('' without any)."""
+    from crowdnav_dsrnn.eval.failures import failures_markdown
+
+    files = sorted((results_dir / "deploy" / "failures").glob("*.json"))
+    if not files:
+        return ""
+    lines = ["### What the robot knew when it failed", "",
+             "`crowdnav failures results/deploy/<method>_<mode>.json --out results/deploy/failures/<method>_<mode>.json`"
+             " re-plays each failed test case and classifies it by the human it hit: never in view before the "
+             "impact, out of view for the last second, in view only for the last second, or in view for at least "
+             "a second (crowdnav_dsrnn/eval/failures.py). Bearings are from the camera axis (the view's half-width "
+             "is half the FoV)."]
+    for path in files:
+        data = json.loads(path.read_text(encoding="utf-8"))
+        src = data["source"]
+        lines += ["", f"**{path.stem}** ({src['episodes']} test cases from {src['first_case']}, success "
+                      f"{src['success_rate']:.3f}, FoV {data['fov_deg']:g}°):", "", failures_markdown(data)]
+    return "\n".join(lines)
 
 
 def load_fit(results_dir: Path) -> dict[str, Any] | None:
@@ -192,11 +215,11 @@ def plot_perception_fit(results_dir: Path) -> Path | None:
     fit = load_fit(results_dir)
     if fit is None:
         return None
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
     import numpy as np
+
+    from crowdnav_dsrnn.sim.render import pyplot
+
+    plt = pyplot()
 
     measured = fit["diagnostics"]["statistics"]["bins"]
     model = fit["diagnostics"].get("model_statistics", {}).get("bins", [])
@@ -335,23 +358,33 @@ def ablation_config(sim_config, name: str):
 
 def run_ablation(model: str, episodes: int, first_case: int, out: Path, experiment: str = "turtlebot",
                  progress: bool = True) -> dict[str, Any]:
-    """``model`` on the same cases under every :data:`ABLATIONS` variant; writes ``out``."""
-    from crowdnav_dsrnn.paths import resolve_model
+    """``model`` on the same cases under every :data:`ABLATIONS` variant; writes ``out``.
+
+    Raises
+    ------
+    SystemExit
+        ``model`` names a baseline (the ablation is of a trained model's sensing), or a model that
+        does not fit ``experiment``'s robot.
+    """
     from crowdnav_dsrnn.eval.evaluate import evaluate, write_summary
-    from crowdnav_dsrnn.rl.checkpoint import load_policy
+    from crowdnav_dsrnn.methods import BASELINE_NAMES, load_method
     from crowdnav_dsrnn.sim.config import load_sim_config
 
-    path = resolve_model(model)
-    network, meta = load_policy(path)
+    if model in BASELINE_NAMES:
+        raise SystemExit(f"error: --ablate takes a model file, not the baseline {model!r}")
     base = load_sim_config(experiment)
     rows = {}
     for name in ABLATIONS:
-        summary = evaluate(network, ablation_config(base, name), method=path.stem, experiment=experiment,
+        # Resolved once per variant: an adapted policy (a holonomic model on this diff-drive robot,
+        # or a value planner) is built for the experiment it plays.
+        method = load_method(model, ablation_config(base, name))
+        summary = evaluate(method.policy, method.sim_config, method=method.meta["path"].stem, experiment=experiment,
                            episodes=episodes, first_case=first_case, progress=progress)
         rows[name] = {k: summary[k] for k in ("success_rate", "collision_rate", "timeout_rate", "nav_time_s")}
         print(f"{name:>15s}  success {rows[name]['success_rate']:.3f}  collision {rows[name]['collision_rate']:.3f}"
               f"  timeout {rows[name]['timeout_rate']:.3f}", flush=True)
-    result = {"model": str(path), "model_global_step": int(meta["global_step"]), "experiment": experiment,
+    path = method.meta["path"]
+    result = {"model": str(path), "model_global_step": int(method.meta["global_step"]), "experiment": experiment,
               "episodes": episodes, "first_case": first_case, "ablations": rows,
               "command": f"crowdnav deploy --ablate {path.name} --episodes {episodes} --first-case {first_case}"}
     write_summary(result, out)

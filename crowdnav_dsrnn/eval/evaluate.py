@@ -5,6 +5,11 @@ method starts from the same state in case k and trajectories can be compared. Th
 holds the paper's metrics (success / collision / timeout rates, navigation time as the mean over
 successes) and the reference code's extra ones (path length, time in discomfort, minimum
 separation in discomfort, discounted return); ``episodes`` holds one record per test case.
+
+``--real-crowd FILE`` plays the same robot among recorded pedestrians instead of ORCA humans
+(:mod:`crowdnav_dsrnn.sim.replay`; FILE is a 4-column file or a scene name: eth, hotel, univ,
+zara1, zara2); test case k is then the replay case of seed 1000 + k, and the summary's
+``experiment`` is ``real-<scene>``.
 """
 
 from __future__ import annotations
@@ -19,7 +24,7 @@ import numpy as np
 
 from crowdnav_dsrnn.methods import load_method
 from crowdnav_dsrnn.seeds import case_seeds
-from crowdnav_dsrnn.sim.config import SimConfig, to_dict
+from crowdnav_dsrnn.sim.config import FIDELITY_FLAGS, SimConfig, to_dict
 from crowdnav_dsrnn.strict_json import json_safe
 
 def _nanmean(values) -> float:
@@ -28,14 +33,22 @@ def _nanmean(values) -> float:
 
 
 def summarize(records: list[dict[str, Any]]) -> dict[str, float]:
-    """Summary metrics of per-episode records (see :func:`crowdnav_dsrnn.rl.rollout.run_episodes`)."""
-    n = len(records)
+    """Summary metrics of per-episode records (see :func:`crowdnav_dsrnn.rl.rollout.run_episodes`).
+
+    A record with ``"scored": false`` (an episode of the ROS graph the policy did not drive
+    throughout, :mod:`sim_bridge.episodes`) is left out of every rate and mean and counted in
+    ``unscored``; with no scored record the rates are NaN.
+    """
+    unscored = sum(1 for r in records if not r.get("scored", True))
+    records = [r for r in records if r.get("scored", True)]
+    n = len(records) or math.nan
     outcomes = [r["outcome"] for r in records]
     success = [r for r in records if r["outcome"] == "success"]
     return {
         "success_rate": outcomes.count("success") / n,
         "collision_rate": outcomes.count("collision") / n,
         "timeout_rate": outcomes.count("timeout") / n,
+        "unscored": unscored,
         "nav_time_s": _nanmean(r["time"] for r in success),
         "path_length_m": _nanmean(r["path_length"] for r in success),
         "discomfort_time_fraction": _nanmean(r["time_in_discomfort"] for r in records),
@@ -81,16 +94,44 @@ def write_summary(summary: dict[str, Any], path: str | Path) -> Path:
 def format_summary(summary: dict[str, Any]) -> str:
     """One line: method, experiment, rates, navigation time."""
     nav = summary["nav_time_s"]
+    unscored = summary.get("unscored", 0)
     return (f"{summary['method']:>10s} {summary['experiment']:>8s} n={summary['episodes']:<4d} "
             f"success {summary['success_rate']:.3f}  collision {summary['collision_rate']:.3f}  "
-            f"timeout {summary['timeout_rate']:.3f}  nav time {'n/a' if nav is None else f'{nav:.2f} s'}")
+            f"timeout {summary['timeout_rate']:.3f}  nav time {'n/a' if nav is None else f'{nav:.2f} s'}"
+            + (f"  ({unscored} episodes not scored)" if unscored else ""))
+
+
+TRAINED_METHODS = ("cadrl", "om_sarl", "rgl", "rnn_attn", "dsrnn")
+"""``--method`` names that play a shipped model (:data:`~crowdnav_dsrnn.eval.registry.MODEL_FILES`)."""
+
+
+def shipped_model_of(method: str, experiment: str | None) -> str:
+    """The shipped model file (under ``models/``) that plays ``method`` on ``experiment`` (default
+    fov360), as the report's results use it.
+
+    Raises
+    ------
+    SystemExit
+        A one-line error when no such model is shipped (yet), naming what is.
+    """
+    from crowdnav_dsrnn.eval.registry import METHOD_LABELS, MODEL_FILES
+
+    experiment = experiment or "fov360"
+    if (method, experiment) not in MODEL_FILES:
+        served = sorted(e for m, e in MODEL_FILES if m == method)
+        raise SystemExit(f"error: --method {method}: no shipped {METHOD_LABELS[method]} model for the experiment "
+                         f"{experiment!r} (shipped for: {', '.join(served) or 'none yet'}); pass --model PATH")
+    return MODEL_FILES[(method, experiment)]
 
 
 def main_evaluate(args) -> int:
-    """``crowdnav evaluate``: a baseline (``--method``) or a trained model (``--model``)."""
+    """``crowdnav evaluate``: a baseline or a shipped model (``--method``), or a trained model (``--model``)."""
     if (args.method is None) == (args.model is None):
-        raise SystemExit("error: give exactly one of --method (orca, sf) or --model PATH")
-    resolved = load_method(args.model or args.method, args.experiment, args.sensing)
+        raise SystemExit("error: give exactly one of --method (orca, sf, cadrl, ...) or --model PATH")
+    if args.method in TRAINED_METHODS:
+        args.model = Path(shipped_model_of(args.method, args.experiment))
+        args.label = args.label or args.method
+    resolved = load_method(args.model or args.method, args.experiment, args.sensing, args.fidelity)
     if args.model is not None:
         experiment = args.experiment or (resolved.meta.get("config") or {}).get("experiment") or "model"
         method = args.label or resolved.label
@@ -99,6 +140,10 @@ def main_evaluate(args) -> int:
     else:
         experiment = args.experiment or "fov360"
         method, extra = args.method, {}
+    if args.real_crowd is not None:
+        resolved, experiment, extra = _among_real_crowd(args, resolved, experiment, extra)
+    elif (args.frame_step, args.frame_id_step, args.scale) != (None, None, None):
+        raise SystemExit("error: --frame-step, --frame-id-step and --scale describe a --real-crowd file")
     summary = evaluate(resolved.policy, resolved.sim_config, method=method, experiment=Path(experiment).stem, episodes=args.episodes,
                        first_case=args.first_case, num_envs=args.num_envs, progress=not args.quiet, extra=extra)
     print(format_summary(summary))
@@ -107,18 +152,50 @@ def main_evaluate(args) -> int:
     return 0
 
 
+def _among_real_crowd(args, resolved, experiment: str, extra: dict[str, Any]):
+    """The method ``resolved`` re-resolved on its experiment's robot among the recorded crowd
+    ``args.real_crowd``, the summary's experiment name, and its notes."""
+    from crowdnav_dsrnn.sim.recordings import ReplayConfig, resolve_source
+    from crowdnav_dsrnn.sim.replay import replay_sim_config
+
+    given = {"frame_step": args.frame_step, "frame_id_step": args.frame_id_step, "scale": args.scale}
+    replay = ReplayConfig(source=str(args.real_crowd), **{k: v for k, v in given.items() if v is not None})
+    sim_config = replay_sim_config(resolved.sim_config, replay)
+    replayed = load_method(args.model or args.method, sim_config, None)
+    notes = {**extra, "robot_experiment": Path(experiment).stem, "real_crowd": str(resolve_source(replay))}
+    return replayed, f"real-{replay.name}", notes
+
+
+FIDELITY_HELP = ("the reference code's behaviours where ours differ: reference (all), ours (none) or a "
+                 f"comma-separated list of {', '.join(FIDELITY_FLAGS)} (default: the experiment's; a model keeps "
+                 "the heading rule it was trained with)")
+"""``--fidelity``'s help, shared by every command that takes it."""
+
+
 def add_evaluate_arguments(parser) -> None:
     from crowdnav_dsrnn.argtypes import nonnegative_int, positive_int
 
-    parser.add_argument("--method", choices=["orca", "sf"], help="a baseline that needs no model")
+    parser.add_argument("--method", choices=["orca", "sf", *TRAINED_METHODS],
+                        help="a baseline that needs no model (orca, sf), or the shipped model of a trained method on "
+                        "--experiment (models/, as in the report)")
     parser.add_argument("--model", type=Path, help="a trained checkpoint (models/*.pt or a run's checkpoint)")
     parser.add_argument("--experiment", help="fov90, fov180, fov360, group10, group15, group20 or a YAML path "
                         "(default: the model's training experiment, else fov360)")
     parser.add_argument("--sensing", help="sensing model: perfect, noisy (fitted to perception_node by "
                         "`crowdnav perception-fit`) or a YAML path (default: the experiment's)")
+    parser.add_argument("--fidelity", help=FIDELITY_HELP)
     parser.add_argument("--episodes", type=positive_int, default=500, help="number of test cases (default 500)")
     parser.add_argument("--first-case", type=nonnegative_int, default=0, help="first test case K (seed 1000 + K)")
     parser.add_argument("--num-envs", type=positive_int, default=50, help="episodes run in parallel")
     parser.add_argument("--label", help="method name in the summary (default: the network kind)")
     parser.add_argument("--out", type=Path, help="write the summary JSON (with per-episode records) here")
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
+    parser.add_argument("--real-crowd", metavar="FILE",
+                        help="replay recorded pedestrians instead of ORCA humans: a 4-column file (frame, id, x, y) "
+                        "or a scene name (eth, hotel, univ, zara1, zara2; data in $CROWDNAV_ETHUCY_DIR, else "
+                        "../shared/data/ethucy)")
+    parser.add_argument("--frame-step", type=float,
+                        help="--real-crowd: seconds per annotation step (default 0.4; eth.txt needs 0.667)")
+    parser.add_argument("--frame-id-step", type=float,
+                        help="--real-crowd: frame-id difference of one step (default: the most common one)")
+    parser.add_argument("--scale", type=float, help="--real-crowd: metres per file unit (default 1)")

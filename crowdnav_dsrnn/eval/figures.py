@@ -11,31 +11,23 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from crowdnav_dsrnn.eval.registry import EXPERIMENT_LABELS, METHOD_LABELS, METHODS, MODEL_FILES, Results
+from crowdnav_dsrnn.sim.render import pyplot
 
 if TYPE_CHECKING:
     from crowdnav_dsrnn.eval.shipping import ShippedModel
     from crowdnav_dsrnn.sim.config import SimConfig
 
 
-def _pyplot():
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    return plt
-
-
 def _save(fig, out_png: Path, dpi: int) -> Path:
     out_png.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(out_png, dpi=dpi)
-    _pyplot().close(fig)
+    pyplot().close(fig)
     return out_png
 
 
 def plot_outcome_bars(results: Results, experiments: tuple[str, ...], out_png: Path, title: str) -> Path:
     """Stacked success / timeout / collision bars, one panel per method (paper Fig. 5 / Fig. 6)."""
-    plt = _pyplot()
+    plt = pyplot()
     fig, axes = plt.subplots(1, len(METHODS), figsize=(2.1 * len(METHODS), 3.2), sharey=True)
     colors = {"success": "tab:green", "timeout": "tab:orange", "collision": "tab:red"}
     x = range(len(experiments))
@@ -90,7 +82,7 @@ def plot_fig7(experiment: str, cases: list[int], out_png: Path, models_dir: Path
     from crowdnav_dsrnn.sim.env import CrowdSimEnv
     from crowdnav_dsrnn.sim.render import plot_trajectories
 
-    plt = _pyplot()
+    plt = pyplot()
     cfg, policies = available_policies(experiment, models_dir)
     env = CrowdSimEnv(cfg)
     fig, axes = plt.subplots(1, len(cases), figsize=(5 * len(cases), 5))
@@ -113,7 +105,7 @@ def plot_training_curves(models: list[ShippedModel], out_png: Path) -> Path | No
     runs = [m for m in models if m.progress is not None]
     if not runs:
         return None
-    plt = _pyplot()
+    plt = pyplot()
     fig, axes = plt.subplots(1, 2, figsize=(11, 4))
     for m in runs:
         c = read_progress(m.progress)

@@ -262,7 +262,7 @@ def measure_pipeline(sim_config: SimConfig, seeds: Sequence[int], perception_con
     from sim_bridge.synthetic_camera import SyntheticCamera
 
     sim_config = dataclasses.replace(sim_config, sensing=SensingConfig())
-    pconfig = perception_config or PerceptionConfig(depth_offset=0.3)  # the renders' cylinders (graph.py)
+    pconfig = perception_config or PerceptionConfig(depth_offset=0.3)  # the renders' cylinders (graph_processes.py)
     camera = SyntheticCamera()
     policy = _driver(sim_config, driver)
     no_done = np.zeros(1, dtype=bool)

@@ -90,7 +90,7 @@ def revalidate(candidates: list[dict[str, Any]], episodes: int, num_envs: int = 
     best first (success, then collision, then the earlier step)."""
     from tqdm import tqdm
 
-    from crowdnav_dsrnn.rl.checkpoint import load_policy
+    from crowdnav_dsrnn.methods import load_method
     from crowdnav_dsrnn.rl.checkpoint import top_rank
     from crowdnav_dsrnn.rl.rollout import run_episodes, summarize_episodes
 
@@ -99,8 +99,9 @@ def revalidate(candidates: list[dict[str, Any]], episodes: int, num_envs: int = 
                          f"{REVALIDATION_SEED0 + MAX_REVALIDATION - 1}, below the test seeds), got {episodes}")
     seeds = range(REVALIDATION_SEED0, REVALIDATION_SEED0 + episodes)
     for cand in tqdm(candidates, desc=f"re-validating on {episodes} episodes", unit="checkpoint", disable=not progress):
-        policy, meta = load_policy(cand["path"])
-        cand["revalidation"] = summarize_episodes(run_episodes(policy, meta["sim_config"], seeds,
+        # The one resolver, so that a value network plays with its planner as in the evaluation.
+        method = load_method(cand["path"])
+        cand["revalidation"] = summarize_episodes(run_episodes(method.policy, method.sim_config, seeds,
                                                                num_envs=num_envs, deterministic=True))
     return sorted(candidates, key=lambda c: top_rank({**c["revalidation"], "global_step": c["global_step"]}))
 
@@ -175,7 +176,7 @@ class ShippedModel:
     """File name under ``models/`` (one of :data:`~crowdnav_dsrnn.eval.registry.SHIPPED_MODEL_FILES`)."""
     path: Path
     kind: str
-    """Network kind: ``dsrnn`` or ``rnn_attn``."""
+    """Network kind: ``dsrnn``, ``rnn_attn``, or a value network's (``cadrl``, ``om_sarl``, ``rgl``)."""
     parameters: int
     train_experiment: str
     """The experiment it was trained on ("?" if the file has no training config)."""
@@ -191,6 +192,8 @@ class ShippedModel:
     """``<name>_selection.json`` (``crowdnav export --revalidate``), if shipped."""
     experiments: tuple[str, ...]
     """The paper experiments it plays (none for a deployment model)."""
+    training: str = ""
+    """How it was trained, in a few words (experiment, algorithm, its main settings)."""
 
     @property
     def stem(self) -> str:
@@ -203,17 +206,25 @@ def read_shipped_model(path: Path) -> ShippedModel:
 
     network, meta = load_policy(path)
     cfg = meta["config"] or {}
+    experiment = cfg.get("experiment", "?")
+    if "il_episodes" in cfg:  # crowdnav train-dvl
+        training = (f"{experiment}, Deep V-Learning: imitation of {cfg['il_episodes']:,} ORCA episodes, then "
+                    f"RL (up to {cfg['rl_episodes']:,} episodes, {cfg['num_envs']} envs, lr {cfg['rl_lr']:g})")
+    elif cfg.get("lr"):
+        training = f"{experiment}, PPO, {cfg.get('num_envs')} envs, lr {cfg['lr']:g}"
+    else:
+        training = experiment
     progress = path.with_name(f"{path.stem}_progress.csv")
     selection = path.with_name(f"{path.stem}_selection.json")
     return ShippedModel(
         file=path.name, path=path, kind=meta["network_config"].kind,
         parameters=sum(p.numel() for p in network.parameters()),
-        train_experiment=cfg.get("experiment", "?"), global_step=int(meta["global_step"]),
+        train_experiment=experiment, global_step=int(meta["global_step"]),
         lr=cfg.get("lr"), num_envs=cfg.get("num_envs"),
         progress=progress if progress.is_file() else None,
         validation=validation_at(progress, meta["global_step"]) if progress.is_file() else {},
         selection=json.loads(selection.read_text(encoding="utf-8")) if selection.is_file() else None,
-        experiments=served_experiments(path.name))
+        experiments=served_experiments(path.name), training=training)
 
 
 def shipped_models(models_dir: Path | None) -> list[ShippedModel]:

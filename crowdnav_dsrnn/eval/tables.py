@@ -92,9 +92,8 @@ def models_markdown(models: list[ShippedModel], results: Results, link_prefix: s
         if not m.experiments:
             tests.append(f"[deployment table]({link_prefix}results/README.md"
                          "#deployment-the-turtlebot-experiment-three-ways-of-sensing)")
-        training = f"{m.train_experiment}, PPO, {m.num_envs} envs, lr {m.lr:g}" if m.lr else m.train_experiment
         lines.append(f"| `models/{m.file}` | {METHOD_LABELS[m.kind]} ({m.parameters:,} parameters) | "
-                     f"{training} | {picked} | {'<br>'.join(tests)} |")
+                     f"{m.training} | {picked} | {'<br>'.join(tests)} |")
     return "\n".join(lines)
 
 

@@ -2,8 +2,9 @@
 and :class:`NodeHealth` (input monitors, "no messages" warnings, /diagnostics, the start-up line).
 
 :class:`DataclassParameters` maps ROS parameters 1:1 onto the fields of a frozen library dataclass:
-it declares one parameter per field, with the field's default and its
-docstring as the description; builds the dataclass from the values the node started with (its
+it declares one parameter per field, with the field's default and its docstring as the
+description; builds the dataclass from the values the node started with, converted and
+type-checked as a config file's are (:mod:`crowdnav_dsrnn.config`; then the dataclass's
 ``__post_init__`` validates them: an invalid params file fails at start-up, naming the field);
 then validates every later change in a set-parameters callback by building the candidate
 dataclass, and hands the accepted one to the node in a post-set callback.
@@ -11,11 +12,8 @@ dataclass, and hands the accepted one to the node in a post-set callback.
 
 from __future__ import annotations
 
-import ast
 import dataclasses
 import functools
-import inspect
-import textwrap
 import time
 import traceback
 from typing import Any, Callable, get_origin, get_type_hints
@@ -29,23 +27,8 @@ from rclpy.qos import QoSProfile, ReliabilityPolicy
 
 from crowdnav_dsrnn import health
 from crowdnav_dsrnn import ros_interface as ri
+from crowdnav_dsrnn.config import convert_fields, field_docs, to_dict
 from crowdnav_dsrnn.nodes import qos
-
-
-def field_docs(cls: type) -> dict[str, str]:
-    """The docstrings under a dataclass's fields (``x: float = 1.0`` then ``\"\"\"doc\"\"\"``)."""
-    tree = ast.parse(textwrap.dedent(inspect.getsource(cls)))
-    body = tree.body[0].body
-    docs = {}
-    for node, after in zip(body, body[1:]):
-        if (isinstance(node, ast.AnnAssign) and isinstance(node.target, ast.Name) and isinstance(after, ast.Expr)
-                and isinstance(after.value, ast.Constant) and isinstance(after.value.value, str)):
-            docs[node.target.id] = " ".join(after.value.value.split())
-    return docs
-
-
-def _to_parameter(value: Any) -> Any:
-    return list(value) if isinstance(value, tuple) else value
 
 
 class DataclassParameters:
@@ -71,33 +54,31 @@ class DataclassParameters:
         self._hints = get_type_hints(cls)
         self._on_change = on_change
         docs = field_docs(cls)
-        defaults = cls()
+        defaults = to_dict(cls())  # tuples as lists: ROS parameters are arrays
         self._names = [f.name for f in dataclasses.fields(cls)]
         for name in self._names:
             # A float field takes an integer too (`-p input_timeout:=1`): typed dynamically, its
             # value converted and checked by _convert.
             descriptor = ParameterDescriptor(description=docs.get(name, ""), read_only=name in read_only,
                                              dynamic_typing=self._hints[name] is float)
-            node.declare_parameter(name, _to_parameter(getattr(defaults, name)), descriptor)
+            node.declare_parameter(name, defaults[name], descriptor)
         try:
-            values = {name: self._convert(name, node.get_parameter(name).value) for name in self._names}
-            self.config = cls(**values)
+            self.config = cls(**self._convert({name: node.get_parameter(name).value for name in self._names}))
         except (TypeError, ValueError) as exc:
             raise ValueError(f"{node.get_name()}: invalid parameters: {exc}") from exc
         node.add_on_set_parameters_callback(self._validate)
         node.add_post_set_parameters_callback(self._apply)
 
-    def _convert(self, name: str, value: Any) -> Any:
-        if get_origin(self._hints[name]) is tuple:
-            return tuple(float(v) for v in value)
-        if self._hints[name] is float:
-            if isinstance(value, bool) or not isinstance(value, (int, float)):
-                raise ValueError(f"{name} must be a number, got {value!r}")
-            return float(value)
-        return value
+    def _convert(self, values: dict[str, Any]) -> dict[str, Any]:
+        """Parameter values as the dataclass's field types (the library's config conversion)."""
+        # An array parameter can come as an array.array (one set through the parameter service),
+        # which the conversion, made for YAML's lists, does not take for a tuple.
+        plain = {name: list(value) if get_origin(self._hints[name]) is tuple and value is not None else value
+                 for name, value in values.items()}
+        return convert_fields(self._cls, plain)
 
     def _candidate(self, parameters: list[Parameter]):
-        changes = {p.name: self._convert(p.name, p.value) for p in parameters if p.name in self._names}
+        changes = self._convert({p.name: p.value for p in parameters if p.name in self._names})
         return dataclasses.replace(self.config, **changes) if changes else None
 
     def _validate(self, parameters: list[Parameter]) -> SetParametersResult:

@@ -3,9 +3,10 @@
 Subscribes ``camera/odom/sample`` (nav_msgs/Odometry of the T265 body), publishes
 ``crowdnav/odom`` (nav_msgs/Odometry of the robot base in the navigation frame, twist in the
 navigation frame) with the input's stamp, and offers ``~/rezero`` (std_srvs/Trigger): the
-robot's current pose becomes ``initial_pose``. NaN / inf, reordered stamps, jumps and low
-confidence are reported as throttled warnings. The logic is
-:class:`~crowdnav_dsrnn.control.localization.Localizer`.
+robot's current pose becomes ``initial_pose``. Messages with NaN / inf, reordered stamps or a
+position standard deviation above ``max_position_std`` (low tracking confidence) are dropped, pose
+jumps handled; each is counted by kind in /diagnostics and reported as a throttled warning. The
+logic is :class:`~crowdnav_dsrnn.control.localization.Localizer`.
 
 The input accepts best-effort publishers unless ``reliable_inputs`` (:mod:`crowdnav_dsrnn.nodes.qos`);
 the node logs its topics at start-up, warns "no messages on <topic> for N s" when the odometry

@@ -6,7 +6,8 @@ RViz sends it); publishes ``cmd_vel`` (geometry_msgs/Twist, base frame; with ``s
 geometry_msgs/TwistStamped, stamped now in ``base_frame``, for ros2_control's diff_drive_controller) and
 ``crowdnav/goal_status`` (std_msgs/String, JSON ``{"status": "idle" | "active" | "reached",
 "goal": [x, y] | null, "goal_stamp_ns": int | null, "frame_id": ...}``, latched; every goal
-message, repeats included, is answered with the current status).
+message, repeats included, is answered with the current status; a repeat, same stamp and position,
+of the current goal or of the goal just reached changes nothing).
 
 One command per control period dt of the model (a timer on the node's clock, sim time under
 ``use_sim_time``), or with ``lockstep`` one per (robot state, humans) pair with equal stamps. A

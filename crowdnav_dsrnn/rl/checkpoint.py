@@ -14,7 +14,10 @@ key                value
 "model"            the network's ``state_dict``
 "network_config"   :class:`~crowdnav_dsrnn.rl.networks.NetworkConfig` as a dict
 "sim_config"       :class:`~crowdnav_dsrnn.sim.config.SimConfig` of the training run as a dict
-                   (experiment settings, kinematics, time step: what the policy was trained for)
+                   (experiment settings, kinematics, time step: what the policy was trained for;
+                   its ``fidelity.heading`` is the model's observation convention, which it keeps
+                   on every experiment, :func:`crowdnav_dsrnn.methods.with_model_convention`; files
+                   written before the switch existed load with the default, our rule)
 "config"           the full training config dict (``TrainConfig``), or None
 "global_step"      env steps trained; "update": PPO updates done
 "state"            training only: optimizer, RNG states, counters, env state (see ``ppo.py``)
@@ -36,7 +39,8 @@ import torch
 
 from crowdnav_dsrnn.rl.networks import NetworkConfig, Policy, build_network
 from crowdnav_dsrnn.rl.value_networks import VALUE_KINDS, ValueNetworkConfig, build_value_network
-from crowdnav_dsrnn.sim.config import SimConfig, from_dict, to_dict
+from crowdnav_dsrnn.config import config_differences, from_dict, to_dict
+from crowdnav_dsrnn.sim.config import SimConfig
 
 FORMAT = "crowdnav_dsrnn.policy"
 VERSION = 1
@@ -228,12 +232,6 @@ def export_model(checkpoint_path: str | os.PathLike, out_path: str | os.PathLike
     )
 
 
-__all__ = [
-    "FORMAT", "VERSION", "CheckpointError", "atomic_torch_save", "checkpoint_payload", "save_checkpoint",
-    "load_checkpoint", "load_policy", "export_model",
-]
-
-
 # -- the kept top checkpoints of a run ---------------------------------------------------------
 TOP_INDEX = "index.json"
 """The list of kept top checkpoints in ``checkpoints/top/`` (see :func:`keep_top`)."""
@@ -292,3 +290,53 @@ def trim_top(top_dir: Path, global_step: int) -> None:
         _write_top_index(top_dir, [e for e in entries if e not in stale])
         for e in stale:
             (top_dir / e["file"]).unlink(missing_ok=True)
+
+
+# -- a training run's checkpoints: resume check, the files written after an update ------------
+
+
+def check_resume_config(given: dict[str, Any], stored: dict[str, Any], mutable: tuple[str, ...],
+                        path: Path) -> None:
+    """Refuse to resume checkpoint ``path`` with a config that differs from the one it was
+    trained with, except in the top-level fields ``mutable``.
+
+    Parameters
+    ----------
+    given, stored : the config to resume with and the checkpoint's, as :func:`to_dict` writes them.
+    mutable : the fields a resume may change (a longer run, other logging, another device).
+    path : the checkpoint, for the message.
+
+    Raises
+    ------
+    ValueError
+        Listing every differing dotted key with both values.
+    """
+    diffs = [f"{key}: checkpoint {was!r} vs given {now!r}"
+             for key, was, now in config_differences(stored, given, ignore=mutable)]
+    if diffs:
+        raise ValueError(f"cannot resume {path}: the config differs from the checkpoint's in "
+                         + "; ".join(diffs) + f" (only {', '.join(mutable)} may change)")
+
+
+def save_update_checkpoints(checkpoints: Path, payload: dict[str, Any], *, last: bool, best: bool,
+                            val: dict[str, float] | None, keep_top_k: int) -> None:
+    """Write one update's training payload to the files of a run's ``checkpoints/`` it belongs in.
+
+    ``best.pt`` if validation improved (``best``), ``top/`` if validated (``val``, see
+    :func:`keep_top`), then ``last.pt`` if due (``last``). ``last.pt`` goes last: a run killed
+    in between resumes from the previous ``last.pt`` and :func:`trim_top` forgets the newer
+    top entries, which the resumed run writes again.
+    """
+    if best:
+        atomic_torch_save(payload, checkpoints / "best.pt")
+    if val is not None:
+        keep_top(checkpoints / "top", payload, val, keep_top_k)
+    if last:
+        atomic_torch_save(payload, checkpoints / "last.pt")
+
+
+__all__ = [
+    "FORMAT", "VERSION", "CheckpointError", "atomic_torch_save", "checkpoint_payload", "save_checkpoint",
+    "load_checkpoint", "load_policy", "export_model", "TOP_INDEX", "top_rank", "read_top_index", "keep_top",
+    "trim_top", "check_resume_config", "save_update_checkpoints",
+]

@@ -62,19 +62,20 @@ import yaml
 from tqdm import tqdm
 
 from crowdnav_dsrnn.argtypes import positive_int
+from crowdnav_dsrnn.config import from_dict, load_config, to_dict
 from crowdnav_dsrnn.policies import OrcaPolicy
 from crowdnav_dsrnn.policies.value_planner import (HUMAN_FIELDS, ROBOT_FIELDS, JointState, PlannerConfig,
                                                    ValuePlannerPolicy, monte_carlo_values, observation_arrays,
                                                    step_discount, td_targets)
-from crowdnav_dsrnn.rl.checkpoint import atomic_torch_save, checkpoint_payload, keep_top, load_checkpoint, trim_top
-from crowdnav_dsrnn.rl.ppo import (_csv_value, _flatten, _parse_scalar, _set_dotted, _truncate_csv, _write_yaml,
-                                   default_run_dir, env_state, episode_stats, restore_env_state, sim_config_of,
-                                   warm_start)
+from crowdnav_dsrnn.rl.checkpoint import (check_resume_config, checkpoint_payload, load_checkpoint,
+                                          save_update_checkpoints, trim_top)
+from crowdnav_dsrnn.rl.ppo import (_csv_value, _truncate_csv, _write_yaml, default_run_dir, env_state, episode_stats,
+                                   restore_env_state, sim_config_of, warm_start)
 from crowdnav_dsrnn.rl.rollout import run_episodes, summarize_episodes
 from crowdnav_dsrnn.rl.value_networks import ValueNetwork, ValueNetworkConfig, build_value_network
 from crowdnav_dsrnn.seeds import TRAIN_SEED_BASE
 from crowdnav_dsrnn.sim import kernels as K
-from crowdnav_dsrnn.sim.config import SimConfig, from_dict, to_dict
+from crowdnav_dsrnn.sim.config import SimConfig
 from crowdnav_dsrnn.sim.env import CrowdSimVectorEnv
 
 
@@ -94,6 +95,9 @@ class DVLConfig:
     """Overrides of the simulator config, nested or dotted (as in ``crowdnav train``)."""
     sensing: str | None = None
     """The sensing model trained with (perfect, noisy or a YAML path); None keeps the experiment's."""
+    fidelity: str | None = None
+    """The reference code's behaviours trained with (``reference``, ``ours`` or a list of switches,
+    as :class:`~crowdnav_dsrnn.rl.ppo.TrainConfig`'s); None keeps the experiment's."""
     network: ValueNetworkConfig = field(default_factory=ValueNetworkConfig)
     """The value network (kind cadrl, sarl, om_sarl or rgl, and its sizes)."""
     planner: PlannerConfig = field(default_factory=PlannerConfig)
@@ -187,25 +191,10 @@ RESUME_MUTABLE = ("rl_episodes", "validate_every", "val_num_envs", "checkpoint_e
 def load_dvl_config(path: str | os.PathLike | None = None, overrides: Sequence[str] = ()) -> DVLConfig:
     """A training YAML (or the defaults) with ``key.sub=value`` overrides, as ``crowdnav train``'s.
 
-    Raises ValueError naming the file or override for unknown keys and ill-typed values.
+    Raises ValueError naming the file or override for unknown keys and ill-typed values, and for
+    a simulator config that does not load.
     """
-    data: dict[str, Any] = {}
-    if path is not None:
-        with open(path, encoding="utf-8") as fh:
-            data = yaml.safe_load(fh) or {}
-        if not isinstance(data, dict):
-            raise ValueError(f"{path}: expected a mapping of DVLConfig fields")
-    for item in overrides:
-        key, sep, raw = item.partition("=")
-        if not sep or not key.strip():
-            raise ValueError(f"override {item!r} must look like key.sub=value")
-        _set_dotted(data, key.strip(), yaml.safe_load(raw) if raw.strip() else None)
-    try:
-        cfg = from_dict(DVLConfig, _parse_scalar(data))
-        sim_config_of(cfg)
-    except (KeyError, TypeError, ValueError, FileNotFoundError) as exc:
-        raise ValueError(f"invalid training config {path if path is not None else 'train config'}: {exc}") from exc
-    return cfg
+    return load_config(DVLConfig, path, overrides, what="training config", check=sim_config_of)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -437,15 +426,6 @@ CSV_COLUMNS = (
 validation rows."""
 
 
-def _check_resume_config(cfg: DVLConfig, stored: dict[str, Any], path: Path) -> None:
-    given, saved = _flatten(to_dict(cfg)), _flatten(stored)
-    diffs = [f"{k}: checkpoint {saved.get(k)!r} vs given {given.get(k)!r}" for k in sorted(set(given) | set(saved))
-             if k.split(".")[0] not in RESUME_MUTABLE and given.get(k) != saved.get(k)]
-    if diffs:
-        raise ValueError(f"cannot resume {path}: the config differs from the checkpoint's in " + "; ".join(diffs)
-                         + f" (only {', '.join(RESUME_MUTABLE)} may change)")
-
-
 @dataclass
 class Progress:
     """The counters of a run (all in the checkpoint)."""
@@ -526,7 +506,7 @@ def train(cfg: DVLConfig, resume: str | os.PathLike | None = None, progress: boo
         saved = load_checkpoint(run_dir / "checkpoints" / "last.pt")
         if saved.get("kind") != "training" or "state" not in saved:
             raise ValueError(f"{run_dir}/checkpoints/last.pt holds no training state")
-        _check_resume_config(cfg, saved["config"], run_dir / "checkpoints" / "last.pt")
+        check_resume_config(to_dict(cfg), saved["config"], RESUME_MUTABLE, run_dir / "checkpoints" / "last.pt")
         sim_config = from_dict(SimConfig, saved["sim_config"])
     else:
         run_dir = Path(cfg.run_dir) if cfg.run_dir else default_run_dir(cfg.experiment)
@@ -591,11 +571,8 @@ def train(cfg: DVLConfig, resume: str | os.PathLike | None = None, progress: boo
     def save(kind_best: bool = False, val: dict | None = None) -> None:
         prog.wall_time = wall_before + time.perf_counter() - session_start
         payload = _payload(net, target_net, optimizer, sim_config, cfg, prog, buffer, vec, learner, rng, recent, done)
-        atomic_torch_save(payload, run_dir / "checkpoints" / "last.pt")
-        if kind_best:
-            atomic_torch_save(payload, run_dir / "checkpoints" / "best.pt")
-        if val is not None:
-            keep_top(run_dir / "checkpoints" / "top", payload, val, cfg.keep_top_k)
+        save_update_checkpoints(run_dir / "checkpoints", payload, last=True, best=kind_best, val=val,
+                                keep_top_k=cfg.keep_top_k)
 
     def log(row: dict[str, Any], val: dict | None = None) -> bool:
         prog.update += 1

@@ -37,7 +37,6 @@ import dataclasses
 import math
 import os
 import random
-import re
 import signal
 import sys
 import threading
@@ -54,13 +53,15 @@ import torch
 import yaml
 from tqdm import tqdm
 
-from crowdnav_dsrnn.rl.checkpoint import atomic_torch_save, checkpoint_payload, keep_top, load_checkpoint, trim_top
+from crowdnav_dsrnn.argtypes import positive_int
+from crowdnav_dsrnn.config import flatten, from_dict, load_config, replace_path, to_dict
+from crowdnav_dsrnn.rl.checkpoint import (atomic_torch_save, check_resume_config, checkpoint_payload, load_checkpoint,
+                                          save_update_checkpoints, trim_top)
 from crowdnav_dsrnn.rl.networks import Hidden, NetworkConfig, Policy, build_network
 from crowdnav_dsrnn.rl.rollout import run_episodes, summarize_episodes
 from crowdnav_dsrnn.seeds import TRAIN_SEED_BASE
 from crowdnav_dsrnn.sim import kernels as K
-from crowdnav_dsrnn.argtypes import positive_int
-from crowdnav_dsrnn.sim.config import SimConfig, from_dict, load_sim_config, replace_path, to_dict, with_sensing
+from crowdnav_dsrnn.sim.config import SimConfig, load_sim_config, with_fidelity, with_sensing
 from crowdnav_dsrnn.sim.env import CrowdSimVectorEnv
 
 
@@ -82,6 +83,12 @@ class TrainConfig:
     """The sensing model trained with: ``perfect``, ``noisy`` (fitted to perception_node,
     ``config/sensing/d435_fitted.yaml``) or a YAML path; None keeps the experiment's. Applied
     before ``sim``; the resolved model is stored in the run's ``sim_config.yaml``."""
+    fidelity: str | None = None
+    """The reference code's behaviours trained with: ``reference`` (all), ``ours`` (none) or a
+    comma-separated list of switches (:class:`~crowdnav_dsrnn.sim.config.FidelityConfig`); None
+    keeps the experiment's. Applied after ``sensing``, before ``sim`` (so ``sim.fidelity.heading``
+    still sets one switch); the resolved switches are stored with every checkpoint, and a model
+    plays with the heading rule it was trained with."""
     network: NetworkConfig = field(default_factory=NetworkConfig)
     """The actor-critic network (kind "dsrnn" or "rnn_attn" and its sizes)."""
     total_steps: int = 10_000_000
@@ -178,71 +185,22 @@ RESUME_MUTABLE = ("total_steps", "checkpoint_every", "validate_every", "val_num_
                   "run_dir", "torch_threads", "device", "keep_top_k")
 """Fields that may differ between a run and its resume; all others must match the checkpoint."""
 
-_SCI_FLOAT = re.compile(r"^[-+]?(\d+\.?\d*|\.\d+)[eE][-+]?\d+$")
-
-
-def _parse_scalar(value: Any) -> Any:
-    # YAML 1.1 reads "1e-4" (no dot) as a string; users mean a float.
-    if isinstance(value, str) and _SCI_FLOAT.match(value.strip()):
-        return float(value)
-    if isinstance(value, dict):
-        return {k: _parse_scalar(v) for k, v in value.items()}
-    if isinstance(value, list):
-        return [_parse_scalar(v) for v in value]
-    return value
-
-
-def _set_dotted(data: dict[str, Any], dotted: str, value: Any) -> None:
-    keys = dotted.split(".")
-    node = data
-    for key in keys[:-1]:
-        if not isinstance(node.get(key), dict):
-            node[key] = {}
-        node = node[key]
-    node[keys[-1]] = value
-
-
-def _flatten(data: dict[str, Any], prefix: str = "") -> dict[str, Any]:
-    out: dict[str, Any] = {}
-    for key, value in data.items():
-        dotted = f"{prefix}{key}"
-        if isinstance(value, dict):
-            out.update(_flatten(value, dotted + "."))
-        else:
-            out[dotted] = value
-    return out
-
 
 def load_train_config(path: str | os.PathLike | None = None, overrides: Sequence[str] = ()) -> TrainConfig:
     """Read a training YAML (or the defaults if ``path`` is None) and apply ``key.sub=value``
     overrides (values parsed with ``yaml.safe_load``; ``sim.*`` reaches the simulator config).
 
-    Raises ValueError naming the file / override for unknown keys or ill-typed values.
+    Raises ValueError naming the file / override for unknown keys or ill-typed values, and for a
+    simulator config (experiment, sensing, ``sim.*``) that does not load.
     """
-    data: dict[str, Any] = {}
-    if path is not None:
-        with open(path, encoding="utf-8") as fh:
-            data = yaml.safe_load(fh) or {}
-        if not isinstance(data, dict):
-            raise ValueError(f"{path}: expected a mapping of TrainConfig fields")
-    for item in overrides:
-        key, sep, raw = item.partition("=")
-        if not sep or not key.strip():
-            raise ValueError(f"override {item!r} must look like key.sub=value")
-        _set_dotted(data, key.strip(), yaml.safe_load(raw) if raw.strip() else None)
-    where = str(path) if path is not None else "train config"
-    try:
-        cfg = from_dict(TrainConfig, _parse_scalar(data))
-        sim_config_of(cfg)  # fail now, not after minutes of set-up, on a bad experiment or override
-    except (KeyError, TypeError, ValueError, FileNotFoundError) as exc:
-        raise ValueError(f"invalid training config {where}: {exc}") from exc
-    return cfg
+    return load_config(TrainConfig, path, overrides, what="training config", check=sim_config_of)
 
 
 def sim_config_of(cfg: TrainConfig) -> SimConfig:
-    """The simulator config of a training config: the experiment with ``cfg.sim`` applied."""
-    sim_config = with_sensing(load_sim_config(cfg.experiment), cfg.sensing)
-    for dotted, value in _flatten(cfg.sim).items():
+    """The simulator config of a training config: the experiment with ``cfg.sensing``,
+    ``cfg.fidelity`` and then ``cfg.sim`` applied."""
+    sim_config = with_fidelity(with_sensing(load_sim_config(cfg.experiment), cfg.sensing), cfg.fidelity)
+    for dotted, value in flatten(cfg.sim).items():
         sim_config = replace_path(sim_config, dotted, value)
     return sim_config
 
@@ -568,22 +526,129 @@ def _write_yaml(path: Path, data: dict[str, Any], header: str) -> None:
     os.replace(tmp, path)
 
 
+@dataclass
+class Counters:
+    """How far a run has got: logged every update and saved in every checkpoint."""
+
+    global_step: int = 0
+    """Env steps trained."""
+    update: int = 0
+    """Updates done."""
+    episodes: int = 0
+    """Training episodes finished."""
+    best_val: float = -math.inf
+    """Best validation success rate so far (``best.pt`` holds its weights)."""
+    wall_time: float = 0.0
+    """Seconds trained, over every session of the run."""
+    recent: deque = field(default_factory=lambda: deque(maxlen=100))
+    """(outcome code, return, duration s) of the last 100 finished training episodes."""
+
+
+def progress_row(counters: Counters, stats: dict[str, float], val: dict[str, float] | None) -> dict[str, Any]:
+    """One update's progress.csv row and TensorBoard scalars: the counters, the recent episodes'
+    rates (:func:`episode_stats`), the update's ``stats`` and, on validation updates, ``val_*``."""
+    row = {"global_step": counters.global_step, "update": counters.update, "episodes": counters.episodes,
+           **episode_stats(counters.recent), **stats}
+    if val is not None:
+        row.update({f"val_{k}": v for k, v in val.items()})
+    row["wall_time_s"] = counters.wall_time
+    return row
+
+
+class RunLog:
+    """A run's record besides its checkpoints.
+
+    ``config.yaml`` and ``sim_config.yaml`` are written on opening; then :meth:`write` adds a
+    row per update to ``progress.csv``, TensorBoard scalars every ``log_every`` updates and on
+    validation updates, and advances the progress bar. Opened at ``counters``, it drops the csv
+    rows after ``counters.update`` and, when ``resumed``, purges the TensorBoard events after
+    ``counters.global_step``, so a resumed curve has no gap and no repeated step.
+    """
+
+    def __init__(self, run_dir: Path, cfg: TrainConfig, sim_config: SimConfig, counters: Counters, *,
+                 resumed: bool, progress: bool):
+        _write_yaml(run_dir / "config.yaml", to_dict(cfg),
+                    "# Resolved training config of this run (crowdnav train --config / --resume read it).\n")
+        _write_yaml(run_dir / "sim_config.yaml", to_dict(sim_config), "# Simulator config this run trains on.\n")
+        csv_path = run_dir / "progress.csv"
+        # On resume, the rows after the checkpoint go; on a fresh start (a run killed before its first
+        # checkpoint and started again in the same directory) every row goes.
+        _truncate_csv(csv_path, counters.update)
+        new_csv = not csv_path.is_file() or csv_path.stat().st_size == 0
+        self._csv_file = open(csv_path, "a", newline="", encoding="utf-8")
+        self._csv = csv.DictWriter(self._csv_file, fieldnames=CSV_COLUMNS)
+        if new_csv:
+            self._csv.writeheader()
+            self._csv_file.flush()
+        self._tb = _summary_writer(run_dir, purge_step=counters.global_step + cfg.batch_size if resumed else None)
+        total = cfg.num_updates * cfg.batch_size
+        self._bar = tqdm(total=total, initial=min(counters.global_step, total), disable=not progress, unit="step",
+                         dynamic_ncols=True, desc=run_dir.name)
+        self._log_every, self._batch_size = cfg.log_every, cfg.batch_size
+
+    def write(self, row: dict[str, Any]) -> None:
+        """Record one update's :func:`progress_row`."""
+        update, step = row["update"], row["global_step"]
+        self._csv.writerow({k: _csv_value(row.get(k)) for k in CSV_COLUMNS})
+        self._csv_file.flush()
+        if self._tb is not None and (update % self._log_every == 0 or "val_success_rate" in row):
+            for key, value in row.items():
+                if key not in ("global_step", "update") and not (isinstance(value, float) and math.isnan(value)):
+                    self._tb.add_scalar(f"{'val' if key.startswith('val_') else 'train'}/{key}", value, step)
+        if update % self._log_every == 0 and not math.isnan(row["success_rate"]):
+            self._bar.set_postfix(success=f"{row['success_rate']:.2f}", ret=f"{row['mean_return']:.1f}",
+                                  refresh=False)
+        self._bar.update(self._batch_size)
+
+    def close(self) -> None:
+        """Close the bar, progress.csv and the TensorBoard writer."""
+        self._bar.close()
+        self._csv_file.close()
+        if self._tb is not None:
+            self._tb.close()
+
+
 # ---------------------------------------------------------------------------------------------
 # Checkpoint and resume
 
 
-def _check_resume_config(cfg: TrainConfig, stored: dict[str, Any], path: Path) -> None:
-    given, saved = _flatten(to_dict(cfg)), _flatten(stored)
-    diffs = [f"{k}: checkpoint {saved.get(k)!r} vs given {given.get(k)!r}"
-             for k in sorted(set(given) | set(saved))
-             if k.split(".")[0] not in RESUME_MUTABLE and given.get(k) != saved.get(k)]
-    if diffs:
-        raise ValueError(f"cannot resume {path}: the config differs from the checkpoint's in "
-                         + "; ".join(diffs) + f" (only {', '.join(RESUME_MUTABLE)} may change)")
+def open_run(cfg: TrainConfig, resume: str | os.PathLike | None,
+             device: torch.device) -> tuple[TrainConfig, Path, SimConfig, dict[str, Any] | None]:
+    """The run directory (its ``checkpoints/`` made), the simulator config and, on resume, the
+    checkpoint to continue from.
 
+    Returns
+    -------
+    cfg : ``cfg`` with ``run_dir`` set.
+    run_dir : ``resume``, else ``cfg.run_dir`` or :func:`default_run_dir`.
+    sim_config : on resume the checkpoint's (as trained, even if the YAML changed since), else
+        :func:`sim_config_of` ``cfg``.
+    saved : the loaded ``checkpoints/last.pt`` on resume, else None.
 
-# ---------------------------------------------------------------------------------------------
-# Training loop
+    Raises
+    ------
+    ValueError
+        On resume: the checkpoint holds no training state, or ``cfg`` differs from its config in
+        a field outside ``RESUME_MUTABLE``.
+    FileExistsError
+        Without resume: ``run_dir`` already holds a run.
+    """
+    saved = None
+    if resume is not None:
+        run_dir = Path(resume)
+        last = run_dir / "checkpoints" / "last.pt"
+        saved = load_checkpoint(last, device)
+        if saved.get("kind") != "training" or "state" not in saved:
+            raise ValueError(f"{last} holds no training state (an exported model cannot be resumed)")
+        check_resume_config(to_dict(cfg), saved["config"], RESUME_MUTABLE, last)
+        sim_config = from_dict(SimConfig, saved["sim_config"])
+    else:
+        run_dir = Path(cfg.run_dir) if cfg.run_dir else default_run_dir(cfg.experiment)
+        if (run_dir / "checkpoints" / "last.pt").exists():
+            raise FileExistsError(f"{run_dir} already holds a run; resume it or choose another run_dir")
+        sim_config = sim_config_of(cfg)
+    (run_dir / "checkpoints").mkdir(parents=True, exist_ok=True)
+    return dataclasses.replace(cfg, run_dir=str(run_dir)), run_dir, sim_config, saved
 
 
 def warm_start(policy: Policy, source: str | os.PathLike, skip: Sequence[str], device: torch.device) -> list[str]:
@@ -606,26 +671,25 @@ def warm_start(policy: Policy, source: str | os.PathLike, skip: Sequence[str], d
 
 
 def training_state(optimizer: torch.optim.Optimizer, vec: CrowdSimVectorEnv, rng: np.random.Generator,
-                   device: torch.device, hidden: Hidden, next_done: torch.Tensor, *, episodes: int,
-                   recent: deque, best_val: float, wall_time: float) -> dict[str, Any]:
+                   device: torch.device, hidden: Hidden, next_done: torch.Tensor, counters: Counters) -> dict[str, Any]:
     """The checkpoint's ``state`` at an update boundary: optimizer, every RNG, the env, the
     rollout's carried hidden state and done flags, the counters (tensors copied, so it stays
-    valid while training goes on)."""
+    valid while training goes on). ``global_step`` and ``update`` go in the payload itself."""
     rng_state = {"torch": torch.get_rng_state(), "numpy": rng.bit_generator.state, "python": random.getstate(),
                  "cuda": torch.cuda.get_rng_state(device) if device.type == "cuda" else None}
     return {
-        "optimizer": copy.deepcopy(optimizer.state_dict()), "rng": rng_state, "episodes": episodes,
-        "recent": [list(e) for e in recent], "best_val_success": best_val, "wall_time_s": wall_time,
-        "env": env_state(vec), "hidden": {k: v.detach().cpu().clone() for k, v in hidden.items()},
-        "next_done": next_done.cpu().clone(),
+        "optimizer": copy.deepcopy(optimizer.state_dict()), "rng": rng_state, "episodes": counters.episodes,
+        "recent": [list(e) for e in counters.recent], "best_val_success": counters.best_val,
+        "wall_time_s": counters.wall_time, "env": env_state(vec),
+        "hidden": {k: v.detach().cpu().clone() for k, v in hidden.items()}, "next_done": next_done.cpu().clone(),
     }
 
 
 def restore_training_state(saved: dict[str, Any], policy: Policy, optimizer: torch.optim.Optimizer,
                            vec: CrowdSimVectorEnv, rng: np.random.Generator,
-                           device: torch.device) -> tuple[Hidden, torch.Tensor]:
+                           device: torch.device) -> tuple[Hidden, torch.Tensor, Counters]:
     """Inverse of :func:`training_state` (and the weights) for a checkpoint ``saved``; returns
-    the carried hidden state and done flags. The counters are read by the caller."""
+    the carried hidden state and done flags, and the counters."""
     st = saved["state"]
     policy.load_state_dict(saved["model"])
     optimizer.load_state_dict(st["optimizer"])
@@ -635,7 +699,48 @@ def restore_training_state(saved: dict[str, Any], policy: Policy, optimizer: tor
     rng.bit_generator.state = st["rng"]["numpy"]
     random.setstate(st["rng"]["python"])
     restore_env_state(vec, st["env"])
-    return {k: v.to(device) for k, v in st["hidden"].items()}, st["next_done"].to(device)
+    counters = Counters(global_step=int(saved["global_step"]), update=int(saved["update"]),
+                        episodes=int(st["episodes"]), best_val=float(st["best_val_success"]),
+                        wall_time=float(st["wall_time_s"]))
+    counters.recent.extend(tuple(e) for e in st["recent"])
+    return {k: v.to(device) for k, v in st["hidden"].items()}, st["next_done"].to(device), counters
+
+
+# ---------------------------------------------------------------------------------------------
+# Training loop
+
+
+def train_iteration(policy: Policy, optimizer: torch.optim.Optimizer, vec: CrowdSimVectorEnv, buf: RolloutBuffer,
+                    next_obs: dict[str, np.ndarray], next_done: torch.Tensor, hidden: Hidden, cfg: TrainConfig,
+                    rng: np.random.Generator, update: int) -> tuple[dict[str, np.ndarray], torch.Tensor, Hidden,
+                                                                    list[tuple[int, float, float]], dict[str, float]]:
+    """Update number ``update`` (from 1): anneal the learning rate, roll out, GAE, PPO update.
+
+    Returns
+    -------
+    next_obs, next_done, hidden : what the next rollout starts from.
+    finished : the rollout's finished episodes as (outcome code, return, duration s).
+    stats : :func:`ppo_update`'s statistics, the learning rate, env steps per second and the
+        seconds spent in network inference, env steps and the update (``CSV_COLUMNS``).
+    """
+    t_start = time.perf_counter()
+    timer = Timer()
+    if cfg.anneal_lr:
+        optimizer.param_groups[0]["lr"] = cfg.lr * (1.0 - (update - 1.0) / cfg.num_updates)
+    next_obs, next_done, hidden, finished = collect_rollout(
+        policy, vec, buf, next_obs, next_done, hidden, cfg.gamma, timer)
+
+    t_update = time.perf_counter()
+    with torch.no_grad():
+        next_value = policy(obs_to_torch(next_obs, policy.obs_keys, buf.rewards.device), hidden, next_done)[0]
+    advantages, returns = compute_gae(buf.rewards, buf.values, buf.dones, next_value, next_done,
+                                      cfg.gamma, cfg.gae_lambda)
+    stats = ppo_update(policy, optimizer, buf, advantages, returns, cfg, rng)
+    t_end = time.perf_counter()
+    timer.update = t_end - t_update
+    stats.update({"lr": optimizer.param_groups[0]["lr"], "env_steps_per_s": cfg.batch_size / (t_end - t_start),
+                  "time_inference_s": timer.inference, "time_env_s": timer.env, "time_update_s": timer.update})
+    return next_obs, next_done, hidden, finished, stats
 
 
 def train(cfg: TrainConfig, resume: str | os.PathLike | None = None, progress: bool = True) -> Path:
@@ -652,130 +757,62 @@ def train(cfg: TrainConfig, resume: str | os.PathLike | None = None, progress: b
         the checkpoint's (raise ``total_steps`` to train longer).
     resume : a run directory; training continues exactly from its ``checkpoints/last.pt``.
     progress : show a tqdm bar over env steps.
+
+    Raises
+    ------
+    KeyboardInterrupt
+        After saving the last completed update, when Ctrl-C or SIGTERM stopped the run.
     """
     device = torch.device(cfg.device)
-    saved = None
-    if resume is not None:
-        run_dir = Path(resume)
-        last = run_dir / "checkpoints" / "last.pt"
-        saved = load_checkpoint(last, device)
-        if saved.get("kind") != "training" or "state" not in saved:
-            raise ValueError(f"{last} holds no training state (an exported model cannot be resumed)")
-        _check_resume_config(cfg, saved["config"], last)
-        sim_config = from_dict(SimConfig, saved["sim_config"])  # as trained, even if the YAML changed since
-    else:
-        run_dir = Path(cfg.run_dir) if cfg.run_dir else default_run_dir(cfg.experiment)
-        if (run_dir / "checkpoints" / "last.pt").exists():
-            raise FileExistsError(f"{run_dir} already holds a run; resume it or choose another run_dir")
-        sim_config = sim_config_of(cfg)
-    cfg = dataclasses.replace(cfg, run_dir=str(run_dir))
-    batch_size, num_updates = cfg.batch_size, cfg.num_updates
-    (run_dir / "checkpoints").mkdir(parents=True, exist_ok=True)
-
+    cfg, run_dir, sim_config, saved = open_run(cfg, resume, device)
     torch.set_num_threads(cfg.torch_threads)
     random.seed(cfg.seed)
     torch.manual_seed(cfg.seed)
     rng = np.random.default_rng(cfg.seed)
 
     vec = make_env(cfg, sim_config)
-    next_obs = vec.sim.observation
     policy = build_network(cfg.network).to(device)
     optimizer = torch.optim.Adam(policy.parameters(), lr=cfg.lr, eps=cfg.adam_eps)
-    num_humans = next_obs["spatial_edges"].shape[1]
-    hidden = policy.initial_hidden(cfg.num_envs, num_humans, device)
+    hidden = policy.initial_hidden(cfg.num_envs, vec.sim.observation["spatial_edges"].shape[1], device)
     next_done = torch.ones(cfg.num_envs, device=device)
-    global_step, start_update, episodes, best_val, wall_before = 0, 0, 0, -math.inf, 0.0
-    recent: deque = deque(maxlen=100)
-
-    if saved is None and cfg.init_from:
-        warm_start(policy, cfg.init_from, cfg.init_skip, device)
+    counters = Counters()
     if saved is not None:
-        hidden, next_done = restore_training_state(saved, policy, optimizer, vec, rng, device)
-        next_obs = vec.sim.observation
-        st = saved["state"]
-        global_step, start_update = int(saved["global_step"]), int(saved["update"])
-        episodes, best_val, wall_before = int(st["episodes"]), float(st["best_val_success"]), float(st["wall_time_s"])
-        recent.extend(tuple(e) for e in st["recent"])
-        trim_top(run_dir / "checkpoints" / "top", global_step)
+        hidden, next_done, counters = restore_training_state(saved, policy, optimizer, vec, rng, device)
+        trim_top(run_dir / "checkpoints" / "top", counters.global_step)
+    elif cfg.init_from:
+        warm_start(policy, cfg.init_from, cfg.init_skip, device)
+    next_obs = vec.sim.observation
 
-    config_dict = to_dict(cfg)
-    _write_yaml(run_dir / "config.yaml", config_dict,
-                "# Resolved training config of this run (crowdnav train --config / --resume read it).\n")
-    _write_yaml(run_dir / "sim_config.yaml", to_dict(sim_config), "# Simulator config this run trains on.\n")
-    csv_path = run_dir / "progress.csv"
-    # On resume, the rows after the checkpoint go; on a fresh start (a run killed before its first
-    # checkpoint and started again in the same directory) every row goes.
-    _truncate_csv(csv_path, start_update)
-    new_csv = not csv_path.is_file() or csv_path.stat().st_size == 0
-    csv_file = open(csv_path, "a", newline="", encoding="utf-8")
-    csv_writer = csv.DictWriter(csv_file, fieldnames=CSV_COLUMNS)
-    if new_csv:
-        csv_writer.writeheader()
-        csv_file.flush()
-    writer = _summary_writer(run_dir, purge_step=global_step + batch_size if saved is not None else None)
     buf = RolloutBuffer.allocate(policy, next_obs, cfg.num_steps, device)
-
-    bar = tqdm(total=num_updates * batch_size, initial=min(global_step, num_updates * batch_size),
-               disable=not progress, unit="step", dynamic_ncols=True, desc=run_dir.name)
-    session_start = time.perf_counter()
-    update, wall_time = start_update, wall_before
-    boundary, saved_update = None, start_update
+    config_dict = to_dict(cfg)
+    log = RunLog(run_dir, cfg, sim_config, counters, resumed=saved is not None, progress=progress)
+    session_start, wall_before = time.perf_counter(), counters.wall_time
+    boundary, saved_update = None, counters.update
     restore_sigterm = _sigterm_as_keyboard_interrupt()
     try:
-        for update in range(start_update + 1, num_updates + 1):
-            t_start = time.perf_counter()
-            timer = Timer()
-            if cfg.anneal_lr:
-                optimizer.param_groups[0]["lr"] = cfg.lr * (1.0 - (update - 1.0) / num_updates)
-            next_obs, next_done, hidden, finished = collect_rollout(
-                policy, vec, buf, next_obs, next_done, hidden, cfg.gamma, timer)
-            global_step += batch_size
-            episodes += len(finished)
-            recent.extend(finished)
+        for update in range(counters.update + 1, cfg.num_updates + 1):
+            next_obs, next_done, hidden, finished, stats = train_iteration(
+                policy, optimizer, vec, buf, next_obs, next_done, hidden, cfg, rng, update)
+            counters.update, counters.global_step = update, counters.global_step + cfg.batch_size
+            counters.episodes += len(finished)
+            counters.recent.extend(finished)
 
-            t_update = time.perf_counter()
-            with torch.no_grad():
-                next_value = policy(obs_to_torch(next_obs, policy.obs_keys, device), hidden, next_done)[0]
-            advantages, returns = compute_gae(buf.rewards, buf.values, buf.dones, next_value, next_done,
-                                              cfg.gamma, cfg.gae_lambda)
-            stats = ppo_update(policy, optimizer, buf, advantages, returns, cfg, rng)
-            t_end = time.perf_counter()
-            timer.update = t_end - t_update
-
-            row: dict[str, Any] = {
-                "global_step": global_step, "update": update, "episodes": episodes, **episode_stats(recent),
-                **stats, "lr": optimizer.param_groups[0]["lr"], "env_steps_per_s": batch_size / (t_end - t_start),
-                "time_inference_s": timer.inference, "time_env_s": timer.env, "time_update_s": timer.update,
-            }
-            improved, val = False, None
+            val = None
             if cfg.validate_every and update % cfg.validate_every == 0:
                 val = validate(policy, sim_config, cfg)
-                row.update({f"val_{k}": v for k, v in val.items()})
-                if val["success_rate"] > best_val:
-                    best_val, improved = val["success_rate"], True
-            wall_time = wall_before + time.perf_counter() - session_start
-            row["wall_time_s"] = wall_time
-            csv_writer.writerow({k: _csv_value(row.get(k)) for k in CSV_COLUMNS})
-            csv_file.flush()
-
-            if writer is not None and (update % cfg.log_every == 0 or "val_success_rate" in row):
-                for key, value in row.items():
-                    if key not in ("global_step", "update") and not (isinstance(value, float) and math.isnan(value)):
-                        writer.add_scalar(f"{'val' if key.startswith('val_') else 'train'}/{key}", value, global_step)
-            if update % cfg.log_every == 0 and not math.isnan(row["success_rate"]):
-                bar.set_postfix(success=f"{row['success_rate']:.2f}", ret=f"{row['mean_return']:.1f}", refresh=False)
-            bar.update(batch_size)
+            improved = val is not None and val["success_rate"] > counters.best_val
+            if improved:
+                counters.best_val = val["success_rate"]
+            counters.wall_time = wall_before + time.perf_counter() - session_start
+            log.write(progress_row(counters, stats, val))
 
             boundary = checkpoint_payload(
-                policy, sim_config, config=config_dict, global_step=global_step, update=update,
-                state=training_state(optimizer, vec, rng, device, hidden, next_done, episodes=episodes,
-                                     recent=recent, best_val=best_val, wall_time=wall_time))
-            if improved:
-                atomic_torch_save(boundary, run_dir / "checkpoints" / "best.pt")
-            if val is not None:
-                keep_top(run_dir / "checkpoints" / "top", boundary, val, cfg.keep_top_k)
-            if update % cfg.checkpoint_every == 0 or update == num_updates:
-                atomic_torch_save(boundary, run_dir / "checkpoints" / "last.pt")
+                policy, sim_config, config=config_dict, global_step=counters.global_step, update=update,
+                state=training_state(optimizer, vec, rng, device, hidden, next_done, counters))
+            due = update % cfg.checkpoint_every == 0 or update == cfg.num_updates
+            save_update_checkpoints(run_dir / "checkpoints", boundary, last=due, best=improved, val=val,
+                                    keep_top_k=cfg.keep_top_k)
+            if due:
                 saved_update = update
     except KeyboardInterrupt:
         # The last completed update is a consistent state: keep it so no work is lost.
@@ -784,10 +821,7 @@ def train(cfg: TrainConfig, resume: str | os.PathLike | None = None, progress: b
         raise
     finally:
         restore_sigterm()
-        bar.close()
-        csv_file.close()
-        if writer is not None:
-            writer.close()
+        log.close()
     return run_dir
 
 
@@ -849,5 +883,6 @@ def main_train(argv: Sequence[str] | None = None) -> int:
 
 __all__ = [
     "TrainConfig", "load_train_config", "sim_config_of", "make_env", "RolloutBuffer", "collect_rollout",
-    "compute_gae", "ppo_update", "validate", "train", "main_train", "CSV_COLUMNS",
+    "compute_gae", "ppo_update", "validate", "Counters", "progress_row", "RunLog", "open_run", "training_state",
+    "restore_training_state", "train_iteration", "train", "main_train", "CSV_COLUMNS",
 ]

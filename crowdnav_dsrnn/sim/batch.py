@@ -5,6 +5,9 @@ compiled call (:mod:`crowdnav_dsrnn.sim.kernels`), then builds every observation
 :func:`~crowdnav_dsrnn.sim.observation.build_observation`. It never resets on its own:
 :class:`~crowdnav_dsrnn.sim.env.CrowdSimVectorEnv` adds autoreset, evaluation resets finished
 environments with the next test case's seed.
+
+In the replay scenario (:mod:`crowdnav_dsrnn.sim.replay`) each reset draws the environment's
+test case, whose every frame is kept in :class:`ReplayFrames`; a step moves the humans along it.
 """
 
 from __future__ import annotations
@@ -18,7 +21,8 @@ import numpy as np
 
 from crowdnav_dsrnn.sim import kernels as K
 from crowdnav_dsrnn.sim.config import SimConfig
-from crowdnav_dsrnn.sim.observation import HumanMemory, build_observation
+from crowdnav_dsrnn.sim.observation import HumanMemory, build_observation, view_heading
+from crowdnav_dsrnn.sim.replay import ReplayCrowd
 from crowdnav_dsrnn.sim.sensing import SensingState, pack_sensing, sense_batch, sensing_seed_state
 
 
@@ -44,14 +48,24 @@ class SimState:
     time: np.ndarray           #: (B,) s since the episode started
     steps: np.ndarray          #: (B,) int
     prev_goal_dist: np.ndarray  #: (B,) distance to goal after the last step
+    group_center: np.ndarray   #: (B, G, 2) centres of the Group env's rings (G = N + 1 slots)
+    group_radius: np.ndarray   #: (B, G) their radii
+    num_groups: np.ndarray     #: (B,) int, rings in use (0 outside the Group env)
 
     @classmethod
     def zeros(cls, num_envs: int, num_slots: int) -> "SimState":
         b, n = num_envs, num_slots
+        # A ring has at least one member, so N + 1 ring slots always suffice.
+        g = n + 1
         return cls(np.zeros((b, 4), np.uint64), np.zeros((b, 2)), np.zeros((b, 2)), np.zeros(b), np.zeros(b),
                    np.zeros(b), np.zeros((b, 2)), np.zeros((b, n, 2)), np.zeros((b, n, 2)), np.zeros((b, n, 2)),
                    np.full((b, n), 0.3), np.zeros((b, n)), np.zeros((b, n), bool), np.zeros((b, n), bool),
-                   np.zeros(b, np.int64), np.zeros(b), np.zeros(b, np.int64), np.zeros(b))
+                   np.zeros(b, np.int64), np.zeros(b), np.zeros(b, np.int64), np.zeros(b), np.zeros((b, g, 2)),
+                   np.zeros((b, g)), np.zeros(b, np.int64))
+
+    def rings(self):
+        """The ring arrays in the order the kernels take them (after the step outputs)."""
+        return self.group_center, self.group_radius, self.num_groups
 
     def arrays(self):
         """The arrays in the order the kernels take them (after ``rng``)."""
@@ -59,6 +73,21 @@ class SimState:
                 self.robot_goal,
                 self.human_pos, self.human_vel, self.human_goal, self.human_radius, self.human_v_pref,
                 self.human_present, self.human_static)
+
+
+@dataclass
+class ReplayFrames:
+    """The recorded humans of B replay environments at every step of their episodes."""
+
+    position: np.ndarray  #: (B, T + 1, N, 2) m, arena frame (0 in empty slots)
+    present: np.ndarray   #: (B, T + 1, N) bool
+    velocity: np.ndarray  #: (B, T + 1, N, 2) m/s, as observed at each step
+    window_start: np.ndarray  #: (B,) s, where each episode's window starts in the recording
+
+    @classmethod
+    def zeros(cls, num_envs: int, num_frames: int, num_slots: int) -> "ReplayFrames":
+        b, t, n = num_envs, num_frames, num_slots
+        return cls(np.zeros((b, t, n, 2)), np.zeros((b, t, n), bool), np.zeros((b, t, n, 2)), np.zeros(b))
 
 
 class BatchCrowdSim:
@@ -79,6 +108,8 @@ class BatchCrowdSim:
         self.params = K.pack_params(config)
         self.fov = math.radians(config.robot.fov_deg)
         self.camera_yaw = config.robot.camera_yaw
+        self.fixed_heading = config.fixed_heading
+        """The robot node's constant theta under the reference's heading rule, else None."""
         self.state = SimState.zeros(num_envs, self.num_slots)
         # The sensing model (perfect sensing skips it: the observation builder's FoV test is the same).
         self.noisy_sensing = not config.sensing.is_identity
@@ -94,6 +125,12 @@ class BatchCrowdSim:
         self._all = np.ones(num_envs, bool)
         self._reward = np.zeros(num_envs)
         self._obs: dict[str, np.ndarray] | None = None
+        self._scripted_vel = np.zeros((num_envs, self.num_slots, 2))
+        self.replay = ReplayCrowd.from_sim_config(config) if config.scenario == "replay" else None
+        """The recorded crowd (replay scenario), else None."""
+        self.frames = (ReplayFrames.zeros(num_envs, config.max_steps + 1, self.num_slots)
+                       if self.replay is not None else None)
+        """Every step of each replay environment's episode (replay scenario), else None."""
 
     # -- state ----------------------------------------------------------------------------
     def state_dict(self) -> dict[str, Any]:
@@ -108,6 +145,7 @@ class BatchCrowdSim:
             "outcome": self.outcome.copy(), "min_dist": self.min_dist.copy(),
             "reward_terms": self.reward_terms.copy(), "reward": self._reward.copy(),
             "obs": {k: np.array(v, copy=True) for k, v in self.observation.items()},
+            **({"frames": fields(self.frames)} if self.frames is not None else {}),
         }
 
     def load_state_dict(self, saved: dict[str, Any]) -> None:
@@ -125,6 +163,8 @@ class BatchCrowdSim:
         self.reward_terms = np.array(saved["reward_terms"], copy=True)
         self._reward = np.array(saved["reward"], copy=True)
         self._obs = {k: np.array(v, copy=True) for k, v in saved["obs"].items()}
+        for name, value in saved.get("frames", {}).items():
+            setattr(self.frames, name, np.array(value, copy=True))
 
     # -- resets -------------------------------------------------------------------------
     def seed_envs(self, indices: Sequence[int], seeds: Sequence[int]) -> None:
@@ -147,7 +187,12 @@ class BatchCrowdSim:
                 raise ValueError(f"got {len(seeds)} seeds for {int(mask.sum())} environments")
             self.seed_envs(np.flatnonzero(mask), seeds)
         s = self.state
-        K.reset_batch(self.params, mask, s.rng, *s.arrays(), s.num_humans, s.time, s.steps, s.prev_goal_dist)
+        if self.replay is not None:
+            # Without seeds a case seed comes from the env's own stream, so autoreset stays reproducible.
+            case_seeds = seeds if seeds is not None else [int(K.rng_next(s.rng, i)) >> 1 for i in np.flatnonzero(mask)]
+            self._start_replay(np.flatnonzero(mask), case_seeds)
+        K.reset_batch(self.params, mask, s.rng, *s.arrays(), s.num_humans, s.time, s.steps, s.prev_goal_dist,
+                      *s.rings())
         self.outcome[idx] = K.RUNNING
         self.min_dist[idx] = np.inf
         self.reward_terms[idx] = 0.0
@@ -178,15 +223,60 @@ class BatchCrowdSim:
             raise ValueError("actions contain NaN or inf")
         active = self._all if active is None else np.asarray(active, dtype=bool)
         s = self.state
+        if self.frames is not None:
+            self._scripted_vel[:] = self._replay_frame(s.steps + 1)[2]
         K.step_batch(self.params, active, actions, s.rng, *s.arrays(), s.time, s.steps, s.prev_goal_dist,
-                     self._reward, self.reward_terms, self.outcome, self.min_dist)
+                     self._reward, self.reward_terms, self.outcome, self.min_dist, self._scripted_vel, *s.rings())
         idx = slice(None) if active is self._all else np.flatnonzero(active)
+        if self.frames is not None:
+            self._set_replay_humans(np.flatnonzero(active), s.steps)
         obs_sub, mem_sub = self._observe(idx, elapsed=self.config.time_step, mask=active)
         self._store(idx, obs_sub, mem_sub)
         outcome = self.outcome.copy()
         terminated = (outcome == K.SUCCESS) | (outcome == K.COLLISION)
         truncated = outcome == K.TIMEOUT
         return self._obs, self._reward.copy(), terminated, truncated, outcome
+
+    # -- replay ---------------------------------------------------------------------------
+    def _start_replay(self, envs: np.ndarray, seeds: Sequence[int]) -> None:
+        """Draw the test case of each seed into environments ``envs``: robot start, goal, humans."""
+        s, f = self.state, self.frames
+        for i, seed in zip(envs, seeds):
+            case = self.replay.case(int(seed))
+            f.position[i], f.present[i], f.velocity[i] = case.position, case.present, case.velocity
+            f.window_start[i] = case.window_start
+            s.robot_pos[i], s.robot_goal[i] = case.robot_start, case.robot_goal
+            s.human_radius[i] = self.config.humans.radius
+            s.human_v_pref[i] = self.config.humans.v_pref
+            s.human_static[i] = False
+        self._set_replay_humans(envs, np.zeros(self.num_envs, np.int64))
+
+    def _replay_frame(self, k: np.ndarray):
+        """Frame ``k[i]`` of each environment i (``k`` (B,) int; frames past the window are empty).
+
+        Returns
+        -------
+        position (B, N, 2) m, present (B, N) bool, the velocity (B, N, 2) m/s of the move from
+        frame k - 1 to k (0 unless present in both), and the observed velocity (B, N, 2) m/s.
+        """
+        f = self.frames
+        rows = np.arange(self.num_envs)
+        last = f.present.shape[1] - 1
+        kk = np.clip(k, 0, last)
+        inside = (k <= last)[:, None]
+        present = f.present[rows, kk] & inside
+        prev = f.present[rows, np.clip(k - 1, 0, last)]
+        moving = (present & prev & (k >= 1)[:, None])[..., None]
+        return f.position[rows, kk], present, np.where(moving, f.velocity[rows, kk], 0.0), f.velocity[rows, kk]
+
+    def _set_replay_humans(self, envs: np.ndarray, k: np.ndarray) -> None:
+        """The humans of environments ``envs`` as recorded at frame ``k[i]`` (``k`` (B,) int)."""
+        s = self.state
+        pos, present, _, vel = self._replay_frame(k)
+        s.human_pos[envs] = pos[envs]
+        s.human_goal[envs] = pos[envs]
+        s.human_present[envs] = present[envs]
+        s.human_vel[envs] = np.where(present[envs][..., None], vel[envs], 0.0)
 
     # -- observation ----------------------------------------------------------------------
     def _observe(self, idx, elapsed: float, mask: np.ndarray):
@@ -197,7 +287,8 @@ class BatchCrowdSim:
         if self.noisy_sensing:
             human_pos, human_vel, present, detected, switched = self._sensed
             t = self.sensing
-            sense_batch(*self.sensing_params, mask, t.rng, s.robot_pos, s.robot_theta, s.human_pos, s.human_vel,
+            view = s.robot_theta if self.fixed_heading is None else view_heading(s.robot_vel)
+            sense_batch(*self.sensing_params, mask, t.rng, s.robot_pos, view, s.human_pos, s.human_vel,
                         s.human_radius, s.human_present, t.hits, t.misses, t.confirmed, t.fp_left, t.fp_pos,
                         human_pos, human_vel, present, detected, switched)
             # An identity switch (or a new phantom) is a new track: its slot's memory starts over.
@@ -208,7 +299,7 @@ class BatchCrowdSim:
             self.config.robot.v_pref, s.robot_goal[idx], human_pos[idx], human_vel[idx],
             s.human_radius[idx], present[idx], self.fov, mem,
             np.full(s.time[idx].shape, elapsed), self.config.dummy_position, self.camera_yaw, detected,
-            self.config.observation_frame)
+            self.config.observation_frame, self.fixed_heading)
 
     def _store(self, idx, obs_sub, mem_sub) -> None:
         """Write the observation and memory of environments ``idx`` (a slice means all)."""
@@ -259,6 +350,8 @@ class BatchCrowdSim:
             "robot_pos": s.robot_pos[i].copy(),
             "robot_vel": s.robot_vel[i].copy(),
             "robot_theta": float(s.robot_theta[i]),
+            # Where the FoV points: the heading, or the velocity under the reference's heading rule.
+            "view_theta": float(s.robot_theta[i] if self.fixed_heading is None else view_heading(s.robot_vel[i])),
             "robot_radius": self.config.robot.radius,
             "goal": s.robot_goal[i].copy(),
             "human_pos": s.human_pos[i][present].copy(),

@@ -2,7 +2,8 @@
 
 Defaults are the reference implementation's values (CrowdNav_DSRNN, see
 ``shared/REFERENCE.md``); where we deliberately differ the field docstring says so.
-Configs are frozen dataclasses loaded from YAML with :func:`load_sim_config`.
+Configs are frozen dataclasses loaded from YAML with :func:`load_sim_config`; the generic
+dict / YAML / dotted-path plumbing is :mod:`crowdnav_dsrnn.config`'s.
 """
 
 from __future__ import annotations
@@ -11,12 +12,14 @@ import dataclasses
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Mapping, TypeVar, get_args, get_origin, get_type_hints
+from typing import Any, Mapping
 
 import numpy as np
-import yaml
 
-T = TypeVar("T")
+# from_dict, to_dict and replace_path stay importable from here too: most callers want them
+# beside SimConfig.
+from crowdnav_dsrnn.config import from_dict, load_config, replace_path, to_dict  # noqa: F401
+from crowdnav_dsrnn.sim.recordings import ReplayConfig
 
 
 def _require(where: str, value: float, low: float = 0.0, high: float = math.inf, *, open_low: bool = True) -> None:
@@ -262,16 +265,104 @@ class SensingConfig:
         return np.searchsorted(np.asarray(self.range_bins, dtype=np.float64), distance, side="right")
 
 
+REFERENCE_TIMEOUT_LEAD = 1.0
+"""Seconds before ``time_limit`` at which the reference code times out (its ``time_limit - 1``)."""
+
+
+@dataclass(frozen=True)
+class FidelityConfig:
+    """Switches that reproduce, one each, behaviours of the reference code (CrowdNav_DSRNN) that
+    ours deliberately do differently. All False (the default) is our simulator, with which every
+    committed result was made; :data:`FIDELITY_PRESETS` ``reference`` sets them all.
+
+    ``heading`` is part of a model's observation convention: a checkpoint keeps the value it was
+    trained with and plays with it whatever the experiment says
+    (:func:`crowdnav_dsrnn.methods.load_method`). The others only change the test cases and the
+    episode's end.
+    """
+
+    heading: bool = False
+    """Holonomic robot only. True (reference): the robot node's theta stays at
+    ``robot.initial_heading`` for the whole episode, and the FoV is centred on atan2(vy, vx) of the
+    last velocity, which is 0 (facing +x) whenever the robot is at rest. False (ours): theta is the
+    direction of the last non-zero velocity (kept at rest), the same for the node and the FoV."""
+    group_layout: bool = False
+    """Group env. True (reference): rings only keep 2 member radii apart; the moving humans are
+    placed before the robot, clear of the rings by 2 x the largest human radius and not
+    overlapping each other, but never checked against the robot, and their goals not at all; the
+    robot start is rotated (``group_rotation_step``) until it clears every ring by 2 x the largest
+    human radius and overlaps no moving human; the goal starts opposite and is rotated on until it
+    clears every ring by 4 x the largest human radius, so start and goal are not always antipodal.
+    False (ours): rings keep the discomfort distance too, start and goal are antipodal and rotated
+    together until both clear every ring by the discomfort distance, and the moving humans keep the
+    discomfort distance to the robot, its goal and each other, goals included."""
+    first_goals: bool = False
+    """True (reference): a new circle crosser's first goal (the point opposite its start) is not
+    checked, so it may lie on the robot's start or goal or on another human. False (ours): it is
+    checked like the start."""
+    goal_redraws: bool = False
+    """True (reference): a moving human's new goal (every ``goal_change_interval`` with
+    ``goal_change_chance``, and on arrival) keeps the discomfort distance to the robot's current
+    position and goal and to the other humans' positions and goals (FoV env), or clears the rings
+    by 2 x the largest human radius and overlaps no moving human's position, its own included
+    (Group env). False (ours): it keeps the discomfort distance to the other humans' goals only."""
+    timeout: bool = False
+    """True (reference): the episode times out once time >= ``time_limit`` - 1 s (49 s), and the
+    timeout wins over a collision or success on the same step. False (ours): time >=
+    ``time_limit``, after collision and success."""
+    sampled_collisions: bool = False
+    """True (reference, its ``calc_reward``): collision and discomfort are judged on the distance
+    between robot and humans in the state at the end of each step only, so a robot and a human
+    that pass through each other within a step do not collide. False (ours, as the original
+    CrowdNav): the smallest distance along both agents' straight motion during the step."""
+
+
+FIDELITY_FLAGS = tuple(f.name for f in dataclasses.fields(FidelityConfig))
+"""The switches of :class:`FidelityConfig`, in declaration order."""
+FIDELITY_PRESETS = {"ours": FidelityConfig(), "reference": FidelityConfig(**{name: True for name in FIDELITY_FLAGS})}
+"""``--fidelity`` presets: ``ours`` (every switch off, the default) and ``reference`` (all on)."""
+
+
+def fidelity_config(spec: str) -> FidelityConfig:
+    """A :class:`FidelityConfig` from a preset name (``ours``, ``reference``) or a comma-separated
+    list of the switches to turn on (``heading,timeout``), as ``--fidelity`` takes it.
+
+    Raises
+    ------
+    ValueError
+        Naming the presets and switches when ``spec`` is neither.
+    """
+    spec = str(spec).strip()
+    if spec in FIDELITY_PRESETS:
+        return FIDELITY_PRESETS[spec]
+    names = [name.strip() for name in spec.split(",") if name.strip()]
+    unknown = [name for name in names if name not in FIDELITY_FLAGS]
+    if unknown or not names:
+        raise ValueError(f"fidelity {spec!r}: give a preset ({', '.join(FIDELITY_PRESETS)}) or a comma-separated "
+                         f"list of switches ({', '.join(FIDELITY_FLAGS)})")
+    return FidelityConfig(**{name: True for name in names})
+
+
+def with_fidelity(config: "SimConfig", spec: "str | FidelityConfig | None") -> "SimConfig":
+    """``config`` with the fidelity switches ``spec`` (a preset, a list as :func:`fidelity_config`
+    reads it, or a :class:`FidelityConfig`); None: unchanged."""
+    if spec is None:
+        return config
+    fidelity = spec if isinstance(spec, FidelityConfig) else fidelity_config(spec)
+    return dataclasses.replace(config, fidelity=fidelity)
+
+
 @dataclass(frozen=True)
 class SimConfig:
     """One CrowdSim experiment (FoV or Group environment)."""
 
     scenario: str = "fov"
-    """'fov' (circle crossers, robot start/goal uniform in the square) or 'group' (static circle groups)."""
+    """'fov' (circle crossers, robot start/goal uniform in the square), 'group' (static circle groups)
+    or 'replay' (recorded pedestrians, ``replay``; :mod:`crowdnav_dsrnn.sim.replay`)."""
     time_step: float = 0.25
     """Simulation and control period dt (s)."""
     time_limit: float = 50.0
-    """Episode is truncated when time >= time_limit (the reference stops at 49 s)."""
+    """Episode is truncated when time >= time_limit (the reference stops at 49 s: ``fidelity.timeout``)."""
     circle_radius: float = 6.0
     """Radius (m) of the circle humans start and aim on."""
     arena_half_width: float = 6.0
@@ -279,9 +370,11 @@ class SimConfig:
     robot_goal_min_dist: float = 6.0
     """FoV env: start and goal are resampled until at least this far apart (m)."""
     group_robot_circle_radius: float = 5.5
-    """Group env: robot start and goal lie on this circle, on opposite sides."""
+    """Group env: robot start and goal lie on this circle, on opposite sides (not always opposite
+    with ``fidelity.group_layout``)."""
     group_rotation_step: float = 0.2
-    """Group env: the robot start angle is rotated by this (rad) until clear of the groups."""
+    """Group env: the robot start angle is rotated by this (rad) until clear of the groups (and the
+    goal's too with ``fidelity.group_layout``)."""
     group_center_range: float = 3.0
     """Group env: group centres are uniform in [-r, r]^2."""
     group_min_size: int = 4
@@ -308,10 +401,16 @@ class SimConfig:
     sensing: SensingConfig = field(default_factory=SensingConfig)
     """What the robot's people tracker reports (:mod:`crowdnav_dsrnn.sim.sensing`); the default
     is the paper's perfect sensing inside the FoV."""
+    replay: ReplayConfig = field(default_factory=ReplayConfig)
+    """The recorded crowd of the 'replay' scenario (ignored by the others)."""
+    fidelity: FidelityConfig = field(default_factory=FidelityConfig)
+    """Switches to the reference code's behaviours where ours differ (default: all ours)."""
 
     def __post_init__(self) -> None:
-        if self.scenario not in ("fov", "group"):
-            raise ValueError(f"scenario must be 'fov' or 'group', got {self.scenario!r}")
+        if self.scenario not in ("fov", "group", "replay"):
+            raise ValueError(f"scenario must be 'fov', 'group' or 'replay', got {self.scenario!r}")
+        if self.scenario == "replay" and not self.replay.source:
+            raise ValueError("the replay scenario needs replay.source (a scene name or a 4-column file)")
         if self.observation_frame not in ("world", "robot"):
             raise ValueError(f"observation_frame must be 'world' or 'robot', got {self.observation_frame!r}")
         for name in ("time_step", "time_limit", "circle_radius", "arena_half_width", "group_robot_circle_radius",
@@ -323,82 +422,24 @@ class SimConfig:
                  * (1.0 - 1e-6), open_low=False)
         _require("group_min_size", self.group_min_size, 1, open_low=False)
         _require("group_max_size", self.group_max_size, self.group_min_size, open_low=False)
+        if self.fidelity.timeout:
+            _require("time_limit", self.time_limit, REFERENCE_TIMEOUT_LEAD + self.time_step, open_low=False)
 
     @property
     def max_steps(self) -> int:
-        """Number of steps after which an episode is truncated."""
-        return int(math.ceil(self.time_limit / self.time_step - 1e-9))
+        """Number of steps after which an episode is truncated (``time_limit``, or 1 s earlier with
+        ``fidelity.timeout``)."""
+        limit = self.time_limit - (REFERENCE_TIMEOUT_LEAD if self.fidelity.timeout else 0.0)
+        return int(math.ceil(limit / self.time_step - 1e-9))
 
-
-# ---------------------------------------------------------------------------------------
-# Dict <-> dataclass
-
-
-def _convert(tp: Any, value: Any, where: str) -> Any:
-    origin = get_origin(tp)
-    if dataclasses.is_dataclass(tp):
-        if isinstance(value, tp):
-            return value
-        if not isinstance(value, Mapping):
-            raise TypeError(f"{where}: expected a mapping for {tp.__name__}, got {type(value).__name__}")
-        return from_dict(tp, value, where)
-    if origin is tuple:
-        args = [a for a in get_args(tp) if a is not Ellipsis]
-        if not isinstance(value, (list, tuple)):
-            raise TypeError(f"{where}: expected a list, got {value!r}")
-        if len(args) == 1:
-            return tuple(_convert(args[0], v, where) for v in value)
-        if len(value) != len(args):
-            raise ValueError(f"{where}: expected {len(args)} values, got {value!r}")
-        return tuple(_convert(a, v, where) for a, v in zip(args, value))
-    if origin is not None and type(None) in get_args(tp):  # Optional[...]
-        if value is None:
-            return None
-        inner = [a for a in get_args(tp) if a is not type(None)][0]
-        return _convert(inner, value, where)
-    if tp is float and isinstance(value, (int, float)) and not isinstance(value, bool):
-        return float(value)
-    if tp is int and isinstance(value, int) and not isinstance(value, bool):
-        return value
-    if tp is bool and isinstance(value, bool):
-        return value
-    if tp is str and isinstance(value, str):
-        return value
-    if tp in (float, int, bool, str):
-        raise TypeError(f"{where}: expected {tp.__name__}, got {value!r}")
-    return value
-
-
-def from_dict(cls: type[T], data: Mapping[str, Any], where: str = "") -> T:
-    """Build a (nested) dataclass from a mapping, rejecting unknown keys with a clear error."""
-    hints = get_type_hints(cls)
-    names = {f.name for f in dataclasses.fields(cls)}
-    unknown = set(data) - names
-    if unknown:
-        raise KeyError(f"{where or cls.__name__}: unknown key(s) {sorted(unknown)}; valid keys: {sorted(names)}")
-    kwargs = {k: _convert(hints[k], v, f"{where}.{k}" if where else k) for k, v in data.items()}
-    return cls(**kwargs)
-
-
-def to_dict(obj: Any) -> Any:
-    """Plain-python (YAML-safe) representation of a dataclass tree."""
-    if dataclasses.is_dataclass(obj):
-        return {f.name: to_dict(getattr(obj, f.name)) for f in dataclasses.fields(obj)}
-    if isinstance(obj, tuple):
-        return [to_dict(v) for v in obj]
-    return obj
-
-
-def replace_path(obj: T, dotted: str, value: Any) -> T:
-    """Return a copy of a dataclass tree with the field at ``a.b.c`` replaced (value converted)."""
-    head, _, rest = dotted.partition(".")
-    names = {f.name for f in dataclasses.fields(obj)}
-    if head not in names:
-        raise KeyError(f"unknown config key {dotted!r} (valid here: {sorted(names)})")
-    if rest:
-        return dataclasses.replace(obj, **{head: replace_path(getattr(obj, head), rest, value)})
-    hints = get_type_hints(type(obj))
-    return dataclasses.replace(obj, **{head: _convert(hints[head], value, dotted)})
+    @property
+    def fixed_heading(self) -> float | None:
+        """The robot node's constant theta under the reference's holonomic heading rule
+        (``fidelity.heading`` on a holonomic robot), else None: the heading is the robot's own.
+        See :func:`crowdnav_dsrnn.sim.observation.build_observation`."""
+        if self.fidelity.heading and self.robot.kinematics == "holonomic":
+            return self.robot.initial_heading
+        return None
 
 
 def load_sim_config(source: str | Path | Mapping[str, Any]) -> SimConfig:
@@ -407,13 +448,7 @@ def load_sim_config(source: str | Path | Mapping[str, Any]) -> SimConfig:
         return from_dict(SimConfig, source)
     from crowdnav_dsrnn.paths import experiment_config_path
 
-    path = experiment_config_path(source)
-    with open(path, encoding="utf-8") as fh:
-        data = yaml.safe_load(fh) or {}
-    try:
-        return from_dict(SimConfig, data)
-    except (KeyError, TypeError, ValueError) as exc:
-        raise ValueError(f"invalid experiment config {path}: {exc}") from exc
+    return load_config(SimConfig, experiment_config_path(source), what="experiment config")
 
 
 SENSING_PRESETS = {"perfect": None, "noisy": "d435_fitted"}
@@ -436,12 +471,8 @@ def load_sensing_config(spec: str | Path) -> SensingConfig:
         path = Path(spec)
         if not path.is_file():
             raise FileNotFoundError(f"sensing model not found: {path} (give perfect, noisy or a YAML path)")
-    with open(path, encoding="utf-8") as fh:
-        data = yaml.safe_load(fh) or {}
-    try:
-        return from_dict(SensingConfig, data.get("sensing", data))
-    except (KeyError, TypeError, ValueError) as exc:
-        raise ValueError(f"invalid sensing model {path}: {exc}") from exc
+    # `crowdnav perception-fit` writes the fields under "sensing:"; a bare mapping of them is read too.
+    return load_config(SensingConfig, path, what="sensing model", section="sensing")
 
 
 def with_sensing(config: SimConfig, spec: str | Path | None) -> SimConfig:

@@ -70,10 +70,17 @@ class CrowdSimEnv(gym.Env):
 
     **Start**: FoV env, robot start and goal uniform in [-6, 6]^2 at least 6 m apart, humans on
     the radius-6 circle (with noise) aiming at the opposite point; Group env, static circle
-    groups, the robot on opposite points of a radius-5.5 circle clear of groups.
+    groups, the robot on opposite points of a radius-5.5 circle clear of groups; replay env, a
+    window of a recorded crowd re-centred on the arena, the robot's straight path across its main
+    flow (:mod:`crowdnav_dsrnn.sim.replay`; the number of people then varies over time).
 
     **Episode end**: terminated on success or collision; truncated at the time limit (50 s).
     ``info["outcome"]`` is one of 'running', 'success', 'collision', 'timeout'.
+
+    **Fidelity**: ``config.fidelity`` reproduces, one switch each, the reference code's holonomic
+    heading (theta fixed at pi/2, FoV along the velocity), Group env layout, unchecked first human
+    goals, goal re-draws and timeout (49 s, before collision and success);
+    see :class:`~crowdnav_dsrnn.sim.config.FidelityConfig`. All off by default.
 
     Parameters
     ----------
@@ -226,4 +233,14 @@ def make_env(experiment: str = "fov360", **kwargs) -> CrowdSimEnv:
     return CrowdSimEnv(experiment=experiment, **kwargs)
 
 
-__all__ = ["CrowdSimEnv", "CrowdSimVectorEnv", "observation_space", "action_space", "make_env"]
+def make_replay_env(scene: str, experiment: str = "fov360", data_dir: str = "", **kwargs) -> CrowdSimEnv:
+    """Factory of the replay ids (``CrowdNav-ETH-v0``...): ``experiment``'s robot among the
+    recorded crowd ``scene`` (a scene name or a 4-column file, :mod:`crowdnav_dsrnn.sim.replay`)."""
+    from crowdnav_dsrnn.sim.recordings import ReplayConfig
+    from crowdnav_dsrnn.sim.replay import replay_sim_config
+
+    config = replay_sim_config(load_sim_config(experiment), ReplayConfig(source=scene, data_dir=data_dir))
+    return CrowdSimEnv(config, **kwargs)
+
+
+__all__ = ["CrowdSimEnv", "CrowdSimVectorEnv", "observation_space", "action_space", "make_env", "make_replay_env"]

@@ -28,10 +28,13 @@ from crowdnav_dsrnn.sim.orca import compute_new_velocity
  P_GC_INTERVAL_STEPS, P_GC_CHANCE, P_END_GC_CHANCE, P_ORCA_NEIGHBOR_DIST, P_ORCA_MAX_NB,
  P_ORCA_TH, P_ORCA_INFLATE, P_ORCA_RESP, P_RW_SUCCESS, P_RW_COLLISION, P_RW_TIMEOUT,
  P_RW_DISC_DIST, P_RW_DISC_FACTOR, P_RW_POT, P_RW_SPIN, P_RW_BACK, P_MIN_SPEED, P_MAX_OMEGA,
- P_ACC_V, P_ACC_OMEGA, P_GOAL_R, NUM_PARAMS) = range(51)
+ P_ACC_V, P_ACC_OMEGA, P_GOAL_R, P_FID_GROUP, P_FID_FIRST_GOALS, P_FID_REDRAWS, P_FID_TIMEOUT,
+ P_FID_SAMPLED, NUM_PARAMS) = range(56)
 
 SCENARIO_FOV = 0
 SCENARIO_GROUP = 1
+SCENARIO_REPLAY = 2
+SCENARIO_CODES = {"fov": SCENARIO_FOV, "group": SCENARIO_GROUP, "replay": SCENARIO_REPLAY}
 KIN_HOLONOMIC = 0
 KIN_UNICYCLE = 1
 KIN_DIFF_DRIVE = 2
@@ -68,7 +71,7 @@ def pack_params(cfg: SimConfig) -> np.ndarray:
     p[P_GROUP_MAX] = cfg.group_max_size
     p[P_GROUP_MEMBER_R] = cfg.group_member_radius
     p[P_MAX_MOVING_GROUP] = cfg.max_moving_in_group_env
-    p[P_SCENARIO] = SCENARIO_FOV if cfg.scenario == "fov" else SCENARIO_GROUP
+    p[P_SCENARIO] = SCENARIO_CODES[cfg.scenario]
     p[P_KINEMATICS] = KINEMATICS_CODES[r.kinematics]
     p[P_ROBOT_R] = r.radius
     p[P_ROBOT_VPREF] = r.v_pref
@@ -104,6 +107,12 @@ def pack_params(cfg: SimConfig) -> np.ndarray:
     p[P_ACC_V] = r.max_linear_accel
     p[P_ACC_OMEGA] = r.max_angular_accel
     p[P_GOAL_R] = r.goal_radius if r.goal_radius > 0.0 else r.radius
+    f = cfg.fidelity
+    p[P_FID_GROUP] = 1.0 if f.group_layout else 0.0
+    p[P_FID_FIRST_GOALS] = 1.0 if f.first_goals else 0.0
+    p[P_FID_REDRAWS] = 1.0 if f.goal_redraws else 0.0
+    p[P_FID_TIMEOUT] = 1.0 if f.timeout else 0.0
+    p[P_FID_SAMPLED] = 1.0 if f.sampled_collisions else 0.0
     return p
 
 
@@ -205,9 +214,11 @@ def _clear_of_agents(p, i, j, px, py, r_pos, r_goal, h_pos, h_goal, h_radius, h_
 @njit(cache=True)
 def _spawn_circle_crosser(p, rng, i, j, r_pos, r_goal, h_pos, h_vel, h_goal, h_radius, h_vpref,
                           h_present, h_static):
-    """Human j starts on the circle (plus noise) and aims at the opposite point."""
+    """Human j starts on the circle (plus noise) and aims at the opposite point; the start (and,
+    unless ``fidelity.first_goals``, the goal) keeps the discomfort distance to the robot and humans."""
     _sample_attributes(p, rng, i, j, h_radius, h_vpref)
     noise = p[P_START_NOISE]
+    check_goal = p[P_FID_FIRST_GOALS] < 0.5
     px = 0.0
     py = 0.0
     for _ in range(_MAX_TRIES):
@@ -216,9 +227,9 @@ def _spawn_circle_crosser(p, rng, i, j, r_pos, r_goal, h_pos, h_vel, h_goal, h_r
         ny = rng_range(rng, i, -noise, noise) * h_vpref[i, j]
         px = p[P_CIRCLE_R] * math.cos(angle) + nx
         py = p[P_CIRCLE_R] * math.sin(angle) + ny
-        # The goal is the opposite point; check it as well.
         if _clear_of_agents(p, i, j, px, py, r_pos, r_goal, h_pos, h_goal, h_radius, h_present) and \
-                _clear_of_agents(p, i, j, -px, -py, r_pos, r_goal, h_pos, h_goal, h_radius, h_present):
+                (not check_goal or _clear_of_agents(p, i, j, -px, -py, r_pos, r_goal, h_pos, h_goal, h_radius,
+                                                    h_present)):
             break
     h_pos[i, j, 0] = px
     h_pos[i, j, 1] = py
@@ -231,25 +242,75 @@ def _spawn_circle_crosser(p, rng, i, j, r_pos, r_goal, h_pos, h_vel, h_goal, h_r
 
 
 @njit(cache=True)
-def _new_goal(p, rng, i, j, h_pos, h_goal, h_radius, h_vpref, h_present):
-    """A new goal for moving human j on the circle, clear of the other humans' goals."""
+def _largest_human_radius(p):
+    """The largest radius a human can have: the reference's margins around rings are multiples of it."""
+    return p[P_R_HI] if p[P_RANDOMIZE] > 0.5 else p[P_H_RADIUS]
+
+
+@njit(cache=True)
+def _off_rings(p, i, x, y, margin, group_center, group_radius, num_groups):
+    """True if (x, y) lies farther than ring radius + ``margin`` from the centre of every ring of env i."""
+    for g in range(num_groups[i]):
+        if math.hypot(x - group_center[i, g, 0], y - group_center[i, g, 1]) <= group_radius[i, g] + margin:
+            return False
+    return True
+
+
+@njit(cache=True)
+def _off_movers(i, x, y, radius, skip, h_pos, h_radius, h_present, h_static):
+    """True if a disc of ``radius`` at (x, y) overlaps no moving human of env i other than slot ``skip``."""
+    for k in range(h_present.shape[1]):
+        if k == skip or not h_present[i, k] or h_static[i, k]:
+            continue
+        if math.hypot(x - h_pos[i, k, 0], y - h_pos[i, k, 1]) <= h_radius[i, k] + radius:
+            return False
+    return True
+
+
+@njit(cache=True)
+def _goal_is_clear(p, i, j, gx, gy, r_pos, r_goal, h_pos, h_goal, h_radius, h_present, h_static, group_center,
+                   group_radius, num_groups):
+    """Whether (gx, gy) may be moving human j's new goal.
+
+    Ours: it keeps the discomfort distance to the other humans' goals. ``fidelity.goal_redraws``
+    (the reference's rule): in the FoV env it keeps the discomfort distance to the robot's position
+    and goal and to the other humans' positions and goals; in the Group env it clears every ring by
+    2 x the largest human radius and overlaps no moving human, j itself included.
+    """
+    disc = p[P_RW_DISC_DIST]
+    if p[P_FID_REDRAWS] > 0.5 and p[P_SCENARIO] == SCENARIO_GROUP:
+        return (_off_rings(p, i, gx, gy, h_radius[i, j] + 2.0 * _largest_human_radius(p), group_center,
+                           group_radius, num_groups)
+                and _off_movers(i, gx, gy, h_radius[i, j], -1, h_pos, h_radius, h_present, h_static))
+    if p[P_FID_REDRAWS] > 0.5:
+        near_robot = h_radius[i, j] + p[P_ROBOT_R] + disc
+        if math.hypot(gx - r_pos[i, 0], gy - r_pos[i, 1]) < near_robot or \
+                math.hypot(gx - r_goal[i, 0], gy - r_goal[i, 1]) < near_robot:
+            return False
+    for k in range(h_present.shape[1]):
+        if k == j or not h_present[i, k]:
+            continue
+        min_dist = h_radius[i, j] + h_radius[i, k] + disc
+        if math.hypot(gx - h_goal[i, k, 0], gy - h_goal[i, k, 1]) < min_dist:
+            return False
+        if p[P_FID_REDRAWS] > 0.5 and math.hypot(gx - h_pos[i, k, 0], gy - h_pos[i, k, 1]) < min_dist:
+            return False
+    return True
+
+
+@njit(cache=True)
+def _new_goal(p, rng, i, j, r_pos, r_goal, h_pos, h_goal, h_radius, h_vpref, h_present, h_static, group_center,
+              group_radius, num_groups):
+    """A new goal for moving human j on the circle (plus noise), drawn until :func:`_goal_is_clear`."""
     noise = p[P_START_NOISE]
-    n = h_pos.shape[1]
     gx = 0.0
     gy = 0.0
     for _ in range(_MAX_TRIES):
         angle = rng_uniform(rng, i) * 2.0 * math.pi
         gx = p[P_CIRCLE_R] * math.cos(angle) + rng_range(rng, i, -noise, noise) * h_vpref[i, j]
         gy = p[P_CIRCLE_R] * math.sin(angle) + rng_range(rng, i, -noise, noise) * h_vpref[i, j]
-        ok = True
-        for k in range(n):
-            if k == j or not h_present[i, k]:
-                continue
-            min_dist = h_radius[i, j] + h_radius[i, k] + p[P_RW_DISC_DIST]
-            if math.hypot(gx - h_goal[i, k, 0], gy - h_goal[i, k, 1]) < min_dist:
-                ok = False
-                break
-        if ok:
+        if _goal_is_clear(p, i, j, gx, gy, r_pos, r_goal, h_pos, h_goal, h_radius, h_present, h_static,
+                          group_center, group_radius, num_groups):
             break
     h_goal[i, j, 0] = gx
     h_goal[i, j, 1] = gy
@@ -272,11 +333,13 @@ def _reset_fov(p, rng, i, n_h, r_pos, r_goal, h_pos, h_vel, h_goal, h_radius, h_
 
 @njit(cache=True)
 def _reset_group(p, rng, i, n_h, r_pos, r_goal, h_pos, h_vel, h_goal, h_radius, h_vpref, h_present,
-                 h_static, group_center, group_radius):
-    """Static circle groups while more than ``max_moving`` humans are unassigned, then crossers."""
+                 h_static, group_center, group_radius, num_groups):
+    """Static circle groups while more than ``max_moving`` humans are unassigned, then crossers;
+    the robot's start and goal as ours or, with ``fidelity.group_layout``, as the reference's
+    (:func:`_place_group_robot_reference`)."""
+    reference = p[P_FID_GROUP] > 0.5
     member_r = p[P_GROUP_MEMBER_R]
     rng_c = p[P_GROUP_CENTER_RANGE]
-    n_groups = 0
     assigned = 0
     remaining = n_h
     while remaining > p[P_MAX_MOVING_GROUP]:
@@ -290,17 +353,21 @@ def _reset_group(p, rng, i, n_h, r_pos, r_goal, h_pos, h_vel, h_goal, h_radius, 
             cx = rng_range(rng, i, -rng_c, rng_c)
             cy = rng_range(rng, i, -rng_c, rng_c)
             ok = True
-            for g in range(n_groups):
-                gap = radius + group_radius[g] + 2.0 * member_r + p[P_RW_DISC_DIST]
-                if math.hypot(cx - group_center[g, 0], cy - group_center[g, 1]) < gap:
+            for g in range(num_groups[i]):
+                gap = radius + group_radius[i, g] + 2.0 * member_r
+                if not reference:
+                    # The reference keeps rings two member radii apart; we add the discomfort distance.
+                    gap += p[P_RW_DISC_DIST]
+                if math.hypot(cx - group_center[i, g, 0], cy - group_center[i, g, 1]) < gap:
                     ok = False
                     break
             if ok:
                 break
-        group_center[n_groups, 0] = cx
-        group_center[n_groups, 1] = cy
-        group_radius[n_groups] = radius
-        n_groups += 1
+        g = num_groups[i]
+        group_center[i, g, 0] = cx
+        group_center[i, g, 1] = cy
+        group_radius[i, g] = radius
+        num_groups[i] += 1
         for m in range(size):
             j = assigned + m
             a = 2.0 * math.pi * m / size
@@ -317,6 +384,14 @@ def _reset_group(p, rng, i, n_h, r_pos, r_goal, h_pos, h_vel, h_goal, h_radius, 
         assigned += size
         remaining -= size
 
+    if reference:
+        for j in range(assigned, n_h):
+            _spawn_group_crosser_reference(p, rng, i, j, h_pos, h_vel, h_goal, h_radius, h_vpref, h_present,
+                                           h_static, group_center, group_radius, num_groups)
+        _place_group_robot_reference(p, rng, i, r_pos, r_goal, h_pos, h_radius, h_present, h_static, group_center,
+                                     group_radius, num_groups)
+        return
+
     # Robot start and goal: opposite points of a circle, rotated until clear of every group.
     rr = p[P_GROUP_ROBOT_R]
     angle0 = rng_uniform(rng, i) * 2.0 * math.pi
@@ -328,10 +403,10 @@ def _reset_group(p, rng, i, n_h, r_pos, r_goal, h_pos, h_vel, h_goal, h_radius, 
         sx = rr * math.cos(angle)
         sy = rr * math.sin(angle)
         ok = True
-        for g in range(n_groups):
-            limit = group_radius[g] + clearance
-            if math.hypot(sx - group_center[g, 0], sy - group_center[g, 1]) < limit or \
-                    math.hypot(-sx - group_center[g, 0], -sy - group_center[g, 1]) < limit:
+        for g in range(num_groups[i]):
+            limit = group_radius[i, g] + clearance
+            if math.hypot(sx - group_center[i, g, 0], sy - group_center[i, g, 1]) < limit or \
+                    math.hypot(-sx - group_center[i, g, 0], -sy - group_center[i, g, 1]) < limit:
                 ok = False
                 break
         if ok:
@@ -347,14 +422,92 @@ def _reset_group(p, rng, i, n_h, r_pos, r_goal, h_pos, h_vel, h_goal, h_radius, 
 
 
 @njit(cache=True)
+def _spawn_group_crosser_reference(p, rng, i, j, h_pos, h_vel, h_goal, h_radius, h_vpref, h_present, h_static,
+                                   group_center, group_radius, num_groups):
+    """``fidelity.group_layout``: moving human j of the Group env as the reference places it, before
+    the robot exists: its start clears every ring by 2 x the largest human radius and overlaps no
+    earlier moving human; neither the robot nor its own goal (the opposite point) is checked."""
+    _sample_attributes(p, rng, i, j, h_radius, h_vpref)
+    noise = p[P_START_NOISE]
+    margin = h_radius[i, j] + 2.0 * _largest_human_radius(p)
+    px = 0.0
+    py = 0.0
+    for _ in range(_MAX_TRIES):
+        angle = rng_uniform(rng, i) * 2.0 * math.pi
+        px = p[P_CIRCLE_R] * math.cos(angle) + rng_range(rng, i, -noise, noise) * h_vpref[i, j]
+        py = p[P_CIRCLE_R] * math.sin(angle) + rng_range(rng, i, -noise, noise) * h_vpref[i, j]
+        # Slot j is not present yet, so it does not count as its own neighbour.
+        if _off_rings(p, i, px, py, margin, group_center, group_radius, num_groups) and \
+                _off_movers(i, px, py, h_radius[i, j], j, h_pos, h_radius, h_present, h_static):
+            break
+    h_pos[i, j, 0] = px
+    h_pos[i, j, 1] = py
+    h_goal[i, j, 0] = -px
+    h_goal[i, j, 1] = -py
+    h_vel[i, j, 0] = 0.0
+    h_vel[i, j, 1] = 0.0
+    h_present[i, j] = True
+    h_static[i, j] = False
+
+
+@njit(cache=True)
+def _place_group_robot_reference(p, rng, i, r_pos, r_goal, h_pos, h_radius, h_present, h_static, group_center,
+                                 group_radius, num_groups):
+    """``fidelity.group_layout``: the robot's start and goal of the Group env as the reference
+    places them, on the ``group_robot_circle_radius`` circle after the humans.
+
+    The start angle is rotated by ``group_rotation_step`` until the start clears every ring by
+    2 x the largest human radius and overlaps no moving human; the goal starts at the opposite
+    angle and is rotated on until it clears every ring by 4 x the largest human radius. The
+    reference rotates forever; we stop after ``_MAX_TRIES`` rotations and keep the last one.
+    """
+    rr = p[P_GROUP_ROBOT_R]
+    step = p[P_GROUP_ROT_STEP]
+    robot_r = p[P_ROBOT_R]
+    h_max = _largest_human_radius(p)
+    angle = rng_uniform(rng, i) * 2.0 * math.pi
+    for _ in range(_MAX_TRIES):
+        sx = rr * math.cos(angle)
+        sy = rr * math.sin(angle)
+        if _off_rings(p, i, sx, sy, robot_r + 2.0 * h_max, group_center, group_radius, num_groups) and \
+                _off_movers(i, sx, sy, robot_r, -1, h_pos, h_radius, h_present, h_static):
+            break
+        angle += step
+    r_pos[i, 0] = rr * math.cos(angle)
+    r_pos[i, 1] = rr * math.sin(angle)
+    angle += math.pi
+    for _ in range(_MAX_TRIES):
+        if _off_rings(p, i, rr * math.cos(angle), rr * math.sin(angle), robot_r + 4.0 * h_max, group_center,
+                      group_radius, num_groups):
+            break
+        angle += step
+    r_goal[i, 0] = rr * math.cos(angle)
+    r_goal[i, 1] = rr * math.sin(angle)
+
+
+@njit(cache=True)
 def reset_batch(p, mask, rng, r_pos, r_vel, r_theta, r_speed, r_omega, r_goal, h_pos, h_vel, h_goal, h_radius,
-                h_vpref, h_present, h_static, n_humans, time, steps, prev_goal_dist):
-    """Start a new episode in every environment with ``mask[i]``, drawing from its own RNG stream."""
+                h_vpref, h_present, h_static, n_humans, time, steps, prev_goal_dist, group_center, group_radius,
+                num_groups):
+    """Start a new episode in every environment with ``mask[i]``, drawing from its own RNG stream.
+
+    The Group env's rings are written to ``group_center`` (B, G, 2), ``group_radius`` (B, G) and
+    ``num_groups`` (B,) (0 rings in the other scenarios); the reference's goal re-draws check them.
+
+    A replay scenario draws nothing here: the caller has written the robot's start and goal and the
+    humans' first recorded frame (:mod:`crowdnav_dsrnn.sim.replay`); only the robot's motion state
+    and the clock are reset.
+    """
     num_envs, n_slots = h_present.shape
-    group_center = np.zeros((n_slots + 1, 2))
-    group_radius = np.zeros(n_slots + 1)
     for i in range(num_envs):
         if not mask[i]:
+            continue
+        num_groups[i] = 0
+        if p[P_SCENARIO] == SCENARIO_REPLAY:
+            n_humans[i] = 0
+            for j in range(n_slots):
+                n_humans[i] += h_present[i, j]
+            _reset_robot_motion(p, i, r_pos, r_vel, r_theta, r_speed, r_omega, r_goal, time, steps, prev_goal_dist)
             continue
         lo = int(p[P_NH_LO])
         hi = int(p[P_NH_HI])
@@ -376,15 +529,21 @@ def reset_batch(p, mask, rng, r_pos, r_vel, r_theta, r_speed, r_omega, r_goal, h
                        h_present, h_static)
         else:
             _reset_group(p, rng, i, n_h, r_pos, r_goal, h_pos, h_vel, h_goal, h_radius, h_vpref,
-                         h_present, h_static, group_center, group_radius)
-        r_vel[i, 0] = 0.0
-        r_vel[i, 1] = 0.0
-        r_theta[i] = p[P_INIT_HEADING]
-        r_speed[i] = 0.0
-        r_omega[i] = 0.0
-        time[i] = 0.0
-        steps[i] = 0
-        prev_goal_dist[i] = math.hypot(r_goal[i, 0] - r_pos[i, 0], r_goal[i, 1] - r_pos[i, 1])
+                         h_present, h_static, group_center, group_radius, num_groups)
+        _reset_robot_motion(p, i, r_pos, r_vel, r_theta, r_speed, r_omega, r_goal, time, steps, prev_goal_dist)
+
+
+@njit(cache=True)
+def _reset_robot_motion(p, i, r_pos, r_vel, r_theta, r_speed, r_omega, r_goal, time, steps, prev_goal_dist):
+    """The robot of env i at rest with the initial heading, at time 0 (start and goal already set)."""
+    r_vel[i, 0] = 0.0
+    r_vel[i, 1] = 0.0
+    r_theta[i] = p[P_INIT_HEADING]
+    r_speed[i] = 0.0
+    r_omega[i] = 0.0
+    time[i] = 0.0
+    steps[i] = 0
+    prev_goal_dist[i] = math.hypot(r_goal[i, 0] - r_pos[i, 0], r_goal[i, 1] - r_pos[i, 1])
 
 
 # ---------------------------------------------------------------------------------------
@@ -506,9 +665,12 @@ def step_reward(p, d_min, goal_dist, prev_goal_dist, timed_out):
     Parameters: d_min the step's smallest clearance to any human (m, :func:`step_clearance`),
     goal_dist and prev_goal_dist the robot's distance to its goal after and before the step,
     timed_out whether the step reaches the time limit. Returns (outcome code, reward term index,
-    reward) in the order of precedence collision, success, timeout, discomfort, progress; the
-    non-holonomic spin and backward terms come on top (:func:`step_batch`).
+    reward) in the order of precedence collision, success, timeout, discomfort, progress (with
+    ``fidelity.timeout``, the reference's: timeout first); the non-holonomic spin and backward terms
+    come on top (:func:`step_batch`).
     """
+    if timed_out and p[P_FID_TIMEOUT] > 0.5:
+        return TIMEOUT, T_TIMEOUT, p[P_RW_TIMEOUT]
     if d_min < 0.0:
         return COLLISION, T_COLLISION, p[P_RW_COLLISION]
     if goal_dist < p[P_GOAL_R]:
@@ -608,13 +770,18 @@ def human_velocities(p, i, h_pos, h_vel, h_goal, h_radius, h_vpref, h_present, h
 @njit(cache=True)
 def step_batch(p, active_env, actions, rng, r_pos, r_vel, r_theta, r_speed, r_omega, r_goal, h_pos, h_vel, h_goal,
                h_radius, h_vpref, h_present, h_static, time, steps, prev_goal_dist,
-               out_reward, out_terms, out_outcome, out_dmin):
+               out_reward, out_terms, out_outcome, out_dmin, scripted_vel, group_center, group_radius, num_groups):
     """Advance every environment with ``active_env[i]`` by one step of dt.
 
     Order within a step (as in CrowdNav): all human velocities from the same snapshot; the robot
     moves with its action; d_min is the smallest surface distance between the robot and any human
-    along both agents' straight motion during the step; then all positions are integrated, the
+    along both agents' straight motion during the step (with ``fidelity.sampled_collisions``, the
+    reference's: at the end of the step only); then all positions are integrated, the
     goal and time limit are checked, the reward is computed, and humans update their goals.
+
+    In a replay scenario the humans' velocities of the step are ``scripted_vel`` (B, N, 2) (m/s,
+    from the recording) instead of ORCA's, and they keep no goals; other scenarios ignore it.
+    ``group_center``, ``group_radius`` and ``num_groups`` are the rings :func:`reset_batch` wrote.
     """
     num_envs, n = h_present.shape
     dt = p[P_DT]
@@ -627,6 +794,8 @@ def step_batch(p, active_env, actions, rng, r_pos, r_vel, r_theta, r_speed, r_om
     result = np.zeros(2)
     n_terms = out_terms.shape[1]
     gc_interval = int(p[P_GC_INTERVAL_STEPS])
+    replay = p[P_SCENARIO] == SCENARIO_REPLAY
+    sampled = p[P_FID_SAMPLED] > 0.5
     for i in range(num_envs):
         for k in range(n_terms):
             out_terms[i, k] = 0.0
@@ -634,8 +803,13 @@ def step_batch(p, active_env, actions, rng, r_pos, r_vel, r_theta, r_speed, r_om
         out_outcome[i] = RUNNING
         if not active_env[i]:
             continue
-        human_velocities(p, i, h_pos, h_vel, h_goal, h_radius, h_vpref, h_present, h_static, new_vel,
-                         radius_buf, lines, proj_lines, order, dist_sq_buf, result)
+        if replay:
+            for j in range(n):
+                new_vel[j, 0] = scripted_vel[i, j, 0]
+                new_vel[j, 1] = scripted_vel[i, j, 1]
+        else:
+            human_velocities(p, i, h_pos, h_vel, h_goal, h_radius, h_vpref, h_present, h_static, new_vel,
+                             radius_buf, lines, proj_lines, order, dist_sq_buf, result)
         nx, ny, vx, vy, new_theta, new_speed, dth, new_omega = robot_motion(
             p, actions[i, 0], actions[i, 1], r_pos[i, 0], r_pos[i, 1], r_theta[i], r_speed[i], r_omega[i])
 
@@ -645,8 +819,12 @@ def step_batch(p, active_env, actions, rng, r_pos, r_vel, r_theta, r_speed, r_om
                 continue
             hx1 = h_pos[i, j, 0] + new_vel[j, 0] * dt
             hy1 = h_pos[i, j, 1] + new_vel[j, 1] * dt
-            d = step_clearance(p, r_pos[i, 0], r_pos[i, 1], nx, ny, h_pos[i, j, 0], h_pos[i, j, 1], hx1, hy1,
-                               h_radius[i, j])
+            if sampled:
+                # The reference judges the states it samples, not the motion between them.
+                d = math.hypot(nx - hx1, ny - hy1) - h_radius[i, j] - p[P_ROBOT_R]
+            else:
+                d = step_clearance(p, r_pos[i, 0], r_pos[i, 1], nx, ny, h_pos[i, j, 0], h_pos[i, j, 1], hx1, hy1,
+                                   h_radius[i, j])
             if d < d_min:
                 d_min = d
             h_pos[i, j, 0] = hx1
@@ -678,6 +856,8 @@ def step_batch(p, active_env, actions, rng, r_pos, r_vel, r_theta, r_speed, r_om
             total += out_terms[i, k]
         out_reward[i] = total
 
+        if replay:
+            continue
         # Goal updates of moving humans: a new goal on arrival, random changes every interval.
         periodic = steps[i] % gc_interval == 0
         for j in range(n):
@@ -685,6 +865,8 @@ def step_batch(p, active_env, actions, rng, r_pos, r_vel, r_theta, r_speed, r_om
                 continue
             if math.hypot(h_goal[i, j, 0] - h_pos[i, j, 0], h_goal[i, j, 1] - h_pos[i, j, 1]) < h_radius[i, j]:
                 if rng_uniform(rng, i) < p[P_END_GC_CHANCE]:
-                    _new_goal(p, rng, i, j, h_pos, h_goal, h_radius, h_vpref, h_present)
+                    _new_goal(p, rng, i, j, r_pos, r_goal, h_pos, h_goal, h_radius, h_vpref, h_present, h_static,
+                              group_center, group_radius, num_groups)
             elif periodic and rng_uniform(rng, i) < p[P_GC_CHANCE]:
-                _new_goal(p, rng, i, j, h_pos, h_goal, h_radius, h_vpref, h_present)
+                _new_goal(p, rng, i, j, r_pos, r_goal, h_pos, h_goal, h_radius, h_vpref, h_present, h_static,
+                          group_center, group_radius, num_groups)

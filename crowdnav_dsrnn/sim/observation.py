@@ -19,6 +19,8 @@ key                       shape        meaning (world frame, metres, seconds)
 
 Humans seen before but now out of view are extrapolated at their last observed velocity
 (the paper: "the robot assumes that the humans out of its view proceed in a straight line").
+Under the reference code's holonomic heading rule (``fixed_heading``) theta is a constant and the
+FoV follows the velocity (:func:`view_heading`).
 All leading dimensions broadcast, so the same code serves a batch of environments and the
 single robot of the policy node.
 """
@@ -86,9 +88,26 @@ def in_fov(robot_pos: np.ndarray, robot_theta: np.ndarray, human_pos: np.ndarray
     return angle <= fov / 2.0 + 1e-9
 
 
+def view_heading(robot_vel: np.ndarray) -> np.ndarray:
+    """The reference code's FoV direction of a holonomic robot: atan2(vy, vx) of its last velocity
+    (rad), which is 0 (facing +x) at rest.
+
+    Parameters
+    ----------
+    robot_vel : (..., 2) world-frame velocity (m/s).
+
+    Returns
+    -------
+    (...) heading (rad).
+    """
+    robot_vel = np.asarray(robot_vel, dtype=np.float64)
+    return np.arctan2(robot_vel[..., 1], robot_vel[..., 0])
+
+
 def build_observation(robot_pos, robot_vel, robot_theta, robot_radius, robot_v_pref, goal,
                       human_pos, human_vel, human_radius, human_present, fov, memory: HumanMemory,
-                      elapsed, dummy_position=(15.0, 15.0), camera_yaw=0.0, detected=None, frame="world"):
+                      elapsed, dummy_position=(15.0, 15.0), camera_yaw=0.0, detected=None, frame="world",
+                      fixed_heading=None):
     """Observation dict and updated memory (see the module docstring for the keys).
 
     Parameters
@@ -107,6 +126,10 @@ def build_observation(robot_pos, robot_vel, robot_theta, robot_radius, robot_v_p
     frame : 'world' (the paper's observation) or 'robot': every position and velocity of the
         observation expressed in the robot's frame (origin at the robot, x along its heading;
         then px = py = theta = 0). The memory stays in the world frame either way.
+    fixed_heading : None (ours): ``robot_theta`` is the heading of the robot node, the FoV and the
+        robot frame. A number (the reference code's holonomic rule, ``fidelity.heading``): the robot
+        node's theta and the robot frame use this constant, and the FoV is centred on
+        :func:`view_heading` of ``robot_vel`` (0 at rest) instead of ``robot_theta``.
 
     Returns
     -------
@@ -123,9 +146,13 @@ def build_observation(robot_pos, robot_vel, robot_theta, robot_radius, robot_v_p
     slots = present.shape
     human_radius = np.broadcast_to(np.asarray(human_radius, dtype=np.float64), slots)
     elapsed = np.asarray(elapsed, dtype=np.float64)
+    view_theta = robot_theta
+    if fixed_heading is not None:
+        view_theta = view_heading(robot_vel)
+        robot_theta = np.full(lead, float(fixed_heading))
 
     if detected is None:
-        visible = present & in_fov(robot_pos, robot_theta + camera_yaw, human_pos, fov)
+        visible = present & in_fov(robot_pos, view_theta + camera_yaw, human_pos, fov)
     else:
         visible = present & np.asarray(detected, dtype=bool)
     seen_before = memory.seen & present

@@ -17,7 +17,9 @@ import numpy as np
 ARENA_LIMIT = 7.0
 
 
-def _pyplot():
+def pyplot():
+    """matplotlib.pyplot, on the headless Agg backend unless a display is there (the project's one
+    place that picks a backend; every figure and GIF imports pyplot through it)."""
     import matplotlib
 
     if matplotlib.get_backend().lower() not in ("agg", "pdf", "svg") and not _has_display():
@@ -73,7 +75,7 @@ def draw_frame(ax, frames: Sequence[dict], index: int = -1, title: str | None = 
     fov = frame["fov"]
     if fov < 2 * math.pi - 1e-9:
         for side in (-1.0, 1.0):
-            a = th + side * fov / 2.0
+            a = frame.get("view_theta", th) + side * fov / 2.0
             ax.plot([rx, rx + 20 * math.cos(a)], [ry, ry + 20 * math.sin(a)], "--", color="0.3", lw=1.0, zorder=2)
     label = f"t = {frame['time']:.2f} s"
     ax.set_title(f"{title}   {label}" if title else label, fontsize=10)
@@ -81,7 +83,7 @@ def draw_frame(ax, frames: Sequence[dict], index: int = -1, title: str | None = 
 
 def save_png(frames: Sequence[dict], path: str | Path, title: str | None = None, index: int = -1) -> Path:
     """Write one frame (default: the last, with the full trajectories) as a PNG."""
-    plt = _pyplot()
+    plt = pyplot()
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fig, ax = plt.subplots(figsize=(6, 6))
@@ -95,7 +97,7 @@ def save_png(frames: Sequence[dict], path: str | Path, title: str | None = None,
 def save_gif(frames: Sequence[dict], path: str | Path, title: str | None = None, fps: float = 4.0,
              stride: int = 1, trail: int | None = None) -> Path:
     """Write an episode as an animated GIF (Pillow writer)."""
-    plt = _pyplot()
+    plt = pyplot()
     from matplotlib.animation import FuncAnimation, PillowWriter
 
     path = Path(path)
@@ -117,7 +119,7 @@ def save_gif(frames: Sequence[dict], path: str | Path, title: str | None = None,
 
 def frame_to_array(config, frames: Sequence[dict]) -> np.ndarray:
     """The current frame as an RGB array (H, W, 3) uint8 (Gymnasium ``rgb_array`` mode)."""
-    plt = _pyplot()
+    plt = pyplot()
     fig, ax = plt.subplots(figsize=(5, 5))
     draw_frame(ax, frames, -1)
     fig.canvas.draw()

@@ -1,0 +1,270 @@
+"""Recorded pedestrians: the ETH/UCY 4-column files as tracks, each with a human slot.
+
+**Format.** Any text file with the 4 columns ``frame  ped_id  x  y`` (ids may be written as
+floats). ``frame_step`` seconds pass per annotation step; the frame-id difference of one step is
+the most common difference between consecutive rows of one pedestrian (10 in the community files,
+6 in ``eth_original.txt``) unless ``frame_id_step`` says otherwise; positions are multiplied by
+``scale`` (metres per file unit). A pedestrian whose rows skip more than one step leaves and
+enters again (two tracks). A recording whose mean walking speed exceeds 2 m/s triggers a warning:
+``eth.txt`` read at the benchmark's 0.4 s per 10 frames runs 10/6 too fast (2.29 m/s, the ETH
+timing note of the data README); ``eth_original.txt`` at 0.4 s per 6 frames, or ``eth.txt`` at
+0.667 s, gives 1.38 m/s.
+
+**Slots.** A human is a row in arrays: each track owns one human slot for its lifetime, and a
+slot takes its next occupant only after staying empty for at least one simulator step (so the
+observation's memory of the last occupant is dropped, :func:`assign_slots`).
+
+**Where the data is.** Scene names resolve in ``ReplayConfig.data_dir``, else in the directory
+of the environment variable ``CROWDNAV_ETHUCY_DIR``, else in ``../shared/data/ethucy`` beside the
+repository root. The files are read from there, never copied into the package nor downloaded;
+a missing file is a one-line ``FileNotFoundError``. Cite Pellegrini et al., ICCV 2009 (eth,
+hotel) and Lerner et al., Eurographics 2007 (univ, zara1, zara2) for results on these scenes.
+
+=========  ====================  ===========  =========  ===========
+scene      file                  frame step   recording  human slots
+=========  ====================  ===========  =========  ===========
+``eth``    ``eth_original.txt``  0.4 s / 6    773 s      27
+``hotel``  ``hotel.txt``         0.4 s / 10   722 s      18
+``univ``   ``univ.txt``          0.4 s / 10   216 s      52
+``zara1``  ``zara1.txt``         0.4 s / 10   360 s      20
+``zara2``  ``zara2.txt``         0.4 s / 10   420 s      20
+=========  ====================  ===========  =========  ===========
+
+(Human slots at dt = 0.25 s: the most people present at once, as in the data README; keeping a
+slot empty for one step between two occupants costs none here.)
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+import os
+import warnings
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+DATA_DIR_ENV = "CROWDNAV_ETHUCY_DIR"
+"""Environment variable that overrides where scene names are looked up."""
+DEFAULT_DATA_DIR = (Path(__file__).resolve().parents[2] / ".." / "shared" / "data" / "ethucy").resolve()
+"""Scene files are looked up here by default (``../shared/data/ethucy`` beside the repository)."""
+SCENES = {"eth": "eth_original.txt", "hotel": "hotel.txt", "univ": "univ.txt", "zara1": "zara1.txt",
+          "zara2": "zara2.txt"}
+"""Scene name -> file in the data directory (all at 0.4 s per annotation step; eth from the
+original annotation, see the data README's ETH timing note)."""
+FAST_MEAN_SPEED = 2.0
+"""m/s; a recording whose mean speed is above this probably has the wrong frame step."""
+_EPS = 1e-6
+
+
+@dataclass(frozen=True)
+class ReplayConfig:
+    """Where a replayed crowd comes from and how the robot's test cases are drawn in it."""
+
+    source: str = ""
+    """A scene name (eth, hotel, univ, zara1, zara2) or the path of a 4-column file."""
+    data_dir: str = ""
+    """Directory of the scene files; empty = $CROWDNAV_ETHUCY_DIR, else ../shared/data/ethucy
+    beside the repository root."""
+    frame_step: float = 0.4
+    """Seconds per annotation step (0.4 in every ETH/UCY file; 0.667 for eth.txt, see the data
+    README's ETH timing note)."""
+    frame_id_step: float = 0.0
+    """Frame-id difference of one annotation step; 0 = the most common difference between
+    consecutive rows of one pedestrian."""
+    scale: float = 1.0
+    """Metres per unit of the file's x and y."""
+    crossing_length: float = 10.0
+    """Distance (m) from the robot's start to its goal."""
+    crossing_jitter_deg: float = 20.0
+    """The robot's path crosses the main flow at 90 degrees plus a uniform angle in +-this."""
+    crossing_offset: float = 1.0
+    """The path's midpoint lies within +-this (m) of the window's centre, along the flow."""
+    start_clear_time: float = 1.0
+    """Nobody comes within the clearance of the robot's start during these first seconds."""
+    goal_linger_time: float = 2.0
+    """No human slot is within the clearance of the robot's goal for longer than this (s) of the
+    window in all."""
+    max_tries: int = 100
+    """Draws per case before the last one is kept."""
+
+    def __post_init__(self) -> None:
+        for name in ("frame_step", "scale", "crossing_length", "max_tries"):
+            if not getattr(self, name) > 0:
+                raise ValueError(f"replay.{name} must be > 0, got {getattr(self, name)}")
+        for name in ("frame_id_step", "crossing_jitter_deg", "crossing_offset", "start_clear_time",
+                     "goal_linger_time"):
+            if not getattr(self, name) >= 0:
+                raise ValueError(f"replay.{name} must be >= 0, got {getattr(self, name)}")
+
+    @property
+    def name(self) -> str:
+        """The scene's name, or the file's stem."""
+        return self.source if self.source in SCENES else Path(self.source).stem
+
+
+def resolve_source(config: ReplayConfig) -> Path:
+    """The file ``config.source`` names.
+
+    Raises
+    ------
+    FileNotFoundError
+        One line naming the path and how to point at the data.
+    """
+    if not config.source:
+        raise FileNotFoundError("replay.source is empty: give a scene name "
+                                f"({', '.join(SCENES)}) or a 4-column file")
+    if config.source not in SCENES:
+        path = Path(config.source)
+        if not path.is_file():
+            raise FileNotFoundError(f"no recording at {path} (give a 4-column file frame, id, x, y, or a "
+                                    f"scene name: {', '.join(SCENES)})")
+        return path
+    base = Path(config.data_dir or os.environ.get(DATA_DIR_ENV) or DEFAULT_DATA_DIR)
+    path = base / SCENES[config.source]
+    if not path.is_file():
+        raise FileNotFoundError(f"ETH/UCY scene {config.source!r} not found at {path.resolve()}; set "
+                                f"{DATA_DIR_ENV} or replay.data_dir to the directory of the data files")
+    return path
+
+
+@dataclass(frozen=True)
+class Recording:
+    """The tracks of a recording, each a run of samples one annotation step apart.
+
+    Samples of track p are rows ``offsets[p]:offsets[p + 1]``, in time order.
+    """
+
+    name: str
+    """The scene or file name."""
+    time: np.ndarray
+    """(M,) s since the recording's first annotated frame."""
+    position: np.ndarray
+    """(M, 2) m, in the recording's own frame."""
+    offsets: np.ndarray
+    """(P + 1,) int, first row of each track."""
+    ped_id: np.ndarray
+    """(P,) the pedestrian id of each track in the file."""
+    slot: np.ndarray
+    """(P,) int, the human slot of each track."""
+    num_slots: int
+    """Slots the tracks need."""
+
+    @property
+    def start(self) -> np.ndarray:
+        """(P,) s, each track's first sample."""
+        return self.time[self.offsets[:-1]]
+
+    @property
+    def end(self) -> np.ndarray:
+        """(P,) s, each track's last sample."""
+        return self.time[self.offsets[1:] - 1]
+
+    def mean_speed(self) -> float:
+        """Mean speed (m/s) over consecutive samples of one track (NaN without any)."""
+        same = np.ones(len(self.time) - 1, bool) if len(self.time) > 1 else np.zeros(0, bool)
+        same[self.offsets[1:-1] - 1] = False
+        step = np.diff(self.time)[same]
+        dist = np.linalg.norm(np.diff(self.position, axis=0)[same], axis=1)
+        return float(np.mean(dist / step)) if len(step) else math.nan
+
+
+def read_recording(path: str | os.PathLike, frame_step: float = 0.4, frame_id_step: float = 0.0,
+                   scale: float = 1.0, slot_gap: float = 0.25, name: str | None = None) -> Recording:
+    """Read a 4-column file (frame, ped_id, x, y) into tracks and give each track a human slot.
+
+    Parameters
+    ----------
+    path : the text file (whitespace-separated; ids may be floats).
+    frame_step : seconds per annotation step.
+    frame_id_step : frame-id difference of one step; 0 = the most common difference between
+        consecutive rows of one pedestrian.
+    scale : metres per file unit.
+    slot_gap : a slot takes its next occupant only more than this many seconds (the simulator's
+        dt) after the last one left, so each occupant change leaves the slot empty for a step.
+    name : the recording's name (default: the file's stem).
+
+    Raises
+    ------
+    ValueError
+        A file that is not 4 numeric columns.
+    """
+    path = Path(path)
+    try:
+        rows = np.loadtxt(path, ndmin=2)
+    except ValueError as exc:
+        raise ValueError(f"{path}: not a 4-column numeric file (frame, id, x, y): {exc}") from None
+    if rows.shape[1] != 4 or len(rows) == 0:
+        raise ValueError(f"{path}: expected rows of 4 columns (frame, id, x, y), got shape {rows.shape}")
+    rows = rows[np.lexsort((rows[:, 0], rows[:, 1]))]  # by pedestrian, then frame
+    frame, ped = rows[:, 0], rows[:, 1]
+    same_ped = ped[1:] == ped[:-1]
+    if frame_id_step <= 0:
+        diffs = np.diff(frame)[same_ped]
+        diffs = diffs[diffs > 0]
+        if len(diffs) == 0:
+            raise ValueError(f"{path}: no pedestrian has two frames; give frame_id_step")
+        values, counts = np.unique(np.round(diffs, 6), return_counts=True)
+        frame_id_step = float(values[np.argmax(counts)])
+    time = (frame - frame.min()) / frame_id_step * frame_step
+    # A new track where the pedestrian changes or skips more than one step.
+    new_track = np.ones(len(rows), bool)
+    new_track[1:] = ~same_ped | (np.diff(frame) > 1.5 * frame_id_step)
+    offsets = np.append(np.flatnonzero(new_track), len(rows))
+    start, end = time[offsets[:-1]], time[offsets[1:] - 1]
+    slot, num_slots = assign_slots(start, end, slot_gap)
+    recording = Recording(name or path.stem, time, rows[:, 2:4] * scale, offsets, ped[offsets[:-1]], slot, num_slots)
+    speed = recording.mean_speed()
+    if speed > FAST_MEAN_SPEED:
+        warnings.warn(f"{path.name}: mean walking speed {speed:.2f} m/s at {frame_step} s per {frame_id_step:g} "
+                      "frames; is the frame step right? (eth.txt needs 0.667 s per step, see the ETH timing "
+                      "note of the data README)", stacklevel=2)
+    return recording
+
+
+def assign_slots(start: np.ndarray, end: np.ndarray, gap: float) -> tuple[np.ndarray, int]:
+    """Give each interval [start, end] a slot; a slot is reused only more than ``gap`` after its
+    last interval ended.
+
+    Greedy in order of start time, lowest free slot first: optimal for intervals, so the number
+    of slots is the most intervals (each extended by ``gap``) that overlap at one time.
+
+    Parameters
+    ----------
+    start, end : (P,) s. gap : s.
+
+    Returns
+    -------
+    (P,) int slot of each interval, and the number of slots.
+    """
+    slot = np.zeros(len(start), np.int64)
+    free_after: list[float] = []  # per slot: the end of its last interval
+    for p in np.lexsort((end, start)):
+        for k, busy_until in enumerate(free_after):
+            if start[p] > busy_until + gap + _EPS:
+                break
+        else:
+            k = len(free_after)
+            free_after.append(0.0)
+        free_after[k] = float(end[p])
+        slot[p] = k
+    return slot, len(free_after)
+
+
+@functools.lru_cache(maxsize=16)
+def _cached_recording(path: str, mtime: float, frame_step: float, frame_id_step: float, scale: float,
+                      slot_gap: float, name: str) -> Recording:
+    return read_recording(path, frame_step, frame_id_step, scale, slot_gap, name)
+
+
+def load_recording(config: ReplayConfig, dt: float) -> Recording:
+    """The recording ``config`` names, read once per file and setting (cached), with slots for
+    simulator step ``dt`` (s)."""
+    path = resolve_source(config)
+    return _cached_recording(str(path.resolve()), path.stat().st_mtime, config.frame_step, config.frame_id_step,
+                             config.scale, float(dt), config.name)
+
+
+__all__ = ["ReplayConfig", "Recording", "SCENES", "DATA_DIR_ENV", "resolve_source", "read_recording",
+           "assign_slots", "load_recording"]

@@ -1,0 +1,111 @@
+"""crowdnav failures: collisions and timeouts re-played and classified (issue 11's loss analysis)."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from crowdnav_dsrnn.eval.failures import classify_collision, classify_timeout, failure_counts
+
+DT = 0.25
+
+
+def frames_of(human_path, visible, robot_path=None, theta=0.0):
+    """Snapshots of one human (positions (T, 2), visibility (T,)) and a robot (default at rest at 0)."""
+    human_path = np.asarray(human_path, float)
+    robot_path = np.zeros_like(human_path) if robot_path is None else np.asarray(robot_path, float)
+    return [{"time": k * DT, "robot_pos": robot_path[k], "robot_theta": theta, "robot_radius": 0.2,
+             "goal": np.array([0.0, 5.0]), "human_pos": np.array([human_path[k], [9.0, 9.0]]),
+             "human_radius": np.array([0.3, 0.3]), "human_visible": np.array([visible[k], False])}
+            for k in range(len(human_path))]
+
+
+def approach(bearing, steps=12, speed=1.0):
+    """A human walking straight at the robot from ``bearing`` (rad), touching it at the last step."""
+    direction = np.array([np.cos(bearing), np.sin(bearing)])
+    return [direction * (0.45 + speed * DT * (steps - 1 - k)) for k in range(steps)]
+
+
+@pytest.mark.parametrize("visible, expected", [
+    ([False] * 12, "never seen"),
+    ([True] * 4 + [False] * 8, "left the view"),
+    ([False] * 9 + [True] * 3, "came into view late"),
+    ([False] * 4 + [True] * 8, "in view"),
+])
+def test_a_collision_is_classified_by_what_the_robot_saw(visible, expected):
+    c = classify_collision(frames_of(approach(np.pi / 2), visible))
+    assert c["class"] == expected
+    assert c["closed_by"] == "human" and c["robot_speed"] == pytest.approx(0.0)
+    assert c["human_speed"] == pytest.approx(1.0) and c["bearing_deg"] == pytest.approx(90.0)
+    assert c["human"] == 0
+
+
+def test_a_robot_driving_into_a_standing_person_closed_the_gap_itself():
+    human = [[2.0, 0.0]] * 8
+    robot = [[2.0 - 0.45 - 0.7 * DT * (7 - k), 0.0] for k in range(8)]
+    c = classify_collision(frames_of(human, [True] * 8, robot), camera_yaw=0.0)
+    assert c["closed_by"] == "robot" and c["robot_speed"] == pytest.approx(0.7)
+    assert c["bearing_deg"] == pytest.approx(0.0) and c["class"] == "in view"
+
+
+def test_the_bearing_is_measured_from_the_camera_axis():
+    c = classify_collision(frames_of(approach(np.pi / 2), [False] * 12, theta=np.pi / 2), camera_yaw=-np.pi / 2)
+    assert c["bearing_deg"] == pytest.approx(90.0)
+
+
+def test_timeouts_are_stopped_near_the_goal_or_wandering():
+    still = frames_of([[5.0, 5.0]] * 60, [False] * 60)
+    assert classify_timeout(still)["class"] == "stopped"
+    near = frames_of([[5.0, 5.0]] * 60, [False] * 60, robot_path=[[0.0, 0.1 * k] for k in range(60)])
+    near[-1]["robot_pos"] = np.array([0.0, 4.5])
+    assert classify_timeout(near)["class"] == "near goal"
+    circling = frames_of([[5.0, 5.0]] * 60, [False] * 60,
+                         robot_path=[[np.cos(0.3 * k), np.sin(0.3 * k) - 3.0] for k in range(60)])
+    assert classify_timeout(circling)["class"] == "wandering"
+
+
+def test_counts_per_class_and_who_closed_the_gap():
+    cases = [{"outcome": "collision", "class": "in view", "closed_by": "robot"},
+             {"outcome": "collision", "class": "in view", "closed_by": "human"},
+             {"outcome": "timeout", "class": "stopped"}]
+    counts = failure_counts(cases)
+    assert counts["collision"] == {"in view": 2, "in view, closed by human": 1, "in view, closed by robot": 1}
+    assert counts["timeout"] == {"stopped": 1}
+
+
+def test_the_command_replays_an_evaluations_failures(tmp_path, capsys):
+    """ORCA (which ignores nobody but the robot is invisible to humans) on a few FoV 90 cases:
+    every failure is re-played with its recorded outcome and classified."""
+    from crowdnav_dsrnn.cli import main
+
+    evaluation = tmp_path / "orca.json"
+    assert main(["evaluate", "--method", "orca", "--experiment", "fov90", "--episodes", "12", "--out", str(evaluation),
+                 "--quiet"]) == 0
+    summary = json.loads(evaluation.read_text())
+    failed = [r for r in summary["records"] if r["outcome"] != "success"]
+    assert failed, "ORCA fails some of the first 12 FoV 90 cases"
+    out = tmp_path / "deploy" / "failures" / "orca_sim.json"
+    assert main(["failures", str(evaluation), "--out", str(out), "--quiet"]) == 0
+    data = json.loads(out.read_text())
+    assert [c["seed"] for c in data["cases"]] == [r["seed"] for r in failed]
+    assert all(c["class"] != "replay differs" for c in data["cases"])
+    assert sum(data["counts"]["collision"].get(k, 0) for k in
+               ("never seen", "left the view", "came into view late", "in view")) == summary["collision_rate"] * 12
+    assert "| collision |" in capsys.readouterr().out
+    from crowdnav_dsrnn.eval.deploy import deploy_failures_markdown
+
+    section = deploy_failures_markdown(tmp_path)
+    assert "### What the robot knew when it failed" in section and "**orca_sim** (12 test cases from 0" in section
+    assert deploy_failures_markdown(tmp_path / "nowhere") == ""
+
+
+def test_an_evaluation_without_records_is_a_one_line_error(tmp_path, capsys):
+    from crowdnav_dsrnn.cli import main
+
+    path = tmp_path / "bare.json"
+    path.write_text(json.dumps({"method": "orca", "sim_config": {}}))
+    assert main(["failures", str(path), "--quiet"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "no per-episode records" in err[0]

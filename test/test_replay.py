@@ -1,0 +1,365 @@
+"""The replay scenario: recorded pedestrians (ETH/UCY 4-column files) as CrowdSim's humans.
+
+Synthetic recordings (written here) test the mechanics without the data; the tests on the real
+scenes skip when ../shared/data/ethucy (or $CROWDNAV_ETHUCY_DIR) is missing.
+"""
+
+import json
+import math
+import warnings
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from gymnasium.utils.env_checker import check_env
+
+import crowdnav_dsrnn  # noqa: F401  (registers the CrowdNav-* ids)
+from crowdnav_dsrnn.cli import main
+from crowdnav_dsrnn.envs import REPLAY_ENV_IDS
+from crowdnav_dsrnn.policies import make_baseline
+from crowdnav_dsrnn.rl.rollout import run_episodes
+from crowdnav_dsrnn.sim.batch import BatchCrowdSim
+from crowdnav_dsrnn.sim.config import load_sim_config
+from crowdnav_dsrnn.sim.env import CrowdSimEnv
+from crowdnav_dsrnn.sim.recordings import SCENES, ReplayConfig, read_recording, resolve_source
+from crowdnav_dsrnn.sim.replay import ReplayCrowd, interpolate_track, replay_sim_config, sample_window
+
+FOV360 = load_sim_config("fov360")
+DT = FOV360.time_step
+
+
+def _scene_available(scene: str) -> bool:
+    try:
+        resolve_source(ReplayConfig(source=scene))
+    except FileNotFoundError:
+        return False
+    return True
+
+
+needs_data = pytest.mark.skipif(not all(_scene_available(s) for s in SCENES),
+                                reason="ETH/UCY data not found (../shared/data/ethucy or $CROWDNAV_ETHUCY_DIR)")
+
+
+def write_recording(path, tracks, frame_id_step=10, first_frame=0):
+    """A 4-column file from ``{ped_id: (first annotation step, [(x, y), ...])}``, sorted by frame,
+    ids written as floats (as the community files do)."""
+    rows = [(first_frame + (k0 + k) * frame_id_step, pid, x, y)
+            for pid, (k0, points) in tracks.items() for k, (x, y) in enumerate(points)]
+    rows.sort()
+    path.write_text("".join(f"{f}\t{float(p)}\t{x}\t{y}\n" for f, p, x, y in rows))
+    return path
+
+
+def walker(k0, steps, start, velocity, frame_step=0.4):
+    """Samples of a straight walk: ``steps`` annotation steps from ``start`` at ``velocity`` (m/s)."""
+    return k0, [(start[0] + velocity[0] * frame_step * k, start[1] + velocity[1] * frame_step * k)
+                for k in range(steps)]
+
+
+@pytest.fixture
+def street(tmp_path):
+    """People walking both ways along x; person 1 leaves at 2.0 s, person 4 enters at 2.8 s."""
+    return write_recording(tmp_path / "street.txt", {
+        1: walker(0, 6, (-3.0, 1.0), (1.0, 0.0)),      # 0.0 .. 2.0 s
+        2: walker(0, 40, (6.0, -1.0), (-1.0, 0.0)),    # 0.0 .. 15.6 s
+        3: walker(0, 40, (-6.0, 0.0), (0.8, 0.0)),     # 0.0 .. 15.6 s
+        4: walker(7, 20, (-4.0, 2.0), (1.2, 0.0)),     # 2.8 .. 10.4 s
+    })
+
+
+def street_config(path, **replay):
+    return replay_sim_config(FOV360, ReplayConfig(source=str(path), **replay))
+
+
+# -- interpolation and timing --------------------------------------------------------------
+
+
+def test_interpolation_is_linear_between_samples_and_absent_outside():
+    sample_time = np.array([0.0, 0.4, 0.8, 1.2])
+    sample_pos = np.array([[0.0, 0.2], [0.4, -0.2], [0.8, 0.2], [1.2, -0.2]])  # a zigzag
+    t = np.arange(-1, 7) * DT
+    pos, present = interpolate_track(sample_time, sample_pos, t)
+    np.testing.assert_array_equal(present, [False, True, True, True, True, True, False, False])
+    np.testing.assert_allclose(pos[1], [0.0, 0.2])
+    np.testing.assert_allclose(pos[2], [0.25, 0.2 - 0.4 * 0.25 / 0.4])  # 0.25 s: 5/8 of the way down
+    np.testing.assert_allclose(pos[3], [0.5, -0.2 + 0.4 * 0.1 / 0.4])   # 0.5 s: a quarter back up
+    np.testing.assert_allclose(pos[5], [1.0, 0.0])                      # 1.0 s: halfway between the last two
+    np.testing.assert_array_equal(pos[~present], 0.0)
+
+
+def test_window_samples_every_track_at_the_simulator_dt(street):
+    rec = read_recording(street)
+    times = np.arange(0, 13) * DT  # 0 .. 3 s
+    pos, present = sample_window(rec, times, rec.num_slots)
+    slot = dict(zip(rec.ped_id.astype(int), rec.slot))
+    # Person 3 walks at 0.8 m/s from (-6, 0): exactly linear at every 0.25 s.
+    np.testing.assert_allclose(pos[:, slot[3]], np.stack([-6.0 + 0.8 * times, np.zeros_like(times)], axis=1),
+                               atol=1e-9)
+    assert present[:, slot[3]].all()
+
+
+def test_frame_ids_become_seconds_through_the_frame_step(tmp_path):
+    tracks = {1: walker(0, 10, (0.0, 0.0), (1.0, 0.5))}
+    every10 = read_recording(write_recording(tmp_path / "a.txt", tracks, 10, first_frame=780))
+    every6 = read_recording(write_recording(tmp_path / "b.txt", tracks, 6, first_frame=780))
+    np.testing.assert_allclose(every10.time, np.arange(10) * 0.4)  # 10 frames = one 0.4 s step
+    np.testing.assert_allclose(every6.time, every10.time)           # 6 frames = one 0.4 s step
+    assert every10.mean_speed() == pytest.approx(math.hypot(1.0, 0.5))
+    slower = read_recording(tmp_path / "a.txt", frame_step=0.8)
+    assert slower.mean_speed() == pytest.approx(math.hypot(1.0, 0.5) / 2)
+    scaled = read_recording(tmp_path / "a.txt", scale=1.5, frame_id_step=10)
+    np.testing.assert_allclose(scaled.position, every10.position * 1.5)
+    assert scaled.mean_speed() == pytest.approx(1.5 * math.hypot(1.0, 0.5))
+
+
+def test_a_skipped_step_splits_a_track(tmp_path):
+    path = tmp_path / "gap.txt"
+    path.write_text("0\t1\t0\t0\n10\t1\t0.4\t0\n40\t1\t1.6\t0\n50\t1\t2.0\t0\n")
+    rec = read_recording(path)
+    np.testing.assert_allclose(rec.start, [0.0, 1.6])
+    np.testing.assert_allclose(rec.end, [0.4, 2.0])
+    _, present = sample_window(rec, np.arange(9) * DT, rec.num_slots)
+    np.testing.assert_array_equal(present.any(axis=1), [1, 1, 0, 0, 0, 0, 0, 1, 1])
+
+
+@needs_data
+def test_eth_timing_pitfall_of_the_data_readme():
+    """eth.txt at the benchmark's 0.4 s per 10 frames runs 10/6 too fast; eth_original.txt (6
+    frames = 0.4 s) and eth.txt at 0.667 s walk at 1.38 m/s and agree in place and time."""
+    original = read_recording(resolve_source(ReplayConfig(source="eth")))
+    assert original.mean_speed() == pytest.approx(1.38, abs=0.01)
+    community = resolve_source(ReplayConfig(source="eth")).with_name("eth.txt")
+    with pytest.warns(UserWarning, match="frame step"):
+        fast = read_recording(community, frame_step=0.4)
+    assert fast.mean_speed() == pytest.approx(2.29, abs=0.01)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        real = read_recording(community, frame_step=0.4 * 10 / 6)
+    assert real.mean_speed() == pytest.approx(1.38, abs=0.01)
+    # Pedestrian 1 at the same instants in both files (the README: within 7 mm at shared frames).
+    track_a, track_b = list(original.ped_id).index(1.0), list(real.ped_id).index(1.0)
+    times = np.arange(0.0, min(original.end[track_a], real.end[track_b]) + 1e-9, 0.4 * 10 / 6)
+    assert len(times) >= 3
+    a, present_a = sample_window(original, times, original.num_slots)
+    b, present_b = sample_window(real, times, real.num_slots)
+    slot_a, slot_b = original.slot[track_a], real.slot[track_b]
+    assert present_a[:, slot_a].all() and present_b[:, slot_b].all()
+    np.testing.assert_allclose(a[:, slot_a], b[:, slot_b], atol=0.02)
+    np.testing.assert_allclose(a[:, slot_a], fast.position[:len(times)], atol=0.02)  # same path, wrong clock
+
+
+# -- people entering and leaving ----------------------------------------------------------------
+
+
+def test_people_enter_and_leave_their_slots(street):
+    cfg = street_config(street)
+    rec = read_recording(street)
+    slot = dict(zip(rec.ped_id.astype(int), rec.slot))
+    assert cfg.humans.max_humans == rec.num_slots == 3
+    assert slot[4] == slot[1]  # person 4 takes the slot person 1 left, after an empty step
+    sim = BatchCrowdSim(cfg, 1)
+    obs = sim.reset(seeds=[1000])
+    case_t0 = sim.frames.window_start[0]
+    counts, masks, dummy_rows = [], [], []
+    for _ in range(40):
+        counts.append(int(obs["num_humans"][0, 0]))
+        masks.append(sim.state.human_present[0, slot[1]])
+        dummy_rows.append(np.allclose(obs["spatial_edges"][0, slot[1]] + obs["robot_node"][0, :2],
+                                      cfg.dummy_position, atol=1e-4))
+        obs, *_ = sim.step(np.zeros((1, 2)))
+    t = case_t0 + np.arange(40) * DT
+    in_1 = t <= 2.0 + 1e-9
+    in_4 = (t >= 2.8 - 1e-9) & (t <= 10.4 + 1e-9)
+    np.testing.assert_array_equal(masks, in_1 | in_4)
+    np.testing.assert_array_equal(counts, 2 + in_1 + in_4)
+    # An empty slot shows the dummy position (the observation builder's rule for unseen humans).
+    np.testing.assert_array_equal(dummy_rows, ~(in_1 | in_4))
+
+
+def test_a_window_of_a_real_scene_has_a_varying_crowd():
+    if not _scene_available("zara1"):
+        pytest.skip("zara1 not found")
+    cfg = replay_sim_config(FOV360, ReplayConfig(source="zara1"))
+    sim = BatchCrowdSim(cfg, 1)
+    sim.reset(seeds=[1000])
+    present = sim.frames.present[0]
+    counts = present.sum(axis=1)
+    assert counts.min() < counts.max()
+    entered = present[1:] & ~present[:-1]
+    left = present[:-1] & ~present[1:]
+    assert entered.any() and left.any()
+
+
+# -- test cases --------------------------------------------------------------------------------
+
+
+def case_arrays(sim):
+    return {k: v.copy() for k, v in sim.state_dict()["state"].items() if k != "rng"}, sim.frames.position.copy()
+
+
+def test_a_case_is_defined_by_its_seed(street):
+    cfg = street_config(street)
+    seeds = [1000, 1001, 1002]
+    a, b, single = BatchCrowdSim(cfg, 3), BatchCrowdSim(cfg, 3), BatchCrowdSim(cfg, 1)
+    a.reset(seeds=seeds)
+    b.reset(seeds=seeds)
+    single.reset(seeds=[1001])
+    actions = np.random.default_rng(0).uniform(-1, 1, (30, 3, 2))
+    for step in actions:
+        out_a, out_b = a.step(step), b.step(step)
+        np.testing.assert_equal(out_a, out_b)
+    np.testing.assert_equal(case_arrays(a), case_arrays(b))
+    b.reset(seeds=seeds)
+    np.testing.assert_array_equal(b.frames.position[1], single.frames.position[0])
+    np.testing.assert_array_equal(b.state.robot_pos[1], single.state.robot_pos[0])
+    assert not np.array_equal(b.state.robot_goal[0], b.state.robot_goal[1])
+
+
+def test_gymnasium_two_run_determinism_and_check_env(street):
+    cfg = street_config(street)
+
+    def rollout(seed):
+        env = CrowdSimEnv(cfg)
+        obs, _ = env.reset(seed=seed)
+        out = [obs]
+        for a in np.random.default_rng(3).uniform(-1, 1, (60, 2)).astype(np.float32):
+            obs, reward, terminated, truncated, info = env.step(a)
+            out.append((obs, reward, terminated, truncated, info))
+            if terminated or truncated:
+                out.append(env.reset()[0])
+        return out
+
+    np.testing.assert_equal(rollout(7), rollout(7))
+    assert not np.array_equal(rollout(7)[0]["robot_node"], rollout(8)[0]["robot_node"])
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        check_env(CrowdSimEnv(cfg))
+    accepted = ("infinity", "Not able to test alternative render modes")
+    assert [str(w.message) for w in caught if not any(a in str(w.message) for a in accepted)] == []
+
+
+def test_the_robot_path_crosses_the_main_flow(street):
+    cfg = street_config(street)
+    crowd = ReplayCrowd.from_sim_config(cfg)
+    replay = cfg.replay
+    for seed in range(1000, 1030):
+        case = crowd.case(seed)
+        np.testing.assert_allclose(np.abs(case.flow_axis), [1.0, 0.0], atol=1e-9)  # everybody walks along x
+        path = case.robot_goal - case.robot_start
+        assert np.linalg.norm(path) == pytest.approx(replay.crossing_length)
+        angle = math.degrees(math.acos(abs(path @ case.flow_axis) / np.linalg.norm(path)))
+        assert angle >= 90.0 - replay.crossing_jitter_deg - 1e-9
+        middle = 0.5 * (case.robot_start + case.robot_goal)
+        assert abs(middle @ case.flow_axis) <= replay.crossing_offset + 1e-9
+        # Re-centred: the arena origin is the mean position of the window.
+        assert np.allclose(case.position[case.present].mean(axis=0), 0.0, atol=1e-9)
+        clearance = cfg.robot.radius + cfg.humans.radius + cfg.reward.discomfort_dist
+        first = case.present[:5]
+        assert (np.linalg.norm(case.position[:5] - case.robot_start, axis=-1)[first] >= clearance).all()
+
+
+@needs_data
+@pytest.mark.parametrize("scene", list(SCENES))
+def test_each_scene_has_fixed_test_cases(scene):
+    cfg = replay_sim_config(FOV360, ReplayConfig(source=scene))
+    expected_slots = {"eth": 27, "hotel": 18, "univ": 52, "zara1": 20, "zara2": 20}  # the README's max simultaneous
+    assert cfg.humans.max_humans == expected_slots[scene]
+    first = {"eth": 147.2, "hotel": 113.2, "univ": 33.6, "zara1": 62.0, "zara2": 75.2}
+    crowd, again = ReplayCrowd.from_sim_config(cfg), ReplayCrowd.from_sim_config(cfg)
+    case = crowd.case(1000)
+    assert case.window_start == pytest.approx(first[scene])
+    np.testing.assert_array_equal(case.position, again.case(1000).position)
+    for seed in (1000, 1001, 1002):
+        c = crowd.case(seed)
+        angle = math.degrees(math.acos(abs((c.robot_goal - c.robot_start) @ c.flow_axis) / 10.0))
+        assert angle >= 70.0 - 1e-9
+        assert c.present[0].any()
+
+
+@needs_data
+def test_registered_replay_ids_make_envs():
+    for scene, env_id in REPLAY_ENV_IDS.items():
+        assert env_id in gym.registry
+    env = gym.make("CrowdNav-Hotel-v0")
+    obs, _ = env.reset(seed=1000)
+    assert env.observation_space.contains(obs)
+    assert env.unwrapped.config.scenario == "replay" and env.unwrapped.config.humans.max_humans == 18
+    obs, reward, terminated, truncated, info = env.step(np.zeros(2, np.float32))
+    assert env.observation_space.contains(obs) and isinstance(reward, float)
+
+
+def test_a_replay_state_resumes_exactly(street):
+    cfg = street_config(street)
+    a, b = BatchCrowdSim(cfg, 2), BatchCrowdSim(cfg, 2)
+    a.reset(seeds=[1000, 1001])
+    for _ in range(5):
+        a.step(np.ones((2, 2)) * 0.3)
+    b.load_state_dict(a.state_dict())
+    for _ in range(5):
+        np.testing.assert_equal(a.step(np.full((2, 2), -0.2)), b.step(np.full((2, 2), -0.2)))
+
+
+def test_humans_ignore_the_robot(street):
+    """The same case with a robot that stands still and one that walks into the crowd: the same
+    human trajectories."""
+    cfg = street_config(street)
+    still, walking = BatchCrowdSim(cfg, 1), BatchCrowdSim(cfg, 1)
+    still.reset(seeds=[1004])
+    walking.reset(seeds=[1004])
+    for _ in range(20):
+        still.step(np.zeros((1, 2)))
+        walking.step(-walking.state.robot_pos.copy())  # toward the crowd's centre
+        np.testing.assert_array_equal(still.state.human_pos, walking.state.human_pos)
+
+
+def test_missing_data_is_one_clear_line(tmp_path):
+    with pytest.raises(FileNotFoundError, match="CROWDNAV_ETHUCY_DIR"):
+        resolve_source(ReplayConfig(source="eth", data_dir=str(tmp_path)))
+    with pytest.raises(ValueError, match="replay.source"):
+        load_sim_config({"scenario": "replay"})
+
+
+# -- evaluation --------------------------------------------------------------------------------
+
+
+REQUIRED = ("method", "experiment", "episodes", "first_case", "success_rate", "collision_rate", "timeout_rate",
+            "nav_time_s", "path_length_m", "discomfort_time_fraction", "discounted_return", "sim_config", "records")
+
+
+def test_evaluate_cli_on_any_4_column_file(street, tmp_path, capsys):
+    out = tmp_path / "sf.json"
+    assert main(["evaluate", "--method", "sf", "--real-crowd", str(street), "--frame-step", "0.4", "--scale", "1",
+                 "--episodes", "3", "--first-case", "2", "--num-envs", "2", "--out", str(out), "--quiet"]) == 0
+    data = json.loads(out.read_text())
+    for key in REQUIRED:
+        assert key in data
+    assert data["experiment"] == "real-street" and data["method"] == "sf"
+    assert data["sim_config"]["scenario"] == "replay" and data["sim_config"]["replay"]["source"] == str(street)
+    assert [r["case"] for r in data["records"]] == [2, 3, 4]
+    assert math.isclose(data["success_rate"] + data["collision_rate"] + data["timeout_rate"], 1.0)
+    # The same episodes as run_episodes on the same cases.
+    cfg = street_config(street)
+    again = run_episodes(make_baseline("sf", cfg), cfg, [1002, 1003, 1004], num_envs=3)
+    assert [r["outcome"] for r in again] == [r["outcome"] for r in data["records"]]
+    assert [r["time"] for r in again] == [r["time"] for r in data["records"]]
+
+
+def test_evaluate_cli_on_a_scene_with_orca(tmp_path, capsys):
+    if not _scene_available("zara2"):
+        pytest.skip("zara2 not found")
+    out = tmp_path / "orca.json"
+    assert main(["evaluate", "--method", "orca", "--real-crowd", "zara2", "--episodes", "2", "--out", str(out),
+                 "--quiet"]) == 0
+    data = json.loads(out.read_text())
+    assert data["experiment"] == "real-zara2" and data["robot_experiment"] == "fov360"
+    assert data["sim_config"]["humans"]["num_humans"] == 20
+    assert [r["seed"] for r in data["records"]] == [1000, 1001]
+
+
+def test_evaluate_cli_names_a_missing_recording(tmp_path, capsys):
+    code = main(["evaluate", "--method", "orca", "--real-crowd", str(tmp_path / "none.txt"), "--episodes", "1"])
+    assert code == 2
+    err = capsys.readouterr().err
+    assert "none.txt" in err and len(err.strip().splitlines()) == 1
+    assert main(["evaluate", "--method", "orca", "--scale", "2", "--episodes", "1"]) == 2
+    assert "--real-crowd" in capsys.readouterr().err
