@@ -27,6 +27,7 @@ MODE_LABELS = {"sim": "simulator, perfect sensing", "sim_noise": "simulator, fit
                "closed_loop": "ROS graph, camera + yolov3-tiny, real time"}
 METHOD_LABELS = {"dsrnn_turtlebot": "DS-RNN TurtleBot (diff-drive, 69.4°)",
                  "dsrnn_turtlebot_perfect": "DS-RNN TurtleBot trained with perfect sensing (stage 1)",
+                 "dsrnn_turtlebot_360": "DS-RNN TurtleBot with a 360° view (diff-drive; needs a 360° people sensor)",
                  "dsrnn_fov90": "DS-RNN FoV 90° (holonomic, adapted)",
                  "dsrnn_fov360": "DS-RNN FoV 360° (holonomic, adapted)", "orca": "ORCA (adapted)"}
 GOALS = {"closed_loop_success": 0.85, "closed_loop_collision": 0.10, "gap": 0.05, "sim_success": 0.90}

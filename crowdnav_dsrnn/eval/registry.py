@@ -51,7 +51,7 @@ MODEL_FILES = {
 """The model under ``models/`` that plays each (method, experiment); the Group experiments share
 one model trained with 10-20 humans per episode."""
 
-DEPLOYMENT_MODEL_FILES = ("dsrnn_turtlebot.pt", "dsrnn_turtlebot_perfect.pt")
+DEPLOYMENT_MODEL_FILES = ("dsrnn_turtlebot.pt", "dsrnn_turtlebot_perfect.pt", "dsrnn_turtlebot_360.pt")
 """Shipped models of the deployment experiment (not a paper experiment: their results are the
 deployment table's, :mod:`crowdnav_dsrnn.eval.deploy`)."""
 

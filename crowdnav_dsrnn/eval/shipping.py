@@ -206,14 +206,21 @@ def read_shipped_model(path: Path) -> ShippedModel:
 
     network, meta = load_policy(path)
     cfg = meta["config"] or {}
-    experiment = cfg.get("experiment", "?")
+    experiment = where = cfg.get("experiment", "?")
+    if cfg.get("sim"):
+        from crowdnav_dsrnn.config import flatten
+
+        where += " (" + ", ".join(f"{k} {v:g}" if isinstance(v, float) else f"{k} {v}"
+                                  for k, v in flatten(cfg["sim"]).items()) + ")"
     if "il_episodes" in cfg:  # crowdnav train-dvl
-        training = (f"{experiment}, Deep V-Learning: imitation of {cfg['il_episodes']:,} ORCA episodes, then "
+        training = (f"{where}, Deep V-Learning: imitation of {cfg['il_episodes']:,} ORCA episodes, then "
                     f"RL (up to {cfg['rl_episodes']:,} episodes, {cfg['num_envs']} envs, lr {cfg['rl_lr']:g})")
     elif cfg.get("lr"):
-        training = f"{experiment}, PPO, {cfg.get('num_envs')} envs, lr {cfg['lr']:g}"
+        training = f"{where}, PPO, {cfg.get('num_envs')} envs, lr {cfg['lr']:g}"
     else:
-        training = experiment
+        training = where
+    if cfg.get("init_from"):
+        training += f", warm start from {cfg['init_from']}"
     progress = path.with_name(f"{path.stem}_progress.csv")
     selection = path.with_name(f"{path.stem}_selection.json")
     return ShippedModel(
