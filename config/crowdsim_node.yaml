@@ -17,6 +17,7 @@ crowdsim_node:
     # dead, the run stops with an error (exit code 1) instead of playing frozen-robot episodes.
     # An episode with a step the policy did not command (answer_timeout) is published "scored": false.
     peer_timeout: 60.0
+    start_topic: ""
     # true = publish only the humans inside the robot's FoV, as a camera would.
     apply_fov: false
     nav_frame: odom

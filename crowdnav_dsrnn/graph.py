@@ -99,6 +99,12 @@ def run_graph(model: str = DEFAULT_MODEL, *, experiment: str | None = None, epis
     source = method_source(str(model))
     policy_param, trained = source.spec, source.sim_config
     label = Path(experiment).stem if experiment else source.experiment
+    if record is not None:
+        # The simulator waits for the recorder (RECORD_START_TOPIC): a state published before the
+        # recorder has matched its publisher would be missing from the bag, and the wait for the
+        # bag's last messages below would never end.
+        overrides = dict(overrides or {})
+        overrides["crowdsim_node"] = {**overrides.get("crowdsim_node", {}), "start_topic": RECORD_START_TOPIC}
     with tempfile.TemporaryDirectory(prefix="crowdnav_graph_") as tmp:
         logs = Path(log_dir) if log_dir is not None else Path(tmp)
         logs.mkdir(parents=True, exist_ok=True)
@@ -139,6 +145,16 @@ def run_graph(model: str = DEFAULT_MODEL, *, experiment: str | None = None, epis
                            and (not perception or node.count_publishers("/" + ri.HUMANS) > 0)):
                     _spin(executor, processes, t0, timeout)
                 processes.start(specs["crowdsim_node"])
+                if bag is not None:
+                    recorded = ["/" + t.lstrip("/") for t in (ri.CLOCK, ri.GOAL, ri.CAMERA_ODOM, ri.SIM_HUMANS,
+                                                              ri.SIM_SCENE, ri.SIM_EPISODE, ri.ROBOT_STATE, ri.CMD_VEL)]
+                    while not bag.connected(recorded):
+                        _spin(executor, processes, t0, timeout)
+                    from std_msgs.msg import String
+
+                    from crowdnav_dsrnn.nodes import qos
+
+                    node.create_publisher(String, RECORD_START_TOPIC, qos.LATCHED_QOS).publish(String(data="start"))
                 reported = 0
                 while len(seen.outcomes) < episodes:
                     _spin(executor, processes, t0, timeout)
@@ -198,6 +214,10 @@ def run_graph(model: str = DEFAULT_MODEL, *, experiment: str | None = None, epis
     if gif_path:
         summary["gif"] = records[0].get("gif")
     return summary
+
+
+RECORD_START_TOPIC = "crowdnav_graph/start"
+"""Where a recording graph tells the simulator to start (crowdsim_node's ``start_topic``)."""
 
 
 @contextmanager

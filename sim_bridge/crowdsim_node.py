@@ -112,6 +112,9 @@ class CrowdSimNode(Node):
                                                qos.COMMAND_QOS)
         self._health.subscribe(String, ri.GOAL_STATUS, guarded(self._throttle, self._on_goal_status),
                                qos.LATCHED_QOS)
+        self._start_signal = not config.start_topic
+        if config.start_topic:
+            self.create_subscription(String, config.start_topic, self._on_start_signal, qos.LATCHED_QOS)
         self.create_timer(self._stepper.timer_period, guarded(self._throttle, self._on_timer))
         self._done_logged = False
         mode = "lockstep" if config.lockstep else "real time"
@@ -129,7 +132,14 @@ class CrowdSimNode(Node):
         return (self._odom_pub.get_subscription_count() > 0 and self._cmd_sub.get_publisher_count() > 0
                 and all(pub.get_subscription_count() > 0 for pub in humans_sources))
 
+    def _on_start_signal(self, _msg: String) -> None:
+        if not self._start_signal:
+            self.get_logger().info(f"start signal on {self._params.config.start_topic}")
+        self._start_signal = True
+
     def _on_timer(self) -> None:
+        if not self._start_signal:
+            return  # nothing has started: no goal, no clock, no timeouts running
         self._handle(self._stepper.on_timer(time.monotonic(), self._graph_ready()))
 
     def _on_cmd(self, msg: Twist) -> None:

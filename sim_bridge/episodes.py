@@ -105,6 +105,10 @@ class CrowdSimNodeConfig:
     acknowledgement, its answer in lockstep, its commands or its answers to the goal re-published
     each second of silence in real time) after which it counts as dead: logged once, no outcome for
     the episode in play, and the node exits with code 1."""
+    start_topic: str = ""
+    """If set, wait for a message on this topic (std_msgs/String, latched) before the first
+    episode: ``crowdnav graph --record`` sends it once its recorder is connected to every topic,
+    so that no state is published before the recorder can take it ("" = start at once)."""
     apply_fov: bool = False
     """Publish only the humans inside the robot's FoV (as a camera would); False = all (the policy
     applies its FoV itself, exactly as the simulator does)."""

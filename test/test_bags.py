@@ -340,3 +340,34 @@ def test_recorded_episodes_replay_into_a_fresh_policy_node(ros, tmp_path, tiny_n
     assert np.abs(want).max() > 0.1  # the robot moved
     np.testing.assert_allclose(got, want, atol=1e-6)
     assert not any(math.isnan(v) for v in got.ravel())
+
+
+@pytest.mark.ros
+def test_a_recording_graphs_simulator_waits_for_its_start_signal(ros):
+    """crowdsim_node with ``start_topic`` (what ``crowdnav graph --record`` sets) publishes nothing,
+    not even its first goal or clock, before the signal, and starts on it: a recorder that connects
+    late misses no state."""
+    from rclpy.parameter import Parameter
+
+    from crowdnav_dsrnn import ros_interface as ri
+    from crowdnav_dsrnn.nodes import qos
+    from ros_helpers import Probe, spin_until
+    from sim_bridge.crowdsim_node import CrowdSimNode
+
+    make, executor = ros
+    probe = Probe(make)
+    probe.record(PoseStamped, ri.GOAL, qos.LATCHED_QOS)
+    probe.record(Clock, ri.CLOCK)
+    # A connected graph (lockstep waits for it): someone on the states, someone commanding.
+    probe.record(Odometry, ri.CAMERA_ODOM)
+    probe.record(MarkerArray, ri.SIM_HUMANS)
+    probe.publisher(Twist, ri.CMD_VEL, qos.COMMAND_QOS)
+    make(CrowdSimNode, parameter_overrides=[Parameter("start_topic", value="test_graph/start"),
+                                            Parameter("num_episodes", value=1),
+                                            Parameter("real_time_factor", value=0.0)])
+    ticks = []
+    probe.node.create_timer(0.05, lambda: ticks.append(1))
+    spin_until(executor, lambda: probe.node.count_publishers(ri.GOAL) > 0 and len(ticks) >= 20, "the simulator")
+    assert probe.received[ri.GOAL] == [] and probe.received[ri.CLOCK] == []
+    probe.publisher(String, "test_graph/start", qos.LATCHED_QOS).publish(String(data="start"))
+    spin_until(executor, lambda: probe.received[ri.GOAL], "the first goal after the start signal")

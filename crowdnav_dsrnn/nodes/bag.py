@@ -72,6 +72,11 @@ class BagRecorder:
             self._subscriptions.append(node.create_subscription(
                 msg_type, name, lambda data, info, name=name: self._on_message(name, data, info), profile, raw=True))
 
+    def connected(self, topics: Sequence[str]) -> bool:
+        """Every subscription of ``topics`` (absolute names) has matched a publisher."""
+        wanted = set(topics)
+        return all(sub.get_publisher_count() > 0 for sub in self._subscriptions if sub.topic_name in wanted)
+
     @property
     def counts(self) -> dict[str, int]:
         """Messages recorded per topic (topics without any are absent)."""

@@ -212,6 +212,19 @@ def _clear_of_agents(p, i, j, px, py, r_pos, r_goal, h_pos, h_goal, h_radius, h_
 
 
 @njit(cache=True)
+def _start_crosser(i, j, px, py, h_pos, h_vel, h_goal, h_present, h_static):
+    """Human slot j of env i: a moving circle crosser at rest at (px, py), its goal the opposite point."""
+    h_pos[i, j, 0] = px
+    h_pos[i, j, 1] = py
+    h_goal[i, j, 0] = -px
+    h_goal[i, j, 1] = -py
+    h_vel[i, j, 0] = 0.0
+    h_vel[i, j, 1] = 0.0
+    h_present[i, j] = True
+    h_static[i, j] = False
+
+
+@njit(cache=True)
 def _spawn_circle_crosser(p, rng, i, j, r_pos, r_goal, h_pos, h_vel, h_goal, h_radius, h_vpref,
                           h_present, h_static):
     """Human j starts on the circle (plus noise) and aims at the opposite point; the start (and,
@@ -231,14 +244,7 @@ def _spawn_circle_crosser(p, rng, i, j, r_pos, r_goal, h_pos, h_vel, h_goal, h_r
                 (not check_goal or _clear_of_agents(p, i, j, -px, -py, r_pos, r_goal, h_pos, h_goal, h_radius,
                                                     h_present)):
             break
-    h_pos[i, j, 0] = px
-    h_pos[i, j, 1] = py
-    h_goal[i, j, 0] = -px
-    h_goal[i, j, 1] = -py
-    h_vel[i, j, 0] = 0.0
-    h_vel[i, j, 1] = 0.0
-    h_present[i, j] = True
-    h_static[i, j] = False
+    _start_crosser(i, j, px, py, h_pos, h_vel, h_goal, h_present, h_static)
 
 
 @njit(cache=True)
@@ -440,14 +446,7 @@ def _spawn_group_crosser_reference(p, rng, i, j, h_pos, h_vel, h_goal, h_radius,
         if _off_rings(p, i, px, py, margin, group_center, group_radius, num_groups) and \
                 _off_movers(i, px, py, h_radius[i, j], j, h_pos, h_radius, h_present, h_static):
             break
-    h_pos[i, j, 0] = px
-    h_pos[i, j, 1] = py
-    h_goal[i, j, 0] = -px
-    h_goal[i, j, 1] = -py
-    h_vel[i, j, 0] = 0.0
-    h_vel[i, j, 1] = 0.0
-    h_present[i, j] = True
-    h_static[i, j] = False
+    _start_crosser(i, j, px, py, h_pos, h_vel, h_goal, h_present, h_static)
 
 
 @njit(cache=True)
