@@ -41,7 +41,6 @@ from __future__ import annotations
 
 import argparse
 import copy
-import csv
 import dataclasses
 import math
 import os
@@ -69,7 +68,7 @@ from crowdnav_dsrnn.policies.value_planner import (HUMAN_FIELDS, ROBOT_FIELDS, J
                                                    step_discount, td_targets)
 from crowdnav_dsrnn.rl.checkpoint import (check_resume_config, checkpoint_payload, load_checkpoint,
                                           save_update_checkpoints, trim_top)
-from crowdnav_dsrnn.rl.ppo import (_csv_value, _truncate_csv, _write_yaml, default_run_dir, env_state, episode_stats,
+from crowdnav_dsrnn.rl.ppo import (_csv_value, default_run_dir, env_state, episode_stats, open_run_files,
                                    restore_env_state, sim_config_of, warm_start)
 from crowdnav_dsrnn.rl.rollout import run_episodes, summarize_episodes
 from crowdnav_dsrnn.rl.value_networks import ValueNetwork, ValueNetworkConfig, build_value_network
@@ -554,18 +553,8 @@ def train(cfg: DVLConfig, resume: str | os.PathLike | None = None, progress: boo
         obs, done = vec.sim.observation, st["done"].numpy().copy()
         trim_top(run_dir / "checkpoints" / "top", prog.env_steps)
 
-    _write_yaml(run_dir / "config.yaml", to_dict(cfg),
-                "# Resolved training config of this run (crowdnav train-dvl --config / --resume read it).\n")
-    _write_yaml(run_dir / "sim_config.yaml", to_dict(sim_config), "# Simulator config this run trains on.\n")
-    csv_path = run_dir / "progress.csv"
-    # On resume the rows after the checkpoint go; on a fresh start (a run killed before its first
-    # checkpoint, started again in the same directory) every row goes.
-    _truncate_csv(csv_path, prog.update)
-    new_csv = not csv_path.is_file() or csv_path.stat().st_size == 0
-    csv_file = open(csv_path, "a", newline="", encoding="utf-8")
-    writer = csv.DictWriter(csv_file, fieldnames=CSV_COLUMNS)
-    if new_csv:
-        writer.writeheader()
+    csv_file, writer = open_run_files(run_dir, to_dict(cfg), sim_config, "crowdnav train-dvl", prog.update,
+                                      CSV_COLUMNS)
     session_start, wall_before = time.perf_counter(), prog.wall_time
 
     def save(kind_best: bool = False, val: dict | None = None) -> None:

@@ -518,6 +518,27 @@ def _summary_writer(run_dir: Path, purge_step: int | None):
     return SummaryWriter(str(run_dir / "tb"), purge_step=purge_step)
 
 
+def open_run_files(run_dir: Path, cfg: dict[str, Any], sim_config: SimConfig, command: str, last_update: int,
+                   columns: Sequence[str]):
+    """Write the run's resolved ``config.yaml`` and ``sim_config.yaml`` and open its
+    ``progress.csv`` for appending, cut after ``last_update`` (``crowdnav train`` and
+    ``crowdnav train-dvl``); returns (file, csv.DictWriter)."""
+    _write_yaml(run_dir / "config.yaml", cfg,
+                f"# Resolved training config of this run ({command} --config / --resume read it).\n")
+    _write_yaml(run_dir / "sim_config.yaml", to_dict(sim_config), "# Simulator config this run trains on.\n")
+    csv_path = run_dir / "progress.csv"
+    # On resume, the rows after the checkpoint go; on a fresh start (a run killed before its first
+    # checkpoint and started again in the same directory) every row goes.
+    _truncate_csv(csv_path, last_update)
+    new_csv = not csv_path.is_file() or csv_path.stat().st_size == 0
+    csv_file = open(csv_path, "a", newline="", encoding="utf-8")
+    writer = csv.DictWriter(csv_file, fieldnames=list(columns))
+    if new_csv:
+        writer.writeheader()
+        csv_file.flush()
+    return csv_file, writer
+
+
 def _write_yaml(path: Path, data: dict[str, Any], header: str) -> None:
     tmp = path.with_name(path.name + ".tmp")
     with open(tmp, "w", encoding="utf-8") as fh:
@@ -567,19 +588,8 @@ class RunLog:
 
     def __init__(self, run_dir: Path, cfg: TrainConfig, sim_config: SimConfig, counters: Counters, *,
                  resumed: bool, progress: bool):
-        _write_yaml(run_dir / "config.yaml", to_dict(cfg),
-                    "# Resolved training config of this run (crowdnav train --config / --resume read it).\n")
-        _write_yaml(run_dir / "sim_config.yaml", to_dict(sim_config), "# Simulator config this run trains on.\n")
-        csv_path = run_dir / "progress.csv"
-        # On resume, the rows after the checkpoint go; on a fresh start (a run killed before its first
-        # checkpoint and started again in the same directory) every row goes.
-        _truncate_csv(csv_path, counters.update)
-        new_csv = not csv_path.is_file() or csv_path.stat().st_size == 0
-        self._csv_file = open(csv_path, "a", newline="", encoding="utf-8")
-        self._csv = csv.DictWriter(self._csv_file, fieldnames=CSV_COLUMNS)
-        if new_csv:
-            self._csv.writeheader()
-            self._csv_file.flush()
+        self._csv_file, self._csv = open_run_files(run_dir, to_dict(cfg), sim_config, "crowdnav train",
+                                                   counters.update, CSV_COLUMNS)
         self._tb = _summary_writer(run_dir, purge_step=counters.global_step + cfg.batch_size if resumed else None)
         total = cfg.num_updates * cfg.batch_size
         self._bar = tqdm(total=total, initial=min(counters.global_step, total), disable=not progress, unit="step",
