@@ -212,6 +212,16 @@ def _clear_of_agents(p, i, j, px, py, r_pos, r_goal, h_pos, h_goal, h_radius, h_
 
 
 @njit(cache=True)
+def _circle_point(p, rng, i, noise, scale):
+    """A uniform point on the crossing circle plus U(-noise, noise) * scale per axis (the start
+    noise times the human's v_pref, as the reference): its angle, then x, then y are drawn."""
+    angle = rng_uniform(rng, i) * 2.0 * math.pi
+    x = p[P_CIRCLE_R] * math.cos(angle) + rng_range(rng, i, -noise, noise) * scale
+    y = p[P_CIRCLE_R] * math.sin(angle) + rng_range(rng, i, -noise, noise) * scale
+    return x, y
+
+
+@njit(cache=True)
 def _start_crosser(i, j, px, py, h_pos, h_vel, h_goal, h_present, h_static):
     """Human slot j of env i: a moving circle crosser at rest at (px, py), its goal the opposite point."""
     h_pos[i, j, 0] = px
@@ -235,11 +245,7 @@ def _spawn_circle_crosser(p, rng, i, j, r_pos, r_goal, h_pos, h_vel, h_goal, h_r
     px = 0.0
     py = 0.0
     for _ in range(_MAX_TRIES):
-        angle = rng_uniform(rng, i) * 2.0 * math.pi
-        nx = rng_range(rng, i, -noise, noise) * h_vpref[i, j]
-        ny = rng_range(rng, i, -noise, noise) * h_vpref[i, j]
-        px = p[P_CIRCLE_R] * math.cos(angle) + nx
-        py = p[P_CIRCLE_R] * math.sin(angle) + ny
+        px, py = _circle_point(p, rng, i, noise, h_vpref[i, j])
         if _clear_of_agents(p, i, j, px, py, r_pos, r_goal, h_pos, h_goal, h_radius, h_present) and \
                 (not check_goal or _clear_of_agents(p, i, j, -px, -py, r_pos, r_goal, h_pos, h_goal, h_radius,
                                                     h_present)):
@@ -312,9 +318,7 @@ def _new_goal(p, rng, i, j, r_pos, r_goal, h_pos, h_goal, h_radius, h_vpref, h_p
     gx = 0.0
     gy = 0.0
     for _ in range(_MAX_TRIES):
-        angle = rng_uniform(rng, i) * 2.0 * math.pi
-        gx = p[P_CIRCLE_R] * math.cos(angle) + rng_range(rng, i, -noise, noise) * h_vpref[i, j]
-        gy = p[P_CIRCLE_R] * math.sin(angle) + rng_range(rng, i, -noise, noise) * h_vpref[i, j]
+        gx, gy = _circle_point(p, rng, i, noise, h_vpref[i, j])
         if _goal_is_clear(p, i, j, gx, gy, r_pos, r_goal, h_pos, h_goal, h_radius, h_present, h_static,
                           group_center, group_radius, num_groups):
             break
@@ -439,9 +443,7 @@ def _spawn_group_crosser_reference(p, rng, i, j, h_pos, h_vel, h_goal, h_radius,
     px = 0.0
     py = 0.0
     for _ in range(_MAX_TRIES):
-        angle = rng_uniform(rng, i) * 2.0 * math.pi
-        px = p[P_CIRCLE_R] * math.cos(angle) + rng_range(rng, i, -noise, noise) * h_vpref[i, j]
-        py = p[P_CIRCLE_R] * math.sin(angle) + rng_range(rng, i, -noise, noise) * h_vpref[i, j]
+        px, py = _circle_point(p, rng, i, noise, h_vpref[i, j])
         # Slot j is not present yet, so it does not count as its own neighbour.
         if _off_rings(p, i, px, py, margin, group_center, group_radius, num_groups) and \
                 _off_movers(i, px, py, h_radius[i, j], j, h_pos, h_radius, h_present, h_static):
