@@ -24,7 +24,6 @@ Usage: ``python bench/humans_message_cost.py [--repeats N] [--out FILE]``
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import sys
 import time
@@ -34,6 +33,7 @@ if hasattr(os, "sched_setaffinity"):
     os.sched_setaffinity(0, {sorted(os.sched_getaffinity(0))[0]})
 
 import numpy as np  # noqa: E402
+from crowdnav_dsrnn.strict_json import write_json  # noqa: E402
 
 SIZES = (5, 100, 280, 1000, 10000)
 
@@ -120,9 +120,7 @@ def main(argv=None) -> int:
     bench.destroy_node()
     node.destroy_node()
     rclpy.try_shutdown(context=context)
-    args.out.parent.mkdir(parents=True, exist_ok=True)
-    args.out.write_text(json.dumps(results, indent=1) + "\n")
-    print(f"wrote {args.out}")
+    print(f"wrote {write_json(args.out, results, indent=1)}")
     return 0
 
 

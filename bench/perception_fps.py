@@ -27,7 +27,6 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import json
 import os
 import sys
 import tempfile
@@ -37,6 +36,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
+from crowdnav_dsrnn.strict_json import write_json
 from perception import darknet
 from perception.camera import PlanarPose
 from perception.config import PerceptionConfig
@@ -112,9 +112,7 @@ def main(argv: list[str] | None = None) -> int:
                "frame": "640x480 RGB + 16UC1 depth, 5 humans, appearance=hsv",
                "load_average": [round(v, 2) for v in (*load_before, *os.getloadavg())],
                "cpu": f"{os.cpu_count()} cores; load_average: 1/5/15-min load before, then after"}
-    args.out.parent.mkdir(parents=True, exist_ok=True)
-    args.out.write_text(json.dumps(results, indent=2) + "\n")
-    print(f"wrote {args.out}")
+    print(f"wrote {write_json(args.out, results, indent=2)}")
     return 0
 
 

@@ -17,7 +17,6 @@ Usage: ``python bench/planner_throughput.py [--seconds S] [--batch B] [--experim
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import sys
 import time
@@ -35,6 +34,7 @@ from crowdnav_dsrnn.policies.value_planner import PlannerConfig, ValuePlannerPol
 from crowdnav_dsrnn.rl.value_networks import ValueNetworkConfig, build_value_network  # noqa: E402
 from crowdnav_dsrnn.sim.batch import BatchCrowdSim  # noqa: E402
 from crowdnav_dsrnn.sim.config import load_sim_config  # noqa: E402
+from crowdnav_dsrnn.strict_json import write_json  # noqa: E402
 
 METHODS = {"cadrl": ("cadrl", 1), "om_sarl": ("om_sarl", 1), "rgl_d1": ("rgl", 1), "rgl_d2": ("rgl", 2)}
 """Label -> (network kind, lookahead depth); RGL's tree search has width 2."""
@@ -102,9 +102,7 @@ def main(argv=None) -> int:
     results["cpu"] = "1 core (sched_setaffinity), torch 1 thread, NUMBA_NUM_THREADS=1"
     results["seconds_per_method"] = args.seconds
     results["load_1min"] = round(os.getloadavg()[0], 2)
-    args.out.parent.mkdir(parents=True, exist_ok=True)
-    args.out.write_text(json.dumps(results, indent=2) + "\n")
-    print(f"wrote {args.out}")
+    print(f"wrote {write_json(args.out, results, indent=2)}")
     return 0
 
 

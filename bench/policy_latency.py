@@ -22,7 +22,6 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import json
 import os
 import sys
 import time
@@ -41,6 +40,7 @@ from crowdnav_dsrnn.paths import ModelNotFoundError, resolve_model  # noqa: E402
 from crowdnav_dsrnn.rl.rollout import TorchPolicyAdapter  # noqa: E402
 from crowdnav_dsrnn.rl.networks import NetworkConfig, build_network, count_parameters  # noqa: E402
 from crowdnav_dsrnn.sim.config import load_sim_config  # noqa: E402
+from crowdnav_dsrnn.strict_json import write_json  # noqa: E402
 
 GOAL_MS = 2.0
 
@@ -125,9 +125,7 @@ def main(argv=None) -> int:
             print(f"{n:3d} humans: observation + network {r['median_ms']:.3f} ms median, {r['p99_ms']:.3f} ms p99 "
                   f"(CPU; wall {r['wall_median_ms']:.3f} / {r['wall_p99_ms']:.3f} ms); with message conversion and "
                   f"tracking {r['with_messages_median_ms']:.3f} ms median")
-    args.out.parent.mkdir(parents=True, exist_ok=True)
-    args.out.write_text(json.dumps(results, indent=1) + "\n")
-    print(f"wrote {args.out}")
+    print(f"wrote {write_json(args.out, results, indent=1)}")
     ok = results["20"]["median_ms"] <= GOAL_MS
     print(f"goal <= {GOAL_MS} ms at 20 humans: {'met' if ok else 'NOT met'} (median CPU time)")
     return 0

@@ -15,7 +15,6 @@ Usage: ``python bench/sim_throughput.py [--seconds S] [--out FILE] [--batches 1,
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import sys
 import time
@@ -29,6 +28,7 @@ import numpy as np  # noqa: E402
 
 from crowdnav_dsrnn.sim.batch import BatchCrowdSim  # noqa: E402
 from crowdnav_dsrnn.sim.config import load_sim_config  # noqa: E402
+from crowdnav_dsrnn.strict_json import write_json  # noqa: E402
 
 REFERENCE = {"fov5": 2583.0, "group20": 129.5}
 ENVS = {"fov5": "fov360", "group20": "group20"}
@@ -74,9 +74,7 @@ def main(argv=None) -> int:
             print(f"{key:8s} {b:6d} {r['steps_per_s']:12.0f} {r['steps_per_s'] / REFERENCE[key]:11.1f}x")
     results["reference_steps_per_s"] = REFERENCE
     results["cpu"] = "1 core (sched_setaffinity), NUMBA_NUM_THREADS=1"
-    args.out.parent.mkdir(parents=True, exist_ok=True)
-    args.out.write_text(json.dumps(results, indent=2) + "\n")
-    print(f"wrote {args.out}")
+    print(f"wrote {write_json(args.out, results, indent=2)}")
     return 0
 
 

@@ -22,7 +22,6 @@ from __future__ import annotations
 
 import argparse
 import csv
-import json
 import sys
 import tempfile
 from pathlib import Path
@@ -31,6 +30,7 @@ import torch
 
 from crowdnav_dsrnn.rl.networks import NetworkConfig
 from crowdnav_dsrnn.rl.ppo import TrainConfig, train
+from crowdnav_dsrnn.strict_json import write_json
 
 
 def measure(num_envs: int, updates: int, experiment: str, kind: str, num_minibatches: int,
@@ -81,9 +81,7 @@ def main(argv=None) -> int:
         "num_minibatches": args.num_minibatches, "torch_threads": args.threads, "timed_updates": args.updates,
         "torch": torch.__version__,
     }
-    args.out.parent.mkdir(parents=True, exist_ok=True)
-    args.out.write_text(json.dumps(results, indent=2) + "\n")
-    print(f"wrote {args.out}")
+    print(f"wrote {write_json(args.out, results, indent=2)}")
     return 0
 
 

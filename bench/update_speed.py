@@ -37,7 +37,6 @@ Usage: ``python bench/update_speed.py [--experiments fov360,group10_20] [--round
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import statistics
 import sys
@@ -53,6 +52,7 @@ from crowdnav_dsrnn.rl.networks import NetworkConfig, Policy, build_network, cou
 from crowdnav_dsrnn.rl.ppo import (  # noqa: E402
     RolloutBuffer, Timer, TrainConfig, collect_rollout, compute_gae, make_env, obs_to_torch, sim_config_of,
 )
+from crowdnav_dsrnn.strict_json import write_json  # noqa: E402
 
 NUM_ENVS, NUM_STEPS = 32, 30
 WARMUP_ROLLOUTS = 2
@@ -252,9 +252,7 @@ def main(argv=None) -> int:
         "weights": "untrained (seed 0)", "warmup_rollouts": WARMUP_ROLLOUTS, "tolerance": TOLERANCE,
         "load_average_1min": {"before": load_before, "after": _load_average()}, "cpus": os.cpu_count(),
     }
-    args.out.parent.mkdir(parents=True, exist_ok=True)
-    args.out.write_text(json.dumps(results, indent=2) + "\n")
-    print(f"wrote {args.out}")
+    print(f"wrote {write_json(args.out, results, indent=2)}")
     return 0
 
 

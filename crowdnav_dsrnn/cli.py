@@ -90,6 +90,18 @@ def _demo(args: argparse.Namespace) -> int:
     return demo_main(args)
 
 
+def _main_deploy(args) -> int:
+    """``crowdnav deploy`` with the ROS graph (imported only when a closed loop runs) as its runner."""
+    from crowdnav_dsrnn.eval.deploy import main_deploy
+
+    def closed_loop(**kwargs):
+        from crowdnav_dsrnn.graph import closed_loop_summary
+
+        return closed_loop_summary(**kwargs)
+
+    return main_deploy(args, closed_loop=closed_loop)
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser with every subcommand registered."""
     from crowdnav_dsrnn.eval.evaluate import FIDELITY_HELP
@@ -154,10 +166,10 @@ def build_parser() -> argparse.ArgumentParser:
 
     deploy = subparsers.add_parser("deploy", help="the TurtleBot deployment evaluation: sim, sim_noise and the "
                                    "real-time closed loop (results/deploy/)")
-    from crowdnav_dsrnn.eval.deploy import add_deploy_arguments, main_deploy
+    from crowdnav_dsrnn.eval.deploy import add_deploy_arguments
 
     add_deploy_arguments(deploy)
-    deploy.set_defaults(func=main_deploy)
+    deploy.set_defaults(func=_main_deploy)
 
     failures = subparsers.add_parser("failures", help="re-play an evaluation's collisions and timeouts and classify them")
     from crowdnav_dsrnn.eval.failures import add_failures_arguments, main_failures

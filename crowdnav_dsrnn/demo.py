@@ -14,10 +14,10 @@ ORCA baseline instead.
 from __future__ import annotations
 
 import argparse
-import json
 from pathlib import Path
 
 from crowdnav_dsrnn.paths import EXPERIMENTS
+from crowdnav_dsrnn.strict_json import write_json
 
 
 def _shipped_model() -> Path | None:
@@ -63,8 +63,7 @@ def main(args) -> int:
                            episodes=args.sim_episodes, progress=False)
         table[experiment] = {k: v for k, v in summary.items() if k not in ("records", "sim_config")}
         print(format_summary(summary))
-    (out / "orca_experiments.json").write_text(json.dumps(table, indent=1) + "\n")
-    print(f"wrote {out / 'orca_experiments.json'}")
+    print(f"wrote {write_json(out / 'orca_experiments.json', table)}")
 
     env = CrowdSimEnv("group20")
     episode = record_episode(env, make_baseline("orca", env.config), seed=case_seed(0))

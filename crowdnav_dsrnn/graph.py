@@ -259,13 +259,21 @@ def simulator_summary(model: str, *, experiment: str | None = None, episodes: in
     """The same test cases in the batched simulator (``run_episodes``), for comparison."""
     from crowdnav_dsrnn.eval.evaluate import evaluate
 
-    label = Path(experiment).stem if experiment else method_source(model).experiment
     method = load_method(model, experiment, fidelity=fidelity)
-    summary = evaluate(method.policy, method.sim_config, method=Path(model).stem, experiment=label, episodes=episodes,
-                       first_case=first_case, num_envs=1, progress=False)
+    summary = evaluate(method.policy, method.sim_config, method=Path(model).stem, experiment=method.experiment,
+                       episodes=episodes, first_case=first_case, num_envs=1, progress=False)
     summary["runner"] = "simulator"
     summary.pop("sim_config", None)
     return summary
+
+
+def closed_loop_summary(*, model: str, experiment: str, episodes: int, first_case: int,
+                        progress: bool = True) -> dict[str, Any]:
+    """The deployment table's closed loop (``crowdnav deploy``): ``model`` through the real-time
+    graph with perception_node on the synthetic camera, one outcome line per case."""
+    return run_graph(model, experiment=experiment, episodes=episodes, first_case=first_case, perception=True,
+                     realtime=True, timeout=max(900.0, 120.0 * episodes),
+                     on_outcome=(lambda r: print(format_record(r), flush=True)) if progress else None)
 
 
 def format_record(record: dict[str, Any]) -> str:

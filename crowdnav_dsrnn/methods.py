@@ -45,6 +45,21 @@ class Method:
     """The checkpoint's metadata (:func:`~crowdnav_dsrnn.rl.checkpoint.load_policy`); None for a baseline."""
     extra: dict[str, Any] = field(default_factory=dict)
     """Notes for an evaluation summary (the adapter used)."""
+    experiment: str = "fov360"
+    """The name of the experiment it plays (:func:`experiment_name`)."""
+
+
+def experiment_name(given: str | os.PathLike | SimConfig | None, checkpoint: dict[str, Any] | None) -> str:
+    """The name a method's experiment goes by in summaries: the stem of the ``given`` name or YAML
+    path; else (None) the stem of a checkpoint's training experiment (``model`` if its training
+    config names none), fov360 for a baseline (``checkpoint`` None); ``custom`` for a SimConfig."""
+    if isinstance(given, SimConfig):
+        return "custom"
+    if given is not None:
+        return Path(str(given)).stem
+    if checkpoint is None:
+        return "fov360"
+    return Path(str((checkpoint.get("config") or {}).get("experiment") or "model")).stem
 
 
 def with_model_convention(trained: SimConfig, target: SimConfig) -> SimConfig:
@@ -140,8 +155,7 @@ def method_source(spec: str | os.PathLike) -> MethodSource:
 
     path = resolve_model(spec).resolve()
     payload = load_checkpoint(path)
-    name = Path(str((payload.get("config") or {}).get("experiment") or "model")).stem
-    return MethodSource(str(path), name, payload["sim_config"])
+    return MethodSource(str(path), experiment_name(None, payload), payload["sim_config"])
 
 
 def load_method(spec: str | os.PathLike, experiment: str | os.PathLike | SimConfig | None = None,
@@ -175,7 +189,8 @@ def load_method(spec: str | os.PathLike, experiment: str | os.PathLike | SimConf
         sim_config = with_fidelity(with_sensing(as_config(experiment if experiment is not None else "fov360"),
                                                 sensing), fidelity)
         where = experiment if isinstance(experiment, (str, os.PathLike)) else "the given experiment"
-        return Method(make_baseline(name, sim_config), sim_config, name, f"{name} baseline on {where or 'fov360'}")
+        return Method(make_baseline(name, sim_config), sim_config, name, f"{name} baseline on {where or 'fov360'}",
+                      experiment=experiment_name(experiment, None))
     from crowdnav_dsrnn.rl.checkpoint import load_policy
     from crowdnav_dsrnn.rl.value_networks import VALUE_KINDS
 
@@ -190,5 +205,5 @@ def load_method(spec: str | os.PathLike, experiment: str | os.PathLike | SimConf
         policy, sim_config, extra = value_policy(network, meta, target)
     else:
         policy, sim_config, extra = model_policy(network, trained, target)
-    return Method(policy, sim_config, kind, f"{kind} model {path}", meta, extra)
+    return Method(policy, sim_config, kind, f"{kind} model {path}", meta, extra, experiment_name(experiment, meta))
 

@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import json
 import math
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -19,3 +21,11 @@ def json_safe(value: Any) -> Any:
     if isinstance(value, np.generic):
         return json_safe(value.item())
     return value
+
+
+def write_json(path, data: Any, indent: int = 1) -> Path:
+    """Write ``data`` as strict JSON (:func:`json_safe`) to ``path``, making its folder; returns the path."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps(json_safe(data), indent=indent) + "\n", encoding="utf-8")
+    return path

@@ -7,9 +7,14 @@ minutes above any wait measured on two loaded cores, so reaching it means the ou
 
 from __future__ import annotations
 
+import json
 import time
 
 import rclpy
+from geometry_msgs.msg import PoseStamped, Twist
+from nav_msgs.msg import Odometry
+from std_msgs.msg import String
+from visualization_msgs.msg import MarkerArray
 
 from crowdnav_dsrnn import ros_interface as ri
 from crowdnav_dsrnn.nodes import qos
@@ -58,3 +63,39 @@ class Probe:
                 callback(msg)
 
         return self.node.create_subscription(msg_type, topic, on_message, qos)
+
+
+class StandInPolicy(Probe):
+    """What the simulator sees of a policy: it acknowledges goals (:meth:`acknowledges`) and
+    answers states with a stop (:meth:`answers`), counting both; it records the humans and the
+    episode outcomes. Subclasses say which goals and states get an answer."""
+
+    def __init__(self, make, name: str):
+        super().__init__(make, name)
+        self.states = 0
+        self.goals = 0
+        self.cmd_pub = self.publisher(Twist, ri.CMD_VEL, qos.COMMAND_QOS)
+        self.status_pub = self.publisher(String, ri.GOAL_STATUS, qos.LATCHED_QOS)
+        self.record(Odometry, ri.CAMERA_ODOM, callback=self._on_state)
+        self.record(MarkerArray, ri.SIM_HUMANS)
+        self.record(String, ri.SIM_EPISODE, qos.EPISODE_QOS)
+        self.node.create_subscription(PoseStamped, ri.GOAL, self._on_goal, qos.LATCHED_QOS)
+
+    def acknowledges(self) -> bool:
+        """Whether the goal just received (the ``goals``-th) is acknowledged."""
+        return True
+
+    def answers(self) -> bool:
+        """Whether the state just received (the ``states``-th of the run) is answered."""
+        return True
+
+    def _on_goal(self, msg):
+        self.goals += 1
+        if self.acknowledges():
+            stamp = ri.stamp_to_ns(msg.header.stamp)
+            self.status_pub.publish(String(data=json.dumps({"status": "active", "goal_stamp_ns": stamp})))
+
+    def _on_state(self, msg):
+        self.states += 1
+        if self.answers():
+            self.cmd_pub.publish(Twist())

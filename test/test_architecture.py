@@ -26,8 +26,7 @@ LAYERS = (
     ("sim bridge and evaluation", ("sim_bridge", "crowdnav_dsrnn.eval")),
     ("nodes", ("crowdnav_dsrnn.nodes", "perception.perception_node", "sim_bridge.crowdsim_node")),
     ("commands", ("crowdnav_dsrnn.graph", "crowdnav_dsrnn.graph_processes", "crowdnav_dsrnn.graph_monitor",
-                  "crowdnav_dsrnn.replay", "crowdnav_dsrnn.demo", "crowdnav_dsrnn.cli",
-                  "crowdnav_dsrnn.eval.deploy", "crowdnav_dsrnn.eval.report")),
+                  "crowdnav_dsrnn.replay", "crowdnav_dsrnn.demo", "crowdnav_dsrnn.cli")),
 )
 ROS_LAYERS = ("nodes", "commands")
 """The only layers whose modules may import rclpy."""

@@ -163,16 +163,14 @@ def test_peer_timeout_must_be_positive(bad):
 # -- crowdsim_node -----------------------------------------------------------------------------------
 rclpy = pytest.importorskip("rclpy")
 
-from geometry_msgs.msg import PoseStamped, Twist  # noqa: E402
-from nav_msgs.msg import Odometry  # noqa: E402
+from geometry_msgs.msg import PoseStamped  # noqa: E402
 from rclpy.parameter import Parameter  # noqa: E402
 from std_msgs.msg import String  # noqa: E402
-from visualization_msgs.msg import MarkerArray  # noqa: E402
 
 from crowdnav_dsrnn import ros_interface as ri  # noqa: E402
 from crowdnav_dsrnn.health import ERROR  # noqa: E402
 from crowdnav_dsrnn.nodes import qos  # noqa: E402
-from ros_helpers import HANG_BOUND_S, Probe, spin_until  # noqa: E402
+from ros_helpers import HANG_BOUND_S, Probe, StandInPolicy, spin_until  # noqa: E402
 
 LOST = "no cmd_vel or goal status from the policy for "
 IN_PROCESS_PEER_TIMEOUT = 3.0
@@ -182,32 +180,19 @@ PROCESS_PEER_TIMEOUT = 10.0
 policy receives its goal (discovery is not symmetric): the timeout must not catch that."""
 
 
-class FakePolicy(Probe):
+class FakePolicy(StandInPolicy):
     """What the simulator sees of a policy: it acknowledges each goal and answers the first
     ``answers`` states, then falls silent (killed or hung)."""
 
     def __init__(self, make, answers: int):
+        self.limit = answers
         super().__init__(make, "fake_policy")
-        self.answers = answers
-        self.states = 0
-        self.goals = 0
-        self.cmd_pub = self.publisher(Twist, ri.CMD_VEL, qos.COMMAND_QOS)
-        self.status_pub = self.publisher(String, ri.GOAL_STATUS, qos.LATCHED_QOS)
-        self.record(Odometry, ri.CAMERA_ODOM, callback=self._on_state)
-        self.record(MarkerArray, ri.SIM_HUMANS)
-        self.record(String, ri.SIM_EPISODE, qos.EPISODE_QOS)
-        self.node.create_subscription(PoseStamped, ri.GOAL, self._on_goal, qos.LATCHED_QOS)
 
-    def _on_goal(self, msg):
-        self.goals += 1
-        if self.states < self.answers:
-            stamp = ri.stamp_to_ns(msg.header.stamp)
-            self.status_pub.publish(String(data=json.dumps({"status": "active", "goal_stamp_ns": stamp})))
+    def acknowledges(self) -> bool:
+        return self.states < self.limit
 
-    def _on_state(self, msg):
-        self.states += 1
-        if self.states <= self.answers:
-            self.cmd_pub.publish(Twist())
+    def answers(self) -> bool:
+        return self.states <= self.limit
 
 
 @pytest.mark.ros

@@ -193,40 +193,23 @@ def test_summary_leaves_unscored_episodes_out_and_counts_them():
 # -- crowdsim_node ------------------------------------------------------------------------------------------
 rclpy = pytest.importorskip("rclpy")
 
-from geometry_msgs.msg import PoseStamped, Twist  # noqa: E402
-from nav_msgs.msg import Odometry  # noqa: E402
 from rclpy.parameter import Parameter  # noqa: E402
-from std_msgs.msg import String  # noqa: E402
-from visualization_msgs.msg import MarkerArray  # noqa: E402
 
 from crowdnav_dsrnn import ros_interface as ri  # noqa: E402
-from crowdnav_dsrnn.nodes import qos  # noqa: E402
 from crowdnav_dsrnn.sim.config import to_dict  # noqa: E402
-from ros_helpers import HANG_BOUND_S, Probe, spin_until  # noqa: E402
+from ros_helpers import HANG_BOUND_S, StandInPolicy, spin_until  # noqa: E402
 
 
-class SkippingPolicy(Probe):
+class SkippingPolicy(StandInPolicy):
     """Acknowledges every goal and answers every state but the ``skip``-th (1-based, counted over
     the run)."""
 
     def __init__(self, make, skip: int):
+        self.skip = skip
         super().__init__(make, "skipping_policy")
-        self.skip, self.states = skip, 0
-        self.cmd_pub = self.publisher(Twist, ri.CMD_VEL, qos.COMMAND_QOS)
-        self.status_pub = self.publisher(String, ri.GOAL_STATUS, qos.LATCHED_QOS)
-        self.record(Odometry, ri.CAMERA_ODOM, callback=self._on_state)
-        self.record(MarkerArray, ri.SIM_HUMANS)
-        self.record(String, ri.SIM_EPISODE, qos.EPISODE_QOS)
-        self.node.create_subscription(PoseStamped, ri.GOAL, self._on_goal, qos.LATCHED_QOS)
 
-    def _on_goal(self, msg):
-        stamp = ri.stamp_to_ns(msg.header.stamp)
-        self.status_pub.publish(String(data=json.dumps({"status": "active", "goal_stamp_ns": stamp})))
-
-    def _on_state(self, msg):
-        self.states += 1
-        if self.states != self.skip:
-            self.cmd_pub.publish(Twist())
+    def answers(self) -> bool:
+        return self.states != self.skip
 
 
 @pytest.mark.ros

@@ -18,7 +18,7 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
-from typing import Any
+from typing import Any, Callable
 
 MODES = ("sim", "sim_noise", "closed_loop")
 FIT_FIGURE = "perception_fit/model_vs_measurement.png"
@@ -257,8 +257,13 @@ HOLONOMIC_MODELS = ("dsrnn_fov90", "dsrnn_fov360")
 
 
 def run_deploy(method: str, mode: str, episodes: int, first_case: int, out: Path, progress: bool = True,
-               experiment: str = "turtlebot") -> dict[str, Any]:
-    """One cell of the deployment table: evaluate ``method`` in ``mode`` and write ``out``."""
+               experiment: str = "turtlebot", closed_loop: Callable[..., dict[str, Any]] | None = None) -> dict[str, Any]:
+    """One cell of the deployment table: evaluate ``method`` in ``mode`` and write ``out``.
+
+    ``closed_loop`` runs the ROS graph for mode ``closed_loop`` (keywords model, experiment,
+    episodes, first_case, progress; the command line passes
+    :func:`crowdnav_dsrnn.graph.closed_loop_summary`): evaluation sits below the graph's layer.
+    """
     from crowdnav_dsrnn.eval.evaluate import evaluate, write_summary
     from crowdnav_dsrnn.paths import resolve_model
 
@@ -267,11 +272,10 @@ def run_deploy(method: str, mode: str, episodes: int, first_case: int, out: Path
         if method in HOLONOMIC_MODELS:
             raise ValueError(f"{method} is holonomic: the policy node drives only its own robot "
                              "(closed loop: dsrnn_turtlebot and orca)")
-        from crowdnav_dsrnn.graph import format_record, run_graph
-
-        summary = run_graph(model or "orca", experiment=experiment, episodes=episodes, first_case=first_case,
-                            perception=True, realtime=True, timeout=max(900.0, 120.0 * episodes),
-                            on_outcome=(lambda r: print(format_record(r), flush=True)) if progress else None)
+        if closed_loop is None:
+            raise ValueError("mode closed_loop needs the ROS graph runner (closed_loop=...)")
+        summary = closed_loop(model=model or "orca", experiment=experiment, episodes=episodes,
+                              first_case=first_case, progress=progress)
         summary["mode"] = "closed_loop"
     else:
         from crowdnav_dsrnn.methods import load_method
@@ -286,8 +290,9 @@ def run_deploy(method: str, mode: str, episodes: int, first_case: int, out: Path
     return summary
 
 
-def main_deploy(args) -> int:
-    """``crowdnav deploy``: the deployment table's evaluations (results/deploy/)."""
+def main_deploy(args, closed_loop: Callable[..., dict[str, Any]] | None = None) -> int:
+    """``crowdnav deploy``: the deployment table's evaluations (results/deploy/); ``closed_loop`` as
+    in :func:`run_deploy`."""
     from crowdnav_dsrnn.eval.evaluate import format_summary
 
     if args.ablate:
@@ -305,7 +310,7 @@ def main_deploy(args) -> int:
                 print(f"skip {method} {mode}: a holonomic model cannot drive the TurtleBot through the policy node")
                 continue
             summary = run_deploy(method, mode, args.episodes, args.first_case, out_dir / f"{method}_{mode}.json",
-                                 progress=not args.quiet)
+                                 progress=not args.quiet, closed_loop=closed_loop)
             print(f"{mode:>12s}  {format_summary(summary)}", flush=True)
     return 0
 

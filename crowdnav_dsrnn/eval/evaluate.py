@@ -14,7 +14,6 @@ zara1, zara2); test case k is then the replay case of seed 1000 + k, and the sum
 
 from __future__ import annotations
 
-import json
 import math
 import time
 from pathlib import Path
@@ -25,7 +24,7 @@ import numpy as np
 from crowdnav_dsrnn.methods import load_method
 from crowdnav_dsrnn.seeds import case_seeds
 from crowdnav_dsrnn.sim.config import FIDELITY_FLAGS, SimConfig, to_dict
-from crowdnav_dsrnn.strict_json import json_safe
+from crowdnav_dsrnn.strict_json import json_safe, write_json
 
 def _nanmean(values) -> float:
     values = [v for v in values if v is not None and not math.isnan(v)]
@@ -85,10 +84,7 @@ def evaluate(policy, sim_config: SimConfig, *, method: str, experiment: str, epi
 
 
 def write_summary(summary: dict[str, Any], path: str | Path) -> Path:
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(json.dumps(summary, indent=1) + "\n")
-    return path
+    return write_json(path, summary)
 
 
 def format_summary(summary: dict[str, Any]) -> str:
@@ -132,19 +128,18 @@ def main_evaluate(args) -> int:
         args.model = Path(shipped_model_of(args.method, args.experiment))
         args.label = args.label or args.method
     resolved = load_method(args.model or args.method, args.experiment, args.sensing, args.fidelity)
+    experiment = resolved.experiment
     if args.model is not None:
-        experiment = args.experiment or (resolved.meta.get("config") or {}).get("experiment") or "model"
         method = args.label or resolved.label
         extra: dict[str, Any] = {**resolved.extra, "model": str(args.model),
                                  "model_global_step": int(resolved.meta["global_step"])}
     else:
-        experiment = args.experiment or "fov360"
         method, extra = args.method, {}
     if args.real_crowd is not None:
         resolved, experiment, extra = _among_real_crowd(args, resolved, experiment, extra)
     elif (args.frame_step, args.frame_id_step, args.scale) != (None, None, None):
         raise SystemExit("error: --frame-step, --frame-id-step and --scale describe a --real-crowd file")
-    summary = evaluate(resolved.policy, resolved.sim_config, method=method, experiment=Path(experiment).stem, episodes=args.episodes,
+    summary = evaluate(resolved.policy, resolved.sim_config, method=method, experiment=experiment, episodes=args.episodes,
                        first_case=args.first_case, num_envs=args.num_envs, progress=not args.quiet, extra=extra)
     print(format_summary(summary))
     if args.out:

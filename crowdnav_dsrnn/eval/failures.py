@@ -37,6 +37,7 @@ from typing import Any
 import numpy as np
 
 from crowdnav_dsrnn.frames import wrap_angle
+from crowdnav_dsrnn.strict_json import write_json
 
 RECENT_S = 1.0
 """A human counts as seen "recently" if it was in view within this many seconds before impact."""
@@ -189,10 +190,7 @@ def main_failures(args) -> int:
     data["source"]["file"] = str(path)
     print(failures_markdown(data))
     if args.out:
-        out = Path(args.out)
-        out.parent.mkdir(parents=True, exist_ok=True)
-        out.write_text(json.dumps(data, indent=1) + "\n", encoding="utf-8")
-        print(f"wrote {out}")
+        print(f"wrote {write_json(args.out, data)}")
     return 0
 
 

@@ -38,6 +38,7 @@ import yaml
 
 from crowdnav_dsrnn.eval.registry import SHIPPED_MODEL_FILES, result_path, served_experiments
 from crowdnav_dsrnn.seeds import MAX_REVALIDATION, REVALIDATION_SEED0
+from crowdnav_dsrnn.strict_json import write_json
 
 
 def selected_checkpoint(run_dir: Path, which: str) -> Path:
@@ -160,7 +161,7 @@ def export_run(run_dir: str | Path, out: str | Path, checkpoint: str = "best", r
                            for c in ranked],
         }
         sel_path = out.with_name(f"{out.stem}_selection.json")
-        sel_path.write_text(json.dumps(selection, indent=1) + "\n", encoding="utf-8")
+        write_json(sel_path, selection)
         written["selection"] = sel_path
         written["revalidation"] = ranked[0]["revalidation"]
         written["candidates"] = ranked

@@ -46,7 +46,6 @@ import math
 import os
 import random
 import signal
-import sys
 import threading
 import time
 from collections import deque
@@ -69,7 +68,7 @@ from crowdnav_dsrnn.policies.value_planner import (HUMAN_FIELDS, ROBOT_FIELDS, J
 from crowdnav_dsrnn.rl.checkpoint import (check_resume_config, checkpoint_payload, load_checkpoint,
                                           save_update_checkpoints, trim_top)
 from crowdnav_dsrnn.rl.ppo import (_csv_value, default_run_dir, env_state, episode_stats, open_run_files,
-                                   restore_env_state, sim_config_of, warm_start)
+                                   restore_env_state, run_training, sim_config_of, warm_start)
 from crowdnav_dsrnn.rl.rollout import run_episodes, summarize_episodes
 from crowdnav_dsrnn.rl.value_networks import ValueNetwork, ValueNetworkConfig, build_value_network
 from crowdnav_dsrnn.seeds import TRAIN_SEED_BASE
@@ -670,19 +669,7 @@ def main_train_dvl(argv: Sequence[str] | None = None) -> int:
         overrides.append(f"rl_episodes={args.rl_episodes}")
     config_path = args.config or (str(Path(args.resume) / "config.yaml") if args.resume else None)
     cfg = load_dvl_config(config_path, overrides)
-    if args.run_dir:
-        cfg = dataclasses.replace(cfg, run_dir=args.run_dir)
-    elif not args.resume and cfg.run_dir is None:
-        cfg = dataclasses.replace(cfg, run_dir=str(default_run_dir(args.config or cfg.network.kind)))
-    try:
-        run_dir = train(cfg, resume=args.resume, progress=not args.no_progress)
-    except KeyboardInterrupt as exc:
-        target = args.resume or cfg.run_dir
-        print(f"\ninterrupted ({exc or 'Ctrl-C'}): the state is saved in {target}/checkpoints/last.pt; continue with: "
-              f"crowdnav train-dvl --resume {target}", file=sys.stderr)
-        return 130
-    print(f"run directory: {run_dir}")
-    return 0
+    return run_training(train, cfg, args, args.config or cfg.network.kind, "crowdnav train-dvl")
 
 
 __all__ = ["DVLConfig", "load_dvl_config", "make_env", "ReplayBuffer", "collect_demonstrations", "imitation_epoch",

@@ -210,6 +210,26 @@ def default_run_dir(stem: str) -> Path:
     return Path("runs") / f"{Path(stem).stem}-{time.strftime('%Y%m%d-%H%M%S')}"
 
 
+def run_training(train_fn, cfg, args, default_stem: str, command: str) -> int:
+    """The command line's end of a training run (``crowdnav train`` and ``train-dvl``): the run
+    directory from ``--run-dir`` / ``--resume`` / :func:`default_run_dir` of ``default_stem``, then
+    ``train_fn(cfg, resume=, progress=)``; Ctrl-C or SIGTERM (the last completed update is saved by
+    ``train_fn``) ends with how to go on, exit status 130."""
+    if args.run_dir:
+        cfg = dataclasses.replace(cfg, run_dir=args.run_dir)
+    elif not args.resume and cfg.run_dir is None:
+        cfg = dataclasses.replace(cfg, run_dir=str(default_run_dir(default_stem)))
+    try:
+        run_dir = train_fn(cfg, resume=args.resume, progress=not args.no_progress)
+    except KeyboardInterrupt as exc:
+        target = args.resume or cfg.run_dir
+        print(f"\ninterrupted ({exc or 'Ctrl-C'}): the last completed update is saved in {target}/checkpoints/"
+              f"last.pt; continue with: {command} --resume {target}", file=sys.stderr)
+        return 130
+    print(f"run directory: {run_dir}")
+    return 0
+
+
 # ---------------------------------------------------------------------------------------------
 # Env factory
 
@@ -875,24 +895,11 @@ def main_train(argv: Sequence[str] | None = None) -> int:
     if config_path is None and args.resume:
         config_path = str(Path(args.resume) / "config.yaml")
     cfg = load_train_config(config_path, overrides)
-    if args.run_dir:
-        cfg = dataclasses.replace(cfg, run_dir=args.run_dir)
-    elif not args.resume and cfg.run_dir is None:
-        cfg = dataclasses.replace(cfg, run_dir=str(default_run_dir(args.config or cfg.experiment)))
-    try:
-        run_dir = train(cfg, resume=args.resume, progress=not args.no_progress)
-    except KeyboardInterrupt as exc:
-        # Ctrl-C / SIGTERM: train() has saved the last completed update; say how to go on.
-        target = args.resume or cfg.run_dir
-        print(f"\ninterrupted ({exc or 'Ctrl-C'}): the last completed update is saved in {target}/checkpoints/"
-              f"last.pt; continue with: crowdnav train --resume {target}", file=sys.stderr)
-        return 130
-    print(f"run directory: {run_dir}")
-    return 0
+    return run_training(train, cfg, args, args.config or cfg.experiment, "crowdnav train")
 
 
 __all__ = [
     "TrainConfig", "load_train_config", "sim_config_of", "make_env", "RolloutBuffer", "collect_rollout",
     "compute_gae", "ppo_update", "validate", "Counters", "progress_row", "RunLog", "open_run", "training_state",
-    "restore_training_state", "train_iteration", "train", "main_train", "CSV_COLUMNS",
+    "restore_training_state", "train_iteration", "train", "main_train", "run_training", "CSV_COLUMNS",
 ]
