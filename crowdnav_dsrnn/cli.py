@@ -171,6 +171,13 @@ def build_parser() -> argparse.ArgumentParser:
     add_deploy_arguments(deploy)
     deploy.set_defaults(func=_main_deploy)
 
+    real = subparsers.add_parser("real-crowds", help="every shipped method among the recorded ETH/UCY pedestrians "
+                                 "(results/real/<scene>/<method>.json)")
+    from crowdnav_dsrnn.eval.real_crowds import add_real_crowds_arguments, main_real_crowds
+
+    add_real_crowds_arguments(real)
+    real.set_defaults(func=main_real_crowds)
+
     failures = subparsers.add_parser("failures", help="re-play an evaluation's collisions and timeouts and classify them")
     from crowdnav_dsrnn.eval.failures import add_failures_arguments, main_failures
 

@@ -363,3 +363,52 @@ def test_evaluate_cli_names_a_missing_recording(tmp_path, capsys):
     assert "none.txt" in err and len(err.strip().splitlines()) == 1
     assert main(["evaluate", "--method", "orca", "--scale", "2", "--episodes", "1"]) == 2
     assert "--real-crowd" in capsys.readouterr().err
+
+
+# -- every shipped method among the recorded crowds (crowdnav real-crowds) ---------------------------
+
+
+def test_real_crowds_writes_one_summary_per_scene_and_method_and_skips_up_to_date_ones(street, tmp_path,
+                                                                                         monkeypatch, capsys):
+    from crowdnav_dsrnn.eval.real_crowds import real_crowds_markdown
+    from crowdnav_dsrnn.sim.recordings import DATA_DIR_ENV
+
+    data = tmp_path / "data"
+    data.mkdir()
+    (data / SCENES["hotel"]).write_text(street.read_text())
+    monkeypatch.setenv(DATA_DIR_ENV, str(data))
+    results = tmp_path / "results"
+    args = ["real-crowds", "--scenes", "hotel", "--methods", "orca,dsrnn_fov360", "--episodes", "3",
+            "--results", str(results), "--quiet"]
+    assert main(args) == 0
+    orca = json.loads((results / "real" / "hotel" / "orca.json").read_text())
+    dsrnn = json.loads((results / "real" / "hotel" / "dsrnn_fov360.json").read_text())
+    for summary in (orca, dsrnn):
+        for key in REQUIRED:
+            assert key in summary
+        assert summary["experiment"] == "real-hotel" and summary["episodes"] == 3
+        assert summary["sim_config"]["scenario"] == "replay"
+        assert [r["seed"] for r in summary["records"]] == [1000, 1001, 1002]
+    assert orca["robot_experiment"] == "fov360" and "model_global_step" not in orca
+    assert dsrnn["model"] == "models/dsrnn_fov360.pt" and dsrnn["model_global_step"] > 0
+    # The same episodes as `crowdnav evaluate --method orca --real-crowd hotel`.
+    single = tmp_path / "single.json"
+    assert main(["evaluate", "--method", "orca", "--real-crowd", "hotel", "--episodes", "3", "--out", str(single),
+                 "--quiet"]) == 0
+    assert json.loads(single.read_text())["records"] == orca["records"]
+    capsys.readouterr()
+    assert main(args) == 0  # up to date: nothing evaluated again
+    assert "wrote 0 files" in capsys.readouterr().out
+    table = real_crowds_markdown(results)
+    row = next(line for line in table.splitlines() if line.startswith("| ORCA |"))
+    assert f"{orca['success_rate']:.2f} / {orca['collision_rate']:.2f} / {orca['timeout_rate']:.2f}" in row
+    assert any(line.startswith("| DS-RNN (fov360) |") for line in table.splitlines())
+    assert real_crowds_markdown(tmp_path / "empty") == ""
+
+
+def test_real_crowds_names_unknown_scenes_and_methods(capsys):
+    assert main(["real-crowds", "--scenes", "atlantis"]) == 2
+    err = capsys.readouterr().err
+    assert "unknown --scenes ['atlantis']" in err and len(err.strip().splitlines()) == 1
+    assert main(["real-crowds", "--methods", "orca,teleport"]) == 2
+    assert "['teleport'] not available" in capsys.readouterr().err

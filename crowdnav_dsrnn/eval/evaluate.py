@@ -150,13 +150,12 @@ def main_evaluate(args) -> int:
 def _among_real_crowd(args, resolved, experiment: str, extra: dict[str, Any]):
     """The method ``resolved`` re-resolved on its experiment's robot among the recorded crowd
     ``args.real_crowd``, the summary's experiment name, and its notes."""
+    from crowdnav_dsrnn.eval.real_crowds import among_real_crowd
     from crowdnav_dsrnn.sim.recordings import ReplayConfig, resolve_source
-    from crowdnav_dsrnn.sim.replay import replay_sim_config
 
     given = {"frame_step": args.frame_step, "frame_id_step": args.frame_id_step, "scale": args.scale}
     replay = ReplayConfig(source=str(args.real_crowd), **{k: v for k, v in given.items() if v is not None})
-    sim_config = replay_sim_config(resolved.sim_config, replay)
-    replayed = load_method(args.model or args.method, sim_config, None)
+    replayed = among_real_crowd(args.model or args.method, resolved, replay)
     notes = {**extra, "robot_experiment": Path(experiment).stem, "real_crowd": str(resolve_source(replay))}
     return replayed, f"real-{replay.name}", notes
 

@@ -18,7 +18,7 @@ if TYPE_CHECKING:
     from crowdnav_dsrnn.sim.config import SimConfig
 
 
-def _save(fig, out_png: Path, dpi: int) -> Path:
+def save_figure(fig, out_png: Path, dpi: int) -> Path:
     out_png.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(out_png, dpi=dpi)
     pyplot().close(fig)
@@ -56,7 +56,7 @@ def plot_outcome_bars(results: Results, experiments: tuple[str, ...], out_png: P
     fig.legend(handles, list(colors), loc="lower center", ncol=3, fontsize=8, frameon=False)
     fig.suptitle(title, fontsize=11)
     fig.tight_layout(rect=(0, 0.07, 1, 0.95))
-    return _save(fig, out_png, 110)
+    return save_figure(fig, out_png, 110)
 
 
 def available_policies(experiment: str, models_dir: Path | None) -> tuple[SimConfig, list[tuple[str, Any]]]:
@@ -94,7 +94,7 @@ def plot_fig7(experiment: str, cases: list[int], out_png: Path, models_dir: Path
             episodes[f"{label}: {ep.outcome}"] = ep.frames
         plot_trajectories(ax, episodes, f"{EXPERIMENT_LABELS[experiment]}, test case {case}")
     fig.tight_layout()
-    return _save(fig, out_png, 100)
+    return save_figure(fig, out_png, 100)
 
 
 def plot_training_curves(models: list[ShippedModel], out_png: Path) -> Path | None:
@@ -130,4 +130,4 @@ def plot_training_curves(models: list[ShippedModel], out_png: Path) -> Path | No
     fig.suptitle("Training: validation (100 episodes, seeds 0..99) of every shipped model; * = shipped checkpoint",
                  fontsize=10)
     fig.tight_layout()
-    return _save(fig, out_png, 110)
+    return save_figure(fig, out_png, 110)

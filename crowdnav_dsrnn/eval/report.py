@@ -38,10 +38,14 @@ def _results_readme(results_dir: Path, results: Results, models: list[ShippedMod
                     curves: Path | None) -> str:
     """The text of ``results_dir/README.md``, with the deployment sections and the notes found there."""
     from crowdnav_dsrnn.eval.deploy import FIT_FIGURE, deploy_markdown, perception_fit_markdown
+    from crowdnav_dsrnn.eval.real_crowds import FIGURE as REAL_FIGURE, real_crowds_markdown
 
-    figure = results_dir / FIT_FIGURE
-    figure = figure if figure.is_file() else None
-    sections = [text + "\n" for text in (deploy_markdown(results_dir), perception_fit_markdown(results_dir, figure))
+    def present(path: Path) -> Path | None:
+        return path if path.is_file() else None
+
+    sections = [text + "\n" for text in (deploy_markdown(results_dir),
+                                         perception_fit_markdown(results_dir, present(results_dir / FIT_FIGURE)),
+                                         real_crowds_markdown(results_dir, present(results_dir / REAL_FIGURE)))
                 if text]
     notes = results_dir / NOTES_FILE
     return report_markdown(results, models, figures, curves, sections,
@@ -54,6 +58,7 @@ def build_report(results_dir: Path, models_dir: Path | None, fig7_cases: list[in
 
     ``models``: the shipped models of ``models_dir`` if already read (:func:`shipped_models`)."""
     from crowdnav_dsrnn.eval.deploy import plot_perception_fit
+    from crowdnav_dsrnn.eval.real_crowds import plot_real_trajectories
 
     results = load_results(results_dir)
     fig5 = plot_outcome_bars(results, FOV_EXPERIMENTS, results_dir / "fig5_fov.png",
@@ -64,6 +69,7 @@ def build_report(results_dir: Path, models_dir: Path | None, fig7_cases: list[in
     models = shipped_models(models_dir) if models is None else models
     curves = plot_training_curves(models, results_dir / "training_curves.png")
     plot_perception_fit(results_dir)
+    plot_real_trajectories(results_dir, models_dir)
     (results_dir / "table1.md").write_text(table1_markdown(results) + "\n")
     readme = results_dir / "README.md"
     readme.write_text(_results_readme(results_dir, results, models, [fig5, fig6, *fig7], curves))

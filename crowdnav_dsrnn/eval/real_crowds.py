@@ -1,0 +1,230 @@
+"""Every shipped method among the recorded ETH/UCY pedestrians (issue 17): ``crowdnav real-crowds``.
+
+Each method plays each scene of :data:`~crowdnav_dsrnn.sim.recordings.SCENES` on its own robot
+(the experiment a model was trained on, the FoV 360 robot for ORCA and SF), among the scene's
+recorded people (:func:`~crowdnav_dsrnn.sim.replay.replay_sim_config`), on the scene's test cases
+0..N-1 (:mod:`crowdnav_dsrnn.sim.replay`), with the metrics of every evaluation. One file per
+(scene, method): ``results/real/<scene>/<method>.json``, the keys ``crowdnav evaluate`` writes
+(a model's method name is its file's stem, e.g. ``dsrnn_fov360``). The same evaluation, one cell
+at a time: ``crowdnav evaluate --model M|--method X --real-crowd SCENE --out F``.
+
+The report's "Real crowds" section (:func:`real_crowds_markdown`) and its trajectory figure
+(:func:`plot_real_trajectories`) are made from those files and the shipped models.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any
+
+from crowdnav_dsrnn.eval.registry import METHOD_LABELS, MODEL_FILES
+
+REAL_DIR = "real"
+"""Under the results directory: ``real/<scene>/<method>.json``."""
+BASELINE_ROBOT = "fov360"
+"""The robot ORCA and SF drive among the recorded crowds."""
+FIGURE = "real_crowds.png"
+"""The trajectory figure, in the results directory."""
+FIGURE_METHODS = ("orca", "dsrnn_group10_20", "dsrnn_fov360")
+"""The methods drawn in the trajectory figure (those present)."""
+
+
+def real_methods(models_dir: Path | None) -> list[tuple[str, str]]:
+    """(method name, spec) of every method to evaluate: ORCA, SF, then each shipped model file of the
+    paper's grid found in ``models_dir`` (its stem names it), each once."""
+    methods = [("orca", "orca"), ("sf", "sf")]
+    if models_dir is not None:
+        for name in dict.fromkeys(MODEL_FILES.values()):
+            if (models_dir / name).is_file():
+                methods.append((Path(name).stem, str(models_dir / name)))
+    return methods
+
+
+def method_label(name: str) -> str:
+    """``dsrnn_fov360`` -> ``DS-RNN (fov360)``; a baseline's label as in Table I."""
+    if name in METHOD_LABELS:
+        return METHOD_LABELS[name]
+    for kind in sorted(METHOD_LABELS, key=len, reverse=True):
+        if name.startswith(kind + "_"):
+            return f"{METHOD_LABELS[kind]} ({name[len(kind) + 1:]})"
+    return name
+
+
+def among_real_crowd(spec: str, on_robot, replay):
+    """The method ``spec`` (a baseline name or a checkpoint), resolved on its robot as ``on_robot``
+    (a :class:`~crowdnav_dsrnn.methods.Method`: its robot, sensing, dt and time limit are kept),
+    among the recorded crowd ``replay`` (a :class:`~crowdnav_dsrnn.sim.recordings.ReplayConfig`)."""
+    from crowdnav_dsrnn.methods import load_method
+    from crowdnav_dsrnn.sim.replay import replay_sim_config
+
+    return load_method(spec, replay_sim_config(on_robot.sim_config, replay), None)
+
+
+def on_own_robot(name: str, spec: str):
+    """The method ``spec`` on the robot it drives among the recorded crowds: a model's training
+    experiment, :data:`BASELINE_ROBOT` for a baseline."""
+    from crowdnav_dsrnn.methods import BASELINE_NAMES, load_method
+
+    return load_method(spec, BASELINE_ROBOT if spec in BASELINE_NAMES else None)
+
+
+def result_file(results_dir: Path, scene: str, method: str) -> Path:
+    return results_dir / REAL_DIR / scene / f"{method}.json"
+
+
+def evaluate_real_crowds(scenes: list[str], methods: list[tuple[str, str]], results_dir: Path, episodes: int,
+                         force: bool = False, progress: bool = True) -> list[Path]:
+    """Evaluate each (scene, method) whose result file is missing or stale (another checkpoint step
+    or number of episodes); returns the files written."""
+    from crowdnav_dsrnn.eval.evaluate import evaluate, format_summary, write_summary
+    from crowdnav_dsrnn.sim.recordings import ReplayConfig, resolve_source
+
+    written = []
+    for scene in scenes:
+        replay = ReplayConfig(source=scene)
+        for name, spec in methods:
+            out = result_file(results_dir, scene, name)
+            robot = on_own_robot(name, spec)
+            method = among_real_crowd(spec, robot, replay)
+            step = int(method.meta["global_step"]) if method.meta is not None else None
+            if out.is_file() and not force:
+                old = json.loads(out.read_text(encoding="utf-8"))
+                if old.get("episodes") == episodes and old.get("model_global_step") == step:
+                    continue
+            extra: dict[str, Any] = {**method.extra, "robot_experiment": robot.experiment, "real_crowd": str(resolve_source(replay))}
+            if step is not None:
+                extra.update(model=f"models/{Path(spec).name}", model_global_step=step)
+            summary = evaluate(method.policy, method.sim_config, method=name, experiment=f"real-{scene}",
+                               episodes=episodes, progress=progress, extra=extra)
+            print(format_summary(summary), flush=True)
+            written.append(write_summary(summary, out))
+    return written
+
+
+def load_real_results(results_dir: Path) -> dict[tuple[str, str], dict[str, Any]]:
+    """(scene, method) -> summary (records dropped) of every file under ``results/real/``."""
+    from crowdnav_dsrnn.sim.recordings import SCENES
+
+    out = {}
+    for scene in SCENES:
+        folder = results_dir / REAL_DIR / scene
+        for path in sorted(folder.glob("*.json")) if folder.is_dir() else ():
+            data = json.loads(path.read_text(encoding="utf-8"))
+            data.pop("records", None)
+            out[(scene, path.stem)] = data
+    return out
+
+
+def real_crowds_markdown(results_dir: Path, figure: Path | None = None) -> str:
+    """The "Real crowds" section: success / collision / timeout and navigation time of each method
+    in each scene ('' without results)."""
+    from crowdnav_dsrnn.sim.recordings import SCENES
+
+    results = load_real_results(results_dir)
+    if not results:
+        return ""
+    scenes = [s for s in SCENES if any(k[0] == s for k in results)]
+    order = [name for name, _ in real_methods(None)] + sorted({m for _, m in results} - {"orca", "sf"})
+    methods = [m for m in dict.fromkeys(order) if any((s, m) in results for s in scenes)]
+    some = next(iter(results.values()))
+    lines = ["## Real crowds (ETH/UCY)", "",
+             "Every shipped method among the recorded pedestrians of the ETH and UCY scenes (Pellegrini et al., "
+             "ICCV 2009; Lerner et al., Eurographics 2007), who ignore the robot: test cases "
+             f"0..{some['episodes'] - 1} of each scene, the robot's straight path crossing the scene's main flow "
+             "(`crowdnav_dsrnn/sim/replay.py`). Each model drives its own training robot (FoV), ORCA and SF the "
+             f"FoV 360° robot. `crowdnav real-crowds --episodes {some['episodes']}` writes "
+             "`results/real/<scene>/<method>.json`.", "",
+             "Success / collision / timeout, navigation time (s) of the successful episodes:", "",
+             "| method | " + " | ".join(scenes) + " |", "|---|" + "---|" * len(scenes)]
+    for m in methods:
+        cells = []
+        for s in scenes:
+            r = results.get((s, m))
+            if r is None:
+                cells.append("not yet")
+                continue
+            nav = r["nav_time_s"]
+            cells.append(f"{r['success_rate']:.2f} / {r['collision_rate']:.2f} / {r['timeout_rate']:.2f}, "
+                         + ("n/a" if nav is None else f"{nav:.1f}"))
+        lines.append(f"| {method_label(m)} | " + " | ".join(cells) + " |")
+    if figure is not None:
+        lines += ["", f"![Trajectories among the recorded crowds]({figure.name})", "",
+                  f"Test case 0 of each scene: {', '.join(method_label(m) for m in FIGURE_METHODS)} "
+                  "(the robot's path coloured by method; people in grey)."]
+    return "\n".join(lines)
+
+
+def plot_real_trajectories(results_dir: Path, models_dir: Path | None, case: int = 0) -> Path | None:
+    """Trajectories of :data:`FIGURE_METHODS` on test case ``case`` of each scene with results;
+    None without results or data."""
+    from crowdnav_dsrnn.eval.figures import save_figure
+    from crowdnav_dsrnn.eval.record import record_episode
+    from crowdnav_dsrnn.seeds import case_seed
+    from crowdnav_dsrnn.sim.env import CrowdSimEnv
+    from crowdnav_dsrnn.sim.recordings import SCENES, ReplayConfig
+    from crowdnav_dsrnn.sim.render import plot_trajectories, pyplot
+
+    results = load_real_results(results_dir)
+    scenes = [s for s in SCENES if any(k[0] == s for k in results)]
+    available = dict(real_methods(models_dir))
+    methods = [m for m in FIGURE_METHODS if m in available]
+    if not scenes or not methods:
+        return None
+    plt = pyplot()
+    try:
+        fig, axes = plt.subplots(1, len(scenes), figsize=(4.6 * len(scenes), 4.8))
+        axes = [axes] if len(scenes) == 1 else list(axes)
+        for ax, scene in zip(axes, scenes):
+            episodes = {}
+            for name in methods:
+                spec = available[name]
+                method = among_real_crowd(spec, on_own_robot(name, spec), ReplayConfig(source=scene))
+                ep = record_episode(CrowdSimEnv(method.sim_config), method.policy, case_seed(case))
+                episodes[f"{method_label(name)}: {ep.outcome}"] = ep.frames
+            plot_trajectories(ax, episodes, f"{scene}, test case {case}")
+    except FileNotFoundError as exc:  # the recordings are not on this machine
+        print(f"real-crowd figure not drawn: {exc}")
+        plt.close("all")
+        return None
+    fig.tight_layout()
+    return save_figure(fig, results_dir / FIGURE, 90)
+
+
+def main_real_crowds(args) -> int:
+    """``crowdnav real-crowds``."""
+    from crowdnav_dsrnn.paths import models_dir
+    from crowdnav_dsrnn.sim.recordings import SCENES
+
+    scenes = args.scenes.split(",") if args.scenes else list(SCENES)
+    unknown = sorted(set(scenes) - set(SCENES))
+    if unknown:
+        raise SystemExit(f"error: unknown --scenes {unknown}; choose from {', '.join(SCENES)}")
+    methods = real_methods(Path(args.models) if args.models else models_dir())
+    if args.methods:
+        wanted = args.methods.split(",")
+        missing = sorted(set(wanted) - {name for name, _ in methods})
+        if missing:
+            raise SystemExit(f"error: --methods {missing} not available; choose from "
+                             f"{', '.join(name for name, _ in methods)}")
+        methods = [(name, spec) for name, spec in methods if name in wanted]
+    try:
+        written = evaluate_real_crowds(scenes, methods, Path(args.results), args.episodes, force=args.force,
+                                       progress=not args.quiet)
+    except FileNotFoundError as exc:
+        raise SystemExit(f"error: {exc}") from None
+    print(f"wrote {len(written)} files under {Path(args.results) / REAL_DIR}")
+    return 0
+
+
+def add_real_crowds_arguments(parser) -> None:
+    from crowdnav_dsrnn.argtypes import positive_int
+
+    parser.add_argument("--scenes", help="comma-separated scenes (default: eth, hotel, univ, zara1, zara2)")
+    parser.add_argument("--methods", help="comma-separated: orca, sf and shipped model stems such as dsrnn_fov360 "
+                        "(default: all)")
+    parser.add_argument("--episodes", type=positive_int, default=500, help="test cases per scene (default 500)")
+    parser.add_argument("--results", default="results", help="results directory (files go to <results>/real/)")
+    parser.add_argument("--models", help="directory of shipped models (default: the package's models/)")
+    parser.add_argument("--force", action="store_true", help="evaluate again even where the file is up to date")
+    parser.add_argument("--quiet", action="store_true", help="no progress bars")
