@@ -42,6 +42,29 @@ def test_a_collision_is_classified_by_what_the_robot_saw(visible, expected):
     assert c["human"] == 0
 
 
+def test_recorded_people_who_come_and_go_are_followed_by_their_slot():
+    """Replayed crowds list only the people present (``human_slots``): the person hit (slot 3)
+    enters 1.5 s before impact, seen from then on, while slot 1 leaves in between, so list
+    positions shift under it."""
+    path = approach(np.pi / 2)
+    frames = []
+    for k in range(12):
+        slots = [s for s in (0, 1, 3) if (s != 1 or k < 8) and (s != 3 or k >= 6)]
+        pos = {0: [9.0, 9.0], 1: [-9.0, 9.0], 3: path[k]}
+        frames.append({"time": k * DT, "robot_pos": np.zeros(2), "robot_theta": 0.0, "robot_radius": 0.2,
+                       "goal": np.array([0.0, 5.0]), "human_pos": np.array([pos[s] for s in slots]),
+                       "human_radius": np.full(len(slots), 0.3), "human_slots": np.array(slots),
+                       "human_visible": np.array([s == 3 for s in slots])})
+    c = classify_collision(frames)
+    assert c["human"] == 3 and c["class"] == "in view"
+    assert c["present_for_s"] == pytest.approx(5 * DT) and c["seen_for_s"] == pytest.approx(5 * DT)
+    assert c["human_speed"] == pytest.approx(1.0)
+    frames[-4]["human_visible"][:] = False  # hidden again for the last three steps before impact
+    frames[-3]["human_visible"][:] = False
+    frames[-2]["human_visible"][:] = False
+    assert classify_collision(frames)["class"] == "came into view late"
+
+
 def test_a_robot_driving_into_a_standing_person_closed_the_gap_itself():
     human = [[2.0, 0.0]] * 8
     robot = [[2.0 - 0.45 - 0.7 * DT * (7 - k), 0.0] for k in range(8)]

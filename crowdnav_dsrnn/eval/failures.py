@@ -61,13 +61,29 @@ def classify_collision(frames: list[dict], camera_yaw: float = 0.0) -> dict[str,
     last = frames[-1]
     gap = np.linalg.norm(last["human_pos"] - last["robot_pos"], axis=1) - last["human_radius"] - last["robot_radius"]
     i = int(np.argmin(gap))
+    slot = int(last["human_slots"][i]) if "human_slots" in last else i
+
+    def index_in(frame) -> int | None:
+        """Where the person hit is listed in ``frame`` (None: not in the scene then)."""
+        if "human_slots" not in frame:
+            return i
+        where = np.flatnonzero(frame["human_slots"] == slot)
+        return int(where[0]) if len(where) else None
+
     prev = frames[-2] if len(frames) > 1 else last
     dt = max(last["time"] - prev["time"], 1e-9)
-    human_vel = (last["human_pos"][i] - prev["human_pos"][i]) / dt
+    j = index_in(prev)
+    before = prev["human_pos"][j] if j is not None else last["human_pos"][i]
+    human_vel = (last["human_pos"][i] - before) / dt
     robot_vel = (last["robot_pos"] - prev["robot_pos"]) / dt
-    offset = prev["human_pos"][i] - prev["robot_pos"]
+    offset = before - prev["robot_pos"]
     towards = offset / max(float(np.linalg.norm(offset)), 1e-9)
-    visible = [bool(f["human_visible"][i]) for f in frames[:-1]]
+    listed = [index_in(f) for f in frames[:-1]]
+    visible = [k is not None and bool(f["human_visible"][k]) for f, k in zip(frames[:-1], listed)]
+    present = len(listed)
+    while present > 0 and listed[present - 1] is not None:
+        present -= 1
+    present_for = last["time"] - (frames[present]["time"] if present < len(listed) else last["time"])
     last_seen = seen_for = None
     if any(visible):
         end = max(k for k, v in enumerate(visible) if v)
@@ -89,8 +105,8 @@ def classify_collision(frames: list[dict], camera_yaw: float = 0.0) -> dict[str,
     bearing = wrap_angle(math.atan2(offset[1], offset[0]) - view - camera_yaw)
     return {"class": klass, "closed_by": "robot" if robot_vel @ towards > -(human_vel @ towards) else "human",
             "bearing_deg": math.degrees(float(bearing)), "robot_speed": float(np.linalg.norm(robot_vel)),
-            "human_speed": float(np.linalg.norm(human_vel)), "human": i, "last_seen_s": last_seen,
-            "seen_for_s": seen_for}
+            "human_speed": float(np.linalg.norm(human_vel)), "human": slot, "last_seen_s": last_seen,
+            "seen_for_s": seen_for, "present_for_s": present_for}
 
 
 def classify_timeout(frames: list[dict]) -> dict[str, Any]:

@@ -359,5 +359,7 @@ class BatchCrowdSim:
             "human_radius": s.human_radius[i][present].copy(),
             "human_static": s.human_static[i][present].copy(),
             "human_visible": self.observation["visible"][i][present] > 0.5,
+            # The slot of each listed human: the lists shrink and grow as recorded people come and go.
+            "human_slots": np.flatnonzero(present),
             "fov": self.fov,
         }
