@@ -103,6 +103,50 @@ def test_track_loss_needs_a_new_confirmation():
     assert seq == [False, False, False, False, False, True]         # a 3-step gap: confirmed again
 
 
+@pytest.mark.parametrize("forget", [False, True])
+def test_a_lost_track_is_forgotten_only_with_forget_lost(forget):
+    """A confirmed track missed for longer than max_age ends; with ``forget_lost`` its slot is
+    flagged (the simulator clears its memory, as the policy node frees a deleted track's slot)."""
+    cfg = SensingConfig(confirm_delay=0.5, max_age=0.5, forget_lost=forget)
+    assert cfg.is_identity is False
+    params = pack_sensing(cfg, math.radians(69.4), 0.0, 0.25)
+    state = SensingState.zeros(1, 1)
+    inside, outside = np.array([[[3.0, 0.0]]]), np.array([[[-3.0, 0.0]]])
+    outs = [np.zeros((1, 1, 2)), np.zeros((1, 1, 2)), np.zeros((1, 1), bool), np.zeros((1, 1), bool),
+            np.zeros((1, 1), bool)]
+
+    def step(h_pos):
+        sense_batch(*params, np.ones(1, bool), state.rng, np.zeros((1, 2)), np.zeros(1), h_pos, np.zeros((1, 1, 2)),
+                    np.full((1, 1), 0.3), np.ones((1, 1), bool), state.hits, state.misses, state.confirmed,
+                    state.fp_left, state.fp_pos, *outs)
+        return bool(outs[4][0, 0])
+
+    ended = [step(inside) for _ in range(3)] + [step(outside) for _ in range(5)]
+    assert ended == [False] * 5 + [forget] + [False] * 2  # flagged once, at the third missed step
+    assert [step(outside) for _ in range(3)] == [False] * 3  # an unconfirmed track has nothing to forget
+    assert SensingConfig(forget_lost=True).is_identity is False and SensingConfig().is_identity
+
+
+def test_forget_lost_clears_the_memory_of_a_person_out_of_view():
+    """In the simulator, with forget_lost a person who left the view for longer than max_age is
+    unknown again (mask 0, the dummy position); without it the paper's memory keeps them."""
+    base = load_sim_config("turtlebot")
+    masks = {}
+    for forget in (False, True):
+        cfg = dataclasses.replace(base, sensing=SensingConfig(max_age=0.5, forget_lost=forget))
+        sim = BatchCrowdSim(cfg, 16)
+        obs = sim.reset(seeds=range(16))
+        seen = np.zeros((16, cfg.humans.num_humans), bool)
+        for _ in range(40):
+            obs, *_ = sim.step(np.tile([0.0, 1.0], (16, 1)))  # turning on the spot: people come and go
+            seen |= obs["visible"] > 0.5
+        masks[forget] = (obs["spatial_mask"] > 0.5, obs["visible"] > 0.5, seen)
+    kept, _, seen = masks[False]
+    assert np.array_equal(kept, seen)  # the paper's memory: everyone seen is still known
+    known, visible, seen = masks[True]
+    assert np.all(known <= seen) and np.all(visible <= known) and (known < seen).any()
+
+
 def test_false_positives_appear_at_their_rate_in_free_slots_and_inside_the_view():
     n = 3000
     cfg = SensingConfig(false_positive_rate=0.8, false_positive_duration=0.5, max_range=6.0)

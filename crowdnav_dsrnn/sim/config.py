@@ -225,6 +225,11 @@ class SensingConfig:
     """Seconds a phantom person stays published."""
     latency: float = 0.0
     """Seconds between the moment an image is taken and its humans reach the policy."""
+    forget_lost: bool = False
+    """A confirmed track missed for more than ``max_age`` is forgotten: its slot's memory is
+    cleared (the person is unknown until tracked again), as perception_node ends the track and
+    the policy node frees its slot. False (the paper's simulator): a person once seen stays in
+    memory, extrapolated at its last velocity."""
     source: str = ""
     """Where the parameters come from (for example the fit that produced them); informational."""
 
@@ -258,7 +263,7 @@ class SensingConfig:
                 and all(p == 1.0 for p in self.detection_prob + self.start_prob)
                 and all(s == 0.0 for s in self.position_noise)
                 and self.confirm_delay == 0.0 and self.id_switch_rate == 0.0
-                and self.false_positive_rate == 0.0 and self.latency == 0.0)
+                and self.false_positive_rate == 0.0 and self.latency == 0.0 and not self.forget_lost)
 
     def bin_index(self, distance: np.ndarray) -> np.ndarray:
         """Range bin of each distance."""

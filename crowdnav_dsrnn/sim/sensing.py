@@ -13,7 +13,8 @@ Per step and per human slot, :func:`sense_batch` decides
    detected in the previous step, ``start_prob`` when it was not (detections come in runs);
 3. **tracking**: a new track is published only after ``confirm_delay`` seconds of detections in a
    row (the tracker's ``n_init``); a confirmed track missed for at most ``max_age`` seconds is
-   published again at its next detection, a longer gap loses it (confirmation starts over);
+   published again at its next detection, a longer gap loses it (confirmation starts over; with
+   ``forget_lost`` the slot's memory is cleared then, as perception_node ends the track);
    a published track changes identity with rate ``id_switch_rate`` per second (the slot's
    memory is forgotten, as for a new track);
 4. **measurement**: the published position is the position ``latency`` seconds ago (extrapolated
@@ -47,7 +48,8 @@ from crowdnav_dsrnn.sim.kernels import rng_uniform
 
 # Indices into the sensing parameter vector.
 (S_FOV, S_CAM_YAW, S_MIN_RANGE, S_MAX_RANGE, S_OCCLUSION, S_OCC_THRESHOLD, S_OCC_RAYS, S_CONFIRM_STEPS,
- S_MAX_AGE_STEPS, S_SWITCH_PROB, S_FP_PROB, S_FP_STEPS, S_LATENCY, S_FP_FAR, NUM_SENSING_PARAMS) = range(15)
+ S_MAX_AGE_STEPS, S_SWITCH_PROB, S_FP_PROB, S_FP_STEPS, S_LATENCY, S_FP_FAR, S_FORGET_LOST,
+ NUM_SENSING_PARAMS) = range(16)
 
 
 def pack_sensing(config: SensingConfig, fov: float, camera_yaw: float, dt: float):
@@ -68,6 +70,7 @@ def pack_sensing(config: SensingConfig, fov: float, camera_yaw: float, dt: float
     sp[S_FP_STEPS] = max(1, int(round(config.false_positive_duration / dt)))
     sp[S_LATENCY] = config.latency
     sp[S_FP_FAR] = config.max_range if config.max_range > 0 else 6.0
+    sp[S_FORGET_LOST] = 1.0 if config.forget_lost else 0.0
     edges = np.asarray(config.range_bins, dtype=np.float64)
     pdet = np.asarray(config.detection_prob or (1.0,) * nb, dtype=np.float64)
     pstart = np.asarray(config.start_prob or tuple(pdet), dtype=np.float64)
@@ -164,6 +167,7 @@ def sense_batch(sp, edges, pdet, pstart, noise, mask, rng, r_pos, r_theta, h_pos
     full_fov = fov >= 2.0 * math.pi - 1e-12
     confirm_steps = int(sp[S_CONFIRM_STEPS])
     max_age_steps = int(sp[S_MAX_AGE_STEPS])
+    forget_lost = sp[S_FORGET_LOST] > 0.5
     latency = sp[S_LATENCY]
     n_rays = int(sp[S_OCC_RAYS])
     ox = np.empty(n)
@@ -249,6 +253,8 @@ def sense_batch(sp, edges, pdet, pstart, noise, mask, rng, r_pos, r_theta, h_pos
             else:
                 misses[i, j] += 1
                 if not confirmed[i, j] or misses[i, j] > max_age_steps:
+                    if forget_lost and confirmed[i, j]:
+                        out_switch[i, j] = True  # the track ended: the slot's memory goes with it
                     confirmed[i, j] = False
                     hits[i, j] = 0
             if not (detected and confirmed[i, j]):
