@@ -171,6 +171,13 @@ def build_parser() -> argparse.ArgumentParser:
     add_deploy_arguments(deploy)
     deploy.set_defaults(func=_main_deploy)
 
+    reference = subparsers.add_parser("reference", help="the paper's grid under the reference code's rules "
+                                      "(results/reference/<experiment>/<method>.json)")
+    from crowdnav_dsrnn.eval.reference import add_reference_arguments, main_reference
+
+    add_reference_arguments(reference)
+    reference.set_defaults(func=main_reference)
+
     real = subparsers.add_parser("real-crowds", help="every shipped method among the recorded ETH/UCY pedestrians "
                                  "(results/real/<scene>/<method>.json)")
     from crowdnav_dsrnn.eval.real_crowds import add_real_crowds_arguments, main_real_crowds

@@ -465,3 +465,35 @@ def test_a_human_grazing_the_robot_between_two_states(reference):
         assert outcome == K.RUNNING and sim.min_dist[0] == pytest.approx(end_gap)
     else:
         assert outcome == K.COLLISION and sim.min_dist[0] == pytest.approx(0.56 - 0.6)
+
+
+def test_reference_command_writes_the_grid_per_flag_and_the_report_section(tmp_path, capsys):
+    """crowdnav reference: ORCA on fov90 under the reference rules and under each switch alone, on
+    the same cases as our rules' file; the section shows the change from ours per switch."""
+    import json
+
+    from crowdnav_dsrnn.cli import main
+    from crowdnav_dsrnn.eval.reference import reference_markdown
+    from crowdnav_dsrnn.sim.config import FIDELITY_FLAGS
+
+    results = tmp_path / "results"
+    assert main(["evaluate", "--method", "orca", "--experiment", "fov90", "--episodes", "8", "--quiet",
+                 "--out", str(results / "fov90" / "orca.json")]) == 0
+    args = ["reference", "--per-flag", "--methods", "orca", "--experiments", "fov90", "--episodes", "8",
+            "--results", str(results), "--quiet"]
+    assert main(args) == 0
+    ours = json.loads((results / "fov90" / "orca.json").read_text())
+    ref = json.loads((results / "reference" / "fov90" / "orca.json").read_text())
+    assert ref["sim_config"]["fidelity"] == {flag: True for flag in FIDELITY_FLAGS}
+    assert ref["fidelity_preset"] == "reference" and [r["seed"] for r in ref["records"]] == list(range(1000, 1008))
+    for flag in FIDELITY_FLAGS:
+        alone = json.loads((results / "reference" / flag / "fov90" / "orca.json").read_text())
+        assert alone["sim_config"]["fidelity"] == {f: f == flag for f in FIDELITY_FLAGS}
+    capsys.readouterr()
+    assert main(args) == 0
+    assert "wrote 0 files" in capsys.readouterr().out  # up to date
+    text = reference_markdown(results)
+    row = next(line for line in text.splitlines() if line.startswith("| ORCA |"))
+    assert f"{ref['success_rate']:.2f}, {ref['nav_time_s']:.2f} s ({ref['success_rate'] - ours['success_rate']:+.2f})" in row
+    assert all(f"| `{flag}` |" in text for flag in FIDELITY_FLAGS)
+    assert reference_markdown(tmp_path / "none") == ""

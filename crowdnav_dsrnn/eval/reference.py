@@ -1,0 +1,180 @@
+"""The paper's grid under the reference code's rules (issue 16): ``crowdnav reference``.
+
+Every method of the grid that has results under our rules (``results/<experiment>/<method>.json``:
+ORCA, SF and the shipped models of :data:`~crowdnav_dsrnn.eval.registry.MODEL_FILES`) is
+evaluated again on the same 500 test cases with ``--fidelity reference`` (every switch of
+:class:`~crowdnav_dsrnn.sim.config.FidelityConfig` on; a model keeps the heading rule it was
+trained with, :func:`~crowdnav_dsrnn.methods.with_model_convention`), into
+``results/reference/<experiment>/<method>.json``; with ``--per-flag``, once more with each switch
+alone, into ``results/reference/<flag>/<experiment>/<method>.json``, which says how much each
+difference moves success and navigation time. The same evaluation, one cell at a time:
+``crowdnav evaluate --method X | --model M --experiment E --fidelity reference --out F``.
+
+The report's "Reference protocol" section (:func:`reference_markdown`) is made from those files.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any
+
+from crowdnav_dsrnn.eval.registry import EXPERIMENT_LABELS, METHOD_LABELS, METHODS, MODEL_FILES, load_results
+from crowdnav_dsrnn.paths import EXPERIMENTS
+from crowdnav_dsrnn.sim.config import FIDELITY_FLAGS
+
+REFERENCE_DIR = "reference"
+"""Under the results directory."""
+ALL = "reference"
+"""The preset with every switch on: ``results/reference/<experiment>/<method>.json``."""
+
+
+def fidelity_dir(results_dir: Path, fidelity: str) -> Path:
+    """Where the results of ``fidelity`` (:data:`ALL` or one flag) go."""
+    base = results_dir / REFERENCE_DIR
+    return base if fidelity == ALL else base / fidelity
+
+
+def grid_methods(models_dir: Path | None) -> list[tuple[str, str, str]]:
+    """(method, experiment, spec) of every cell of the grid that can be played: ORCA and SF on
+    every experiment, each shipped model (found in ``models_dir``) on the experiments it serves."""
+    cells = [(m, e, m) for e in EXPERIMENTS for m in ("orca", "sf")]
+    if models_dir is not None:
+        cells += [(m, e, str(models_dir / f)) for (m, e), f in MODEL_FILES.items() if (models_dir / f).is_file()]
+    return sorted(cells, key=lambda c: (EXPERIMENTS.index(c[1]), METHODS.index(c[0])))
+
+
+def evaluate_reference(cells: list[tuple[str, str, str]], results_dir: Path, fidelities: list[str], episodes: int,
+                       force: bool = False, progress: bool = True) -> list[Path]:
+    """Evaluate each cell under each fidelity whose file is missing or stale (another checkpoint
+    step or number of episodes); returns the files written."""
+    from crowdnav_dsrnn.eval.evaluate import evaluate, format_summary, write_summary
+    from crowdnav_dsrnn.eval.registry import result_path
+    from crowdnav_dsrnn.methods import load_method
+
+    written = []
+    for fidelity in fidelities:
+        for method, experiment, spec in cells:
+            out = result_path(fidelity_dir(results_dir, fidelity), method, experiment)
+            resolved = load_method(spec, experiment, None, fidelity)
+            step = int(resolved.meta["global_step"]) if resolved.meta is not None else None
+            if out.is_file() and not force:
+                old = json.loads(out.read_text(encoding="utf-8"))
+                if old.get("episodes") == episodes and old.get("model_global_step") == step:
+                    continue
+            extra: dict[str, Any] = {**resolved.extra, "fidelity_preset": fidelity}
+            if step is not None:
+                extra.update(model=f"models/{Path(spec).name}", model_global_step=step)
+            summary = evaluate(resolved.policy, resolved.sim_config, method=method, experiment=experiment,
+                               episodes=episodes, progress=progress, extra=extra)
+            print(f"{fidelity:>18s}  {format_summary(summary)}", flush=True)
+            written.append(write_summary(summary, out))
+    return written
+
+
+def same_cases(a: dict | None, b: dict | None) -> bool:
+    """Both summaries exist and played the same test cases (first case and number)."""
+    return (a is not None and b is not None and a.get("episodes") == b.get("episodes")
+            and a.get("first_case", 0) == b.get("first_case", 0))
+
+
+def _cell(ours: dict | None, ref: dict | None) -> str:
+    if ref is None:
+        return "not yet"
+    nav = ref["nav_time_s"]
+    text = f"{ref['success_rate']:.2f}, {'–' if nav is None else f'{nav:.2f}'} s"
+    if same_cases(ours, ref):
+        text += f" ({ref['success_rate'] - ours['success_rate']:+.2f})"
+    return text
+
+
+def reference_markdown(results_dir: Path) -> str:
+    """The "Reference protocol" section ('' without ``results/reference/``): success and navigation
+    time under the reference rules, the change from ours, and per flag what it moves."""
+    base = results_dir / REFERENCE_DIR
+    if not base.is_dir():
+        return ""
+    ours = load_results(results_dir)
+    ref = load_results(base)
+    if not ref:
+        return ""
+    episodes = next(iter(ref.values()))["episodes"]
+    lines = ["## Reference protocol", "",
+             "The same test cases under the reference code's rules (`--fidelity reference`, every switch of "
+             "`FidelityConfig` on; a model keeps the heading rule it was trained with). Success, navigation time, "
+             f"and in parentheses the change in success from our rules on the same cases; {episodes} test cases; "
+             "`crowdnav reference` writes `results/reference/<experiment>/<method>.json`.", "",
+             "| method | " + " | ".join(EXPERIMENT_LABELS[e] for e in EXPERIMENTS) + " |",
+             "|" + "---|" * (len(EXPERIMENTS) + 1)]
+    for m in METHODS:
+        if not any((m, e) in ref for e in EXPERIMENTS):
+            continue
+        lines.append(f"| {METHOD_LABELS[m]} | " + " | ".join(_cell(ours.get((m, e)), ref.get((m, e)))
+                                                          for e in EXPERIMENTS) + " |")
+    flags = [f for f in FIDELITY_FLAGS if (base / f).is_dir()]
+    if flags:
+        lines += ["", "What each difference moves on its own (`crowdnav reference --per-flag`): the change in "
+                  "success and in navigation time (s) from our rules, per method, over the experiments with "
+                  "results (mean):", "",
+                  "| switch | " + " | ".join(METHOD_LABELS[m] for m in METHODS
+                                           if any((m, e) in ref for e in EXPERIMENTS)) + " |",
+                  "|" + "---|" * (1 + sum(any((m, e) in ref for e in EXPERIMENTS) for m in METHODS))]
+        for flag in flags:
+            alone = load_results(base / flag)
+            cells = []
+            for m in METHODS:
+                if not any((m, e) in ref for e in EXPERIMENTS):
+                    continue
+                pairs = [(ours[(m, e)], alone[(m, e)]) for e in EXPERIMENTS
+                         if same_cases(ours.get((m, e)), alone.get((m, e)))]
+                cells.append(_mean_delta(pairs))
+            lines.append(f"| `{flag}` | " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
+def _mean_delta(pairs: list[tuple[dict, dict]]) -> str:
+    if not pairs:
+        return "not yet"
+    ds = sum(b["success_rate"] - a["success_rate"] for a, b in pairs) / len(pairs)
+    navs = [(a["nav_time_s"], b["nav_time_s"]) for a, b in pairs
+            if a["nav_time_s"] is not None and b["nav_time_s"] is not None]
+    dt = sum(b - a for a, b in navs) / len(navs) if navs else None
+    return f"{ds:+.3f}, {'–' if dt is None else f'{dt:+.2f} s'}"
+
+
+def main_reference(args) -> int:
+    """``crowdnav reference``."""
+    from crowdnav_dsrnn.paths import models_dir
+
+    cells = grid_methods(Path(args.models) if args.models else models_dir())
+    if args.methods:
+        wanted = set(args.methods.split(","))
+        unknown = sorted(wanted - set(METHODS))
+        if unknown:
+            raise SystemExit(f"error: unknown --methods {unknown}; choose from {', '.join(METHODS)}")
+        cells = [c for c in cells if c[0] in wanted]
+    if args.experiments:
+        wanted = set(args.experiments.split(","))
+        unknown = sorted(wanted - set(EXPERIMENTS))
+        if unknown:
+            raise SystemExit(f"error: unknown --experiments {unknown}; choose from {', '.join(EXPERIMENTS)}")
+        cells = [c for c in cells if c[1] in wanted]
+    fidelities = [ALL, *FIDELITY_FLAGS] if args.per_flag else [ALL]
+    written = evaluate_reference(cells, Path(args.results), fidelities, args.episodes, force=args.force,
+                                 progress=not args.quiet)
+    print(f"wrote {len(written)} files under {Path(args.results) / REFERENCE_DIR}")
+    return 0
+
+
+def add_reference_arguments(parser) -> None:
+    from crowdnav_dsrnn.argtypes import positive_int
+
+    parser.add_argument("--per-flag", action="store_true",
+                        help=f"also each switch alone ({', '.join(FIDELITY_FLAGS)}): results/reference/<flag>/")
+    parser.add_argument("--methods", help=f"comma-separated from {', '.join(METHODS)} (default: all with a model)")
+    parser.add_argument("--experiments", help=f"comma-separated from {', '.join(EXPERIMENTS)} (default: all)")
+    parser.add_argument("--episodes", type=positive_int, default=500, help="test cases (default 500)")
+    parser.add_argument("--results", default="results", help="results directory (files go to <results>/reference/)")
+    parser.add_argument("--models", help="directory of shipped models (default: the package's models/)")
+    parser.add_argument("--force", action="store_true", help="evaluate again even where the file is up to date")
+    parser.add_argument("--quiet", action="store_true", help="no progress bars")
