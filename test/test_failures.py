@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -110,9 +111,16 @@ def test_the_command_replays_an_evaluations_failures(tmp_path, capsys):
     failed = [r for r in summary["records"] if r["outcome"] != "success"]
     assert failed, "ORCA fails some of the first 12 FoV 90 cases"
     out = tmp_path / "deploy" / "failures" / "orca_sim.json"
-    assert main(["failures", str(evaluation), "--out", str(out), "--quiet"]) == 0
+    gifs = tmp_path / "gifs"
+    assert main(["failures", str(evaluation), "--out", str(out), "--gifs", str(gifs), "--quiet"]) == 0
     data = json.loads(out.read_text())
     assert [c["seed"] for c in data["cases"]] == [r["seed"] for r in failed]
+    # One GIF per (outcome, class), of its first case, named after it.
+    classes = list(dict.fromkeys((c["outcome"], c["class"]) for c in data["cases"]))
+    drawn = [c for c in data["cases"] if "gif" in c]
+    assert [(c["outcome"], c["class"]) for c in drawn] == classes
+    assert sorted(p.name for p in gifs.iterdir()) == sorted(Path(c["gif"]).name for c in drawn)
+    assert all(Path(c["gif"]).name.startswith(f"fov90_orca_case{c['case']}_") for c in drawn)
     assert all(c["class"] != "replay differs" for c in data["cases"])
     assert sum(data["counts"]["collision"].get(k, 0) for k in
                ("never seen", "left the view", "came into view late", "in view")) == summary["collision_rate"] * 12

@@ -119,9 +119,13 @@ def classify_timeout(frames: list[dict]) -> dict[str, Any]:
     return {"class": klass, "moved_last_10s_m": moved, "goal_distance_m": to_goal}
 
 
-def replay_failures(summary: dict[str, Any], limit: int | None = None, progress: bool = True) -> dict[str, Any]:
+def replay_failures(summary: dict[str, Any], limit: int | None = None, progress: bool = True,
+                    gif_dir: Path | None = None, gif_stem: str = "failure") -> dict[str, Any]:
     """Re-play and classify the failed cases of the evaluation ``summary`` (its ``records``,
-    ``sim_config`` and ``model`` or ``method``); returns the failures JSON (see the module doc)."""
+    ``sim_config`` and ``model`` or ``method``); returns the failures JSON (see the module doc).
+
+    ``gif_dir``: also write a GIF of the first case of each (outcome, class) there,
+    ``<gif_stem>_case<k>_<class>.gif`` (its path in the case's ``gif``)."""
     from tqdm import tqdm
 
     from crowdnav_dsrnn.eval.record import record_episode
@@ -138,6 +142,7 @@ def replay_failures(summary: dict[str, Any], limit: int | None = None, progress:
     failed = [r for r in records if r["outcome"] != "success"][:limit]
     env = CrowdSimEnv(method.sim_config)
     cases = []
+    drawn: set[tuple[str, str]] = set()
     for r in tqdm(failed, desc="re-playing failures", unit="episode", disable=not progress):
         episode = record_episode(env, method.policy, int(r["seed"]))
         case = {"case": r.get("case"), "seed": int(r["seed"]), "outcome": r["outcome"], "time": episode.time}
@@ -148,6 +153,14 @@ def replay_failures(summary: dict[str, Any], limit: int | None = None, progress:
             case.update(classify_collision(episode.frames, method.sim_config.robot.camera_yaw))
         else:
             case.update(classify_timeout(episode.frames))
+        key = (case["outcome"], case["class"])
+        if gif_dir is not None and key not in drawn:
+            drawn.add(key)
+            from crowdnav_dsrnn.sim.render import save_gif
+
+            name = f"{gif_stem}_case{case['case']}_{case['outcome']}_{case['class'].replace(' ', '_')}.gif"
+            title = f"{summary.get('method')} {summary.get('experiment')} case {case['case']}: {case['class']}"
+            case["gif"] = str(save_gif(episode.frames, Path(gif_dir) / name, title, stride=2, fps=4.0))
         cases.append(case)
     return {"source": {k: summary.get(k) for k in ("method", "experiment", "model", "episodes", "first_case",
                                                     "success_rate", "collision_rate", "timeout_rate")},
@@ -200,7 +213,8 @@ def main_failures(args) -> int:
     except (OSError, json.JSONDecodeError) as exc:
         raise SystemExit(f"error: {path}: not an evaluation summary ({exc})") from None
     try:
-        data = replay_failures(summary, args.limit, progress=not args.quiet)
+        data = replay_failures(summary, args.limit, progress=not args.quiet,
+                               gif_dir=Path(args.gifs) if args.gifs else None, gif_stem=f"{summary.get('experiment', 'eval')}_{path.stem}")
     except (KeyError, ValueError) as exc:
         raise SystemExit(f"error: {path}: {exc}") from None
     data["source"]["file"] = str(path)
@@ -216,4 +230,5 @@ def add_failures_arguments(parser) -> None:
     parser.add_argument("evaluation", help="an evaluation summary with records (crowdnav evaluate --out F)")
     parser.add_argument("--out", help="write the classified cases (JSON)")
     parser.add_argument("--limit", type=positive_int, help="re-play at most this many failures")
+    parser.add_argument("--gifs", metavar="DIR", help="also write a GIF of the first case of each class into DIR")
     parser.add_argument("--quiet", action="store_true", help="no progress bar")

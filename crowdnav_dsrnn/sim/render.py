@@ -54,7 +54,20 @@ def draw_frame(ax, frames: Sequence[dict], index: int = -1, title: str | None = 
     robot_path = np.array([f["robot_pos"] for f in upto])
     ax.plot(robot_path[:, 0], robot_path[:, 1], "-", color="goldenrod", lw=1.5, zorder=2)
     n_h = len(frame["human_pos"])
-    if n_h and len(upto) > 1 and all(len(f["human_pos"]) == n_h for f in upto):
+    if n_h and len(upto) > 1 and "human_slots" in frame:
+        # Recorded people come and go: each person's trail, by slot, since it last entered (a slot
+        # takes a new person only after an empty step).
+        for j, slot in enumerate(frame["human_slots"]):
+            path = []
+            for f in reversed(upto):
+                where = np.flatnonzero(f["human_slots"] == slot)
+                if not len(where):
+                    break
+                path.append(f["human_pos"][where[0]])
+            if len(path) > 1 and not frame["human_static"][j]:
+                path = np.asarray(path)
+                ax.plot(path[:, 0], path[:, 1], "-", color="0.6", lw=0.8, zorder=1)
+    elif n_h and len(upto) > 1 and all(len(f["human_pos"]) == n_h for f in upto):
         human_paths = np.stack([f["human_pos"] for f in upto])  # (T, n, 2)
         for j in range(n_h):
             if not frame["human_static"][j]:
