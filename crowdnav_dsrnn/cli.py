@@ -171,6 +171,12 @@ def build_parser() -> argparse.ArgumentParser:
     add_deploy_arguments(deploy)
     deploy.set_defaults(func=_main_deploy)
 
+    merge = subparsers.add_parser("merge", help="one summary of an evaluation run in pieces on consecutive cases")
+    from crowdnav_dsrnn.eval.evaluate import add_merge_arguments, main_merge
+
+    add_merge_arguments(merge)
+    merge.set_defaults(func=main_merge)
+
     reference = subparsers.add_parser("reference", help="the paper's grid under the reference code's rules "
                                       "(results/reference/<experiment>/<method>.json)")
     from crowdnav_dsrnn.eval.reference import add_reference_arguments, main_reference

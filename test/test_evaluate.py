@@ -222,3 +222,50 @@ def test_every_documented_subcommand_is_registered():
     choices = parser._subparsers._group_actions[0].choices
     for name in ("sim", "train", "evaluate", "graph", "report", "curve", "export", "demo", "version"):
         assert name in choices, name
+
+
+def test_merge_joins_consecutive_pieces_into_the_whole_evaluation(tmp_path, capsys):
+    """crowdnav merge: ORCA on cases 0..3 and 4..9 merged equals ORCA on 0..9; pieces of another
+    method, with a gap or an overlap are one-line errors."""
+    paths = {}
+    for name, first, n in (("a", 4, 6), ("b", 0, 4), ("whole", 0, 10), ("gap", 5, 3)):
+        paths[name] = tmp_path / f"{name}.json"
+        assert main(["evaluate", "--method", "orca", "--experiment", "fov90", "--episodes", str(n), "--first-case",
+                     str(first), "--quiet", "--out", str(paths[name])]) == 0
+    out = tmp_path / "merged.json"
+    assert main(["merge", str(paths["a"]), str(paths["b"]), "--out", str(out)]) == 0
+    merged, whole = json.loads(out.read_text()), json.loads(paths["whole"].read_text())
+    assert merged["records"] == whole["records"] and merged["episodes"] == 10 and merged["first_case"] == 0
+    for key in ("success_rate", "collision_rate", "timeout_rate", "nav_time_s", "discounted_return"):
+        assert merged[key] == pytest.approx(whole[key])
+    assert [p["first_case"] for p in merged["merged_from"]] == [0, 4]
+    capsys.readouterr()
+    assert main(["merge", str(paths["b"]), str(paths["gap"]), "--out", str(tmp_path / "x.json")]) == 2
+    assert "not followed by 5" in capsys.readouterr().err
+    sf = tmp_path / "sf.json"
+    assert main(["evaluate", "--method", "sf", "--experiment", "fov90", "--episodes", "6", "--first-case", "4",
+                 "--quiet", "--out", str(sf)]) == 0
+    capsys.readouterr()
+    assert main(["merge", str(paths["b"]), str(sf), "--out", str(tmp_path / "x.json")]) == 2
+    err = capsys.readouterr().err
+    assert "differ in 'method'" in err and len(err.strip().splitlines()) == 1
+
+
+def test_merged_perception_adds_counts_and_weights_per_frame_figures():
+    from crowdnav_dsrnn.eval.evaluate import merge_summaries
+
+    def part(first, frames, recall, published):
+        record = {"outcome": "success", "time": 10.0, "path_length": 8.0, "time_in_discomfort": 0.0,
+                  "mean_dist_in_discomfort": 0.0, "discounted_return": 1.0, "heading_change": 0.5, "case": first}
+        return {"method": "m", "experiment": "turtlebot", "mode": "realtime", "episodes": 1, "first_case": first,
+                "wall_time_s": 5.0, "records": [record],
+                "perception": {"node": {"frames": frames, "totals": {"published": published}, "skipped": {"no pose": 1},
+                                        "unpaired_images": 0, "seconds_per_frame_mean": 0.1,
+                                        "seconds_per_frame_p90": 0.2},
+                               "accuracy": {"frames": frames, "recall_in_view": recall}}}
+
+    merged = merge_summaries([part(1, 300, 0.5, 7), part(0, 100, 0.1, 3)])
+    assert merged["perception"]["node"]["frames"] == 400 and merged["perception"]["node"]["totals"]["published"] == 10
+    assert merged["perception"]["node"]["skipped"] == {"no pose": 2}
+    assert merged["perception"]["accuracy"]["recall_in_view"] == pytest.approx(0.4)
+    assert merged["wall_time_s"] == 10.0 and [r["case"] for r in merged["records"]] == [0, 1]

@@ -14,6 +14,7 @@ zara1, zara2); test case k is then the replay case of seed 1000 + k, and the sum
 
 from __future__ import annotations
 
+import json
 import math
 import time
 from pathlib import Path
@@ -81,6 +82,94 @@ def evaluate(policy, sim_config: SimConfig, *, method: str, experiment: str, epi
         "records": records,
     }
     return json_safe(summary)
+
+
+MERGE_KEYS = ("method", "experiment", "runner", "humans", "mode", "model", "model_global_step")
+"""Keys that must agree between the parts of a merged evaluation."""
+
+
+def merge_summaries(parts: list[dict[str, Any]]) -> dict[str, Any]:
+    """One summary of evaluations run in pieces on consecutive test cases (``--first-case``):
+    records concatenated, rates and means recomputed (:func:`summarize`), wall times added. A ROS
+    graph run's ``perception`` block is merged by adding its counts and weighting its per-frame
+    figures by frames (``perception["merged"]`` says so).
+
+    Raises
+    ------
+    ValueError
+        Parts of different methods, experiments, modes or models, or cases that are not
+        consecutive (a gap or an overlap), naming the first mismatch.
+    """
+    if not parts:
+        raise ValueError("nothing to merge")
+    parts = sorted(parts, key=lambda p: p["first_case"])
+    for key in MERGE_KEYS:
+        values = {json.dumps(p.get(key)) for p in parts}
+        if len(values) > 1:
+            raise ValueError(f"the parts differ in {key!r}: {sorted(values)}")
+    for a, b in zip(parts, parts[1:]):
+        if a["first_case"] + a["episodes"] != b["first_case"]:
+            raise ValueError(f"cases {a['first_case']}..{a['first_case'] + a['episodes'] - 1} are not followed "
+                             f"by {b['first_case']}..: give consecutive pieces")
+    records = [r for p in parts for r in p["records"]]
+    merged = {**{k: v for k, v in parts[0].items() if k != "records"}, "episodes": len(records),
+              **summarize(records), "wall_time_s": round(sum(p.get("wall_time_s") or 0.0 for p in parts), 2),
+              "merged_from": [{"first_case": p["first_case"], "episodes": p["episodes"],
+                               "wall_time_s": p.get("wall_time_s")} for p in parts]}
+    if all("perception" in p for p in parts):
+        merged["perception"] = _merge_perception([p["perception"] for p in parts])
+    merged["records"] = records
+    return json_safe(merged)
+
+
+def _merge_perception(blocks: list[dict[str, Any]]) -> dict[str, Any]:
+    def add(dicts):
+        out: dict[str, Any] = {}
+        for d in dicts:
+            for k, v in d.items():
+                out[k] = add([out.get(k, {}), v]) if isinstance(v, dict) else out.get(k, 0) + v
+        return out
+
+    def weighted(values_frames):
+        total = sum(f for _, f in values_frames)
+        return round(sum(v * f for v, f in values_frames) / total, 4) if total else None
+
+    node = [b["node"] for b in blocks]
+    acc = [b["accuracy"] for b in blocks]
+    merged_node = {"frames": sum(n["frames"] for n in node), "totals": add([n["totals"] for n in node]),
+                   "skipped": add([n["skipped"] for n in node]),
+                   "unpaired_images": sum(n["unpaired_images"] for n in node)}
+    for key in ("seconds_per_frame_mean", "seconds_per_frame_p90"):
+        merged_node[key] = weighted([(n[key], n["frames"]) for n in node])
+    merged_acc = {"frames": sum(a["frames"] for a in acc)}
+    for key in acc[0]:
+        if key != "frames":
+            merged_acc[key] = weighted([(a[key], a["frames"]) for a in acc])
+    return {"node": merged_node, "accuracy": merged_acc,
+            "merged": f"{len(blocks)} parts: counts added, per-frame figures (p90 and medians included) "
+                      "weighted by frames"}
+
+
+def main_merge(args) -> int:
+    """``crowdnav merge A.json B.json ... --out F``."""
+    parts = []
+    for path in args.parts:
+        try:
+            parts.append(json.loads(Path(path).read_text(encoding="utf-8")))
+        except (OSError, json.JSONDecodeError) as exc:
+            raise SystemExit(f"error: {path}: not an evaluation summary ({exc})") from None
+    try:
+        merged = merge_summaries(parts)
+    except (KeyError, ValueError) as exc:
+        raise SystemExit(f"error: {exc}") from None
+    print(format_summary(merged))
+    print(f"wrote {write_summary(merged, args.out)}")
+    return 0
+
+
+def add_merge_arguments(parser) -> None:
+    parser.add_argument("parts", nargs="+", help="evaluation summaries of consecutive test cases (with records)")
+    parser.add_argument("--out", required=True, help="the merged summary (JSON)")
 
 
 def write_summary(summary: dict[str, Any], path: str | Path) -> Path:
