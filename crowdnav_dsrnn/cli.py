@@ -102,6 +102,13 @@ def _main_deploy(args) -> int:
     return main_deploy(args, closed_loop=closed_loop)
 
 
+def _register(subparsers, name: str, add_arguments, run, help_text: str) -> None:
+    """Subcommand ``name`` with the arguments ``add_arguments(parser)`` declares, run by ``run(args)``."""
+    command = subparsers.add_parser(name, help=help_text)
+    add_arguments(command)
+    command.set_defaults(func=run)
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser with every subcommand registered."""
     from crowdnav_dsrnn.eval.evaluate import FIDELITY_HELP
@@ -132,82 +139,52 @@ def build_parser() -> argparse.ArgumentParser:
     subparsers.add_parser(
         "train-dvl", help="train CADRL / OM-SARL / RGL by Deep V-Learning (crowdnav train-dvl --help for options)")
 
-    evaluate = subparsers.add_parser("evaluate", help="run a method on an experiment's test cases, write a summary JSON")
-    from crowdnav_dsrnn.eval.evaluate import add_evaluate_arguments, main_evaluate
-
-    add_evaluate_arguments(evaluate)
-    evaluate.set_defaults(func=main_evaluate)
-
-    graph = subparsers.add_parser("graph", help="the whole ROS graph (three node processes) on simulator test cases")
+    from crowdnav_dsrnn.eval.deploy import add_deploy_arguments
+    from crowdnav_dsrnn.eval.evaluate import add_evaluate_arguments, add_merge_arguments, main_evaluate, main_merge
+    from crowdnav_dsrnn.eval.failures import add_failures_arguments, main_failures
+    from crowdnav_dsrnn.eval.perception_fit import add_perception_fit_arguments, main_perception_fit
+    from crowdnav_dsrnn.eval.real_crowds import add_real_crowds_arguments, main_real_crowds
+    from crowdnav_dsrnn.eval.reference import add_reference_arguments, main_reference
+    from crowdnav_dsrnn.eval.report import add_report_arguments, main_report
+    from crowdnav_dsrnn.eval.shipping import add_export_arguments, main_export
     from crowdnav_dsrnn.graph import add_graph_arguments, main_graph
-
-    add_graph_arguments(graph)
-    graph.set_defaults(func=main_graph)
-
-    replay = subparsers.add_parser("replay", help="play an MCAP bag with its clock into running nodes "
-                                   "(ros2 bag play --clock)")
     from crowdnav_dsrnn.replay import add_replay_arguments, main_replay
 
-    add_replay_arguments(replay)
-    replay.set_defaults(func=main_replay)
-
-    report = subparsers.add_parser("report", help="Fig. 5/6/7 and Table I from results/<experiment>/<method>.json")
-    from crowdnav_dsrnn.eval.report import add_report_arguments, main_report
-
-    add_report_arguments(report)
-    report.set_defaults(func=main_report)
-
-    fit = subparsers.add_parser("perception-fit", help="fit the simulator's sensing model to perception_node "
-                                "on the synthetic camera (writes config/sensing/d435_fitted.yaml)")
-    from crowdnav_dsrnn.eval.perception_fit import add_perception_fit_arguments, main_perception_fit
-
-    add_perception_fit_arguments(fit)
-    fit.set_defaults(func=main_perception_fit)
-
-    deploy = subparsers.add_parser("deploy", help="the TurtleBot deployment evaluation: sim, sim_noise and the "
-                                   "real-time closed loop (results/deploy/)")
-    from crowdnav_dsrnn.eval.deploy import add_deploy_arguments
-
-    add_deploy_arguments(deploy)
-    deploy.set_defaults(func=_main_deploy)
-
-    merge = subparsers.add_parser("merge", help="one summary of an evaluation run in pieces on consecutive cases")
-    from crowdnav_dsrnn.eval.evaluate import add_merge_arguments, main_merge
-
-    add_merge_arguments(merge)
-    merge.set_defaults(func=main_merge)
-
-    reference = subparsers.add_parser("reference", help="the paper's grid under the reference code's rules "
-                                      "(results/reference/<experiment>/<method>.json)")
-    from crowdnav_dsrnn.eval.reference import add_reference_arguments, main_reference
-
-    add_reference_arguments(reference)
-    reference.set_defaults(func=main_reference)
-
-    real = subparsers.add_parser("real-crowds", help="every shipped method among the recorded ETH/UCY pedestrians "
-                                 "(results/real/<scene>/<method>.json)")
-    from crowdnav_dsrnn.eval.real_crowds import add_real_crowds_arguments, main_real_crowds
-
-    add_real_crowds_arguments(real)
-    real.set_defaults(func=main_real_crowds)
-
-    failures = subparsers.add_parser("failures", help="re-play an evaluation's collisions and timeouts and classify them")
-    from crowdnav_dsrnn.eval.failures import add_failures_arguments, main_failures
-
-    add_failures_arguments(failures)
-    failures.set_defaults(func=main_failures)
+    for command in (
+        ("evaluate", add_evaluate_arguments, main_evaluate,
+         "run a method on an experiment's test cases, write a summary JSON"),
+        ("graph", add_graph_arguments, main_graph,
+         "the whole ROS graph (three node processes) on simulator test cases"),
+        ("replay", add_replay_arguments, main_replay,
+         "play an MCAP bag with its clock into running nodes "
+         "(ros2 bag play --clock)"),
+        ("report", add_report_arguments, main_report,
+         "Fig. 5/6/7 and Table I from results/<experiment>/<method>.json"),
+        ("perception-fit", add_perception_fit_arguments, main_perception_fit,
+         "fit the simulator's sensing model to perception_node "
+         "on the synthetic camera (writes config/sensing/d435_fitted.yaml)"),
+        ("deploy", add_deploy_arguments, _main_deploy,
+         "the TurtleBot deployment evaluation: sim, sim_noise and the "
+         "real-time closed loop (results/deploy/)"),
+        ("merge", add_merge_arguments, main_merge,
+         "one summary of an evaluation run in pieces on consecutive cases"),
+        ("reference", add_reference_arguments, main_reference,
+         "the paper's grid under the reference code's rules "
+         "(results/reference/<experiment>/<method>.json)"),
+        ("real-crowds", add_real_crowds_arguments, main_real_crowds,
+         "every shipped method among the recorded ETH/UCY pedestrians "
+         "(results/real/<scene>/<method>.json)"),
+        ("failures", add_failures_arguments, main_failures,
+         "re-play an evaluation's collisions and timeouts and classify them"),
+        ("export", add_export_arguments, main_export, "ship a run's best checkpoint with its config and curve"),
+    ):
+        _register(subparsers, *command)
 
     curve = subparsers.add_parser("curve", help="plot a run's training curve (progress.csv) as a PNG")
     curve.add_argument("run", help="run directory or progress.csv")
     curve.add_argument("--out", help="PNG path (default: next to the CSV)")
     curve.add_argument("--title", help="figure title")
     curve.set_defaults(func=_curve)
-
-    export = subparsers.add_parser("export", help="ship a run's best checkpoint with its config and curve")
-    from crowdnav_dsrnn.eval.shipping import add_export_arguments, main_export
-
-    add_export_arguments(export)
-    export.set_defaults(func=main_export)
 
     demo = subparsers.add_parser("demo", help="the README's main job")
     demo.add_argument("--episodes", type=positive_int, default=20, help="test cases run through the ROS graph")

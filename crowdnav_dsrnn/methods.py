@@ -207,3 +207,18 @@ def load_method(spec: str | os.PathLike, experiment: str | os.PathLike | SimConf
         policy, sim_config, extra = model_policy(network, trained, target)
     return Method(policy, sim_config, kind, f"{kind} model {path}", meta, extra, experiment_name(experiment, meta))
 
+
+
+def among_real_crowd(spec: str | os.PathLike, on_robot: Method, replay) -> Method:
+    """The method ``spec`` (a baseline name or a checkpoint), resolved on its robot as ``on_robot``
+    (its robot, sensing, dt and time limit are kept), among the recorded crowd ``replay`` (a
+    :class:`~crowdnav_dsrnn.sim.recordings.ReplayConfig`; :func:`~crowdnav_dsrnn.sim.replay.replay_sim_config`).
+
+    Raises
+    ------
+    FileNotFoundError
+        The recording is missing.
+    """
+    from crowdnav_dsrnn.sim.replay import replay_sim_config
+
+    return load_method(spec, replay_sim_config(on_robot.sim_config, replay), None)

@@ -56,6 +56,26 @@ def _scene(cfg: SensingConfig, num_envs: int, human=(3.0, 0.0), velocity=(0.0, 0
     return step
 
 
+INSIDE, OUTSIDE = np.array([[[3.0, 0.0]]]), np.array([[[-3.0, 0.0]]])
+"""One person in view / behind the robot (at the origin, facing +x)."""
+
+
+def _one_person(cfg: SensingConfig, published: bool):
+    """The kernel on one person whose position each call gives; returns whether the track was
+    published (``published``) or switched / ended (not ``published``) in that step."""
+    params = pack_sensing(cfg, math.radians(69.4), 0.0, 0.25)
+    state = SensingState.zeros(1, 1)
+    outs = [np.zeros((1, 1, 2)), np.zeros((1, 1, 2)), np.zeros((1, 1), bool), np.zeros((1, 1), bool),
+            np.zeros((1, 1), bool)]
+
+    def step(h_pos):
+        sense_batch(*params, np.ones(1, bool), state.rng, np.zeros((1, 2)), np.zeros(1), h_pos, np.zeros((1, 1, 2)),
+                    np.full((1, 1), 0.3), np.ones((1, 1), bool), state.hits, state.misses, state.confirmed,
+                    state.fp_left, state.fp_pos, *outs)
+        return bool(outs[3 if published else 4][0, 0])
+    return step
+
+
 def test_detection_probability_noise_and_latency_match_their_parameters():
     n = 4000
     cfg = SensingConfig(range_bins=(2.0, 4.0), detection_prob=(1.0, 0.7, 0.2), position_noise=(0.0, 0.12, 0.5),
@@ -85,21 +105,10 @@ def test_confirmation_delay_track_loss_and_identity_switches():
 
 def test_track_loss_needs_a_new_confirmation():
     cfg = SensingConfig(confirm_delay=0.5, max_age=0.5)
-    params = pack_sensing(cfg, math.radians(69.4), 0.0, 0.25)
-    state = SensingState.zeros(1, 1)
-    inside, outside = np.array([[[3.0, 0.0]]]), np.array([[[-3.0, 0.0]]])  # in view / behind the robot
-    outs = [np.zeros((1, 1, 2)), np.zeros((1, 1, 2)), np.zeros((1, 1), bool), np.zeros((1, 1), bool),
-            np.zeros((1, 1), bool)]
-
-    def step(h_pos):
-        sense_batch(*params, np.ones(1, bool), state.rng, np.zeros((1, 2)), np.zeros(1), h_pos, np.zeros((1, 1, 2)),
-                    np.full((1, 1), 0.3), np.ones((1, 1), bool), state.hits, state.misses, state.confirmed,
-                    state.fp_left, state.fp_pos, *outs)
-        return bool(outs[3][0, 0])
-
-    seq = [step(inside) for _ in range(3)] + [step(outside) for _ in range(2)] + [step(inside)]
+    step = _one_person(cfg, published=True)
+    seq = [step(INSIDE) for _ in range(3)] + [step(OUTSIDE) for _ in range(2)] + [step(INSIDE)]
     assert seq == [False, False, True, False, False, True]          # a 2-step gap: the track survives
-    seq = [step(outside) for _ in range(3)] + [step(inside) for _ in range(3)]
+    seq = [step(OUTSIDE) for _ in range(3)] + [step(INSIDE) for _ in range(3)]
     assert seq == [False, False, False, False, False, True]         # a 3-step gap: confirmed again
 
 
@@ -109,21 +118,10 @@ def test_a_lost_track_is_forgotten_only_with_forget_lost(forget):
     flagged (the simulator clears its memory, as the policy node frees a deleted track's slot)."""
     cfg = SensingConfig(confirm_delay=0.5, max_age=0.5, forget_lost=forget)
     assert cfg.is_identity is False
-    params = pack_sensing(cfg, math.radians(69.4), 0.0, 0.25)
-    state = SensingState.zeros(1, 1)
-    inside, outside = np.array([[[3.0, 0.0]]]), np.array([[[-3.0, 0.0]]])
-    outs = [np.zeros((1, 1, 2)), np.zeros((1, 1, 2)), np.zeros((1, 1), bool), np.zeros((1, 1), bool),
-            np.zeros((1, 1), bool)]
-
-    def step(h_pos):
-        sense_batch(*params, np.ones(1, bool), state.rng, np.zeros((1, 2)), np.zeros(1), h_pos, np.zeros((1, 1, 2)),
-                    np.full((1, 1), 0.3), np.ones((1, 1), bool), state.hits, state.misses, state.confirmed,
-                    state.fp_left, state.fp_pos, *outs)
-        return bool(outs[4][0, 0])
-
-    ended = [step(inside) for _ in range(3)] + [step(outside) for _ in range(5)]
+    step = _one_person(cfg, published=False)
+    ended = [step(INSIDE) for _ in range(3)] + [step(OUTSIDE) for _ in range(5)]
     assert ended == [False] * 5 + [forget] + [False] * 2  # flagged once, at the third missed step
-    assert [step(outside) for _ in range(3)] == [False] * 3  # an unconfirmed track has nothing to forget
+    assert [step(OUTSIDE) for _ in range(3)] == [False] * 3  # an unconfirmed track has nothing to forget
     assert SensingConfig(forget_lost=True).is_identity is False and SensingConfig().is_identity
 
 

@@ -239,7 +239,7 @@ def main_evaluate(args) -> int:
 def _among_real_crowd(args, resolved, experiment: str, extra: dict[str, Any]):
     """The method ``resolved`` re-resolved on its experiment's robot among the recorded crowd
     ``args.real_crowd``, the summary's experiment name, and its notes."""
-    from crowdnav_dsrnn.eval.real_crowds import among_real_crowd
+    from crowdnav_dsrnn.methods import among_real_crowd
     from crowdnav_dsrnn.sim.recordings import ReplayConfig, resolve_source
 
     given = {"frame_step": args.frame_step, "frame_id_step": args.frame_id_step, "scale": args.scale}

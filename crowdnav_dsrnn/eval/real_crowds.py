@@ -51,22 +51,13 @@ def method_label(name: str) -> str:
     return name
 
 
-def among_real_crowd(spec: str, on_robot, replay):
-    """The method ``spec`` (a baseline name or a checkpoint), resolved on its robot as ``on_robot``
-    (a :class:`~crowdnav_dsrnn.methods.Method`: its robot, sensing, dt and time limit are kept),
-    among the recorded crowd ``replay`` (a :class:`~crowdnav_dsrnn.sim.recordings.ReplayConfig`)."""
-    from crowdnav_dsrnn.methods import load_method
-    from crowdnav_dsrnn.sim.replay import replay_sim_config
-
-    return load_method(spec, replay_sim_config(on_robot.sim_config, replay), None)
-
-
 def on_own_robot(name: str, spec: str):
     """The method ``spec`` on the robot it drives among the recorded crowds: a model's training
     experiment, :data:`BASELINE_ROBOT` for a baseline."""
     from crowdnav_dsrnn.methods import BASELINE_NAMES, load_method
 
     return load_method(spec, BASELINE_ROBOT if spec in BASELINE_NAMES else None)
+
 
 
 def result_file(results_dir: Path, scene: str, method: str) -> Path:
@@ -78,6 +69,7 @@ def evaluate_real_crowds(scenes: list[str], methods: list[tuple[str, str]], resu
     """Evaluate each (scene, method) whose result file is missing or stale (another checkpoint step
     or number of episodes); returns the files written."""
     from crowdnav_dsrnn.eval.evaluate import evaluate, format_summary, write_summary
+    from crowdnav_dsrnn.methods import among_real_crowd
     from crowdnav_dsrnn.sim.recordings import ReplayConfig, resolve_source
 
     written = []
@@ -160,6 +152,7 @@ def plot_real_trajectories(results_dir: Path, models_dir: Path | None, case: int
     None without results or data."""
     from crowdnav_dsrnn.eval.figures import save_figure
     from crowdnav_dsrnn.eval.record import record_episode
+    from crowdnav_dsrnn.methods import among_real_crowd
     from crowdnav_dsrnn.seeds import case_seed
     from crowdnav_dsrnn.sim.env import CrowdSimEnv
     from crowdnav_dsrnn.sim.recordings import SCENES, ReplayConfig

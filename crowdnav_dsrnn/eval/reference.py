@@ -142,23 +142,25 @@ def _mean_delta(pairs: list[tuple[dict, dict]]) -> str:
     return f"{ds:+.3f}, {'–' if dt is None else f'{dt:+.2f} s'}"
 
 
+def _keep(cells: list[tuple[str, str, str]], column: int, given: str | None, choices: tuple[str, ...],
+          option: str) -> list[tuple[str, str, str]]:
+    """The cells whose ``column`` is among the comma-separated ``given`` (None: all of them)."""
+    if not given:
+        return cells
+    wanted = set(given.split(","))
+    unknown = sorted(wanted - set(choices))
+    if unknown:
+        raise SystemExit(f"error: unknown {option} {unknown}; choose from {', '.join(choices)}")
+    return [c for c in cells if c[column] in wanted]
+
+
 def main_reference(args) -> int:
     """``crowdnav reference``."""
     from crowdnav_dsrnn.paths import models_dir
 
     cells = grid_methods(Path(args.models) if args.models else models_dir())
-    if args.methods:
-        wanted = set(args.methods.split(","))
-        unknown = sorted(wanted - set(METHODS))
-        if unknown:
-            raise SystemExit(f"error: unknown --methods {unknown}; choose from {', '.join(METHODS)}")
-        cells = [c for c in cells if c[0] in wanted]
-    if args.experiments:
-        wanted = set(args.experiments.split(","))
-        unknown = sorted(wanted - set(EXPERIMENTS))
-        if unknown:
-            raise SystemExit(f"error: unknown --experiments {unknown}; choose from {', '.join(EXPERIMENTS)}")
-        cells = [c for c in cells if c[1] in wanted]
+    cells = _keep(cells, 0, args.methods, METHODS, "--methods")
+    cells = _keep(cells, 1, args.experiments, EXPERIMENTS, "--experiments")
     fidelities = [ALL, *FIDELITY_FLAGS] if args.per_flag else [ALL]
     written = evaluate_reference(cells, Path(args.results), fidelities, args.episodes, force=args.force,
                                  progress=not args.quiet)
