@@ -60,6 +60,18 @@ def on_own_robot(name: str, spec: str):
 
 
 
+def _table_order(name: str) -> tuple[int, int, str]:
+    """Table I's method order, then the experiment order (the Group model last)."""
+    from crowdnav_dsrnn.eval.registry import METHODS
+    from crowdnav_dsrnn.paths import EXPERIMENTS
+
+    kind = next((k for k in sorted(METHODS, key=len, reverse=True) if name == k or name.startswith(k + "_")), None)
+    if kind is None:
+        return (len(METHODS), 0, name)
+    rest = name[len(kind) + 1:]
+    return (METHODS.index(kind), EXPERIMENTS.index(rest) if rest in EXPERIMENTS else len(EXPERIMENTS), name)
+
+
 def result_file(results_dir: Path, scene: str, method: str) -> Path:
     return results_dir / REAL_DIR / scene / f"{method}.json"
 
@@ -117,8 +129,7 @@ def real_crowds_markdown(results_dir: Path, figure: Path | None = None) -> str:
     if not results:
         return ""
     scenes = [s for s in SCENES if any(k[0] == s for k in results)]
-    order = [name for name, _ in real_methods(None)] + sorted({m for _, m in results} - {"orca", "sf"})
-    methods = [m for m in dict.fromkeys(order) if any((s, m) in results for s in scenes)]
+    methods = sorted({m for _, m in results}, key=_table_order)
     some = next(iter(results.values()))
     lines = ["## Real crowds (ETH/UCY)", "",
              "Every shipped method among the recorded pedestrians of the ETH and UCY scenes (Pellegrini et al., "
