@@ -121,7 +121,8 @@ def run_graph(model: str = DEFAULT_MODEL, *, experiment: str | None = None, epis
                               first_case=first_case, episodes=episodes, real_time_factor=real_time_factor,
                               gif_path=str(Path(gif_path).resolve()) if gif_path else None, perception=perception,
                               overrides=overrides, realtime=realtime)
-        camera_yaw = float(yaml.safe_load(params.read_text())["crowdsim_node"]["ros__parameters"]["camera_rpy"][2])
+        sim_params = yaml.safe_load(params.read_text())["crowdsim_node"]["ros__parameters"]
+        camera_yaw = float(sim_params["camera_rpy"][2])
         domain = default_domain_id() if domain_id is None else int(domain_id)
         env = dict(os.environ, ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST",
                    PYTHONUNBUFFERED="1")
@@ -200,6 +201,7 @@ def run_graph(model: str = DEFAULT_MODEL, *, experiment: str | None = None, epis
         "runner": "ros_graph",
         "humans": "perception" if perception else "ground_truth",
         "mode": "realtime" if realtime else "lockstep",
+        **({"policy_phase": float(sim_params.get("policy_phase", 0.5))} if realtime else {}),
         "episodes": episodes,
         "first_case": first_case,
         **summarize(records),
@@ -328,6 +330,9 @@ def add_graph_arguments(parser) -> None:
     parser.add_argument("--record", type=Path, metavar="BAG.mcap",
                         help="record every topic the nodes publish, /clock included, into this MCAP file "
                              "(crowdnav replay plays it)")
+    parser.add_argument("--policy-phase", type=float, default=None,
+                        help="with --realtime: the fraction of a step perception has for a camera frame before the "
+                        "policy's tick (crowdsim_node policy_phase, multiples of 1/8; default 0.5)")
     parser.add_argument("--timeout", type=float, default=900.0, help="wall seconds for the whole run")
 
 
@@ -339,12 +344,16 @@ def main_graph(args) -> int:
         "crowdsim_node + localization_node"
     print(f"ROS graph: {nodes} + policy_node ({args.model}), {args.episodes} test cases")
     print(TABLE_HEADER)
+    if args.policy_phase is not None and not args.realtime:
+        print("error: --policy-phase needs --realtime (lockstep answers every state)", file=sys.stderr)
+        return 2
+    overrides = {"crowdsim_node": {"policy_phase": args.policy_phase}} if args.policy_phase is not None else None
     try:
         summary = run_graph(args.model, experiment=args.experiment, episodes=args.episodes,
                             first_case=args.first_case, gif_path=args.gif, domain_id=args.domain_id,
                             real_time_factor=args.real_time_factor, timeout=args.timeout, log_dir=args.log_dir,
                             perception=args.perception, on_outcome=lambda r: print(format_record(r), flush=True),
-                            realtime=args.realtime, record=args.record, fidelity=args.fidelity)
+                            realtime=args.realtime, record=args.record, fidelity=args.fidelity, overrides=overrides)
     except (GraphError, OSError, ValueError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 1

@@ -85,10 +85,12 @@ class CrowdSimNode(Node):
         sim_config = load_sim_config(config.experiment)
         seeds = case_seeds(config.first_case, config.num_episodes)
         cases = list(range(config.first_case, config.first_case + config.num_episodes))
-        half_step = 0 if config.lockstep else int(round(sim_config.time_step * 1e9)) // 2
+        # Real time: states off the dt grid, so that the clock tick policy_phase later lands on it.
+        dt_ns = int(round(sim_config.time_step * 1e9))
+        offset = 0 if config.lockstep else dt_ns - round(config.policy_phase * dt_ns)
         self._runner = EpisodeRunner(sim_config, seeds, cases, gif_path=config.gif_path or None,
                                      gif_index=config.gif_episode, title=f"{config.experiment} / ROS graph / ",
-                                     clock_offset_ns=half_step)
+                                     clock_offset_ns=offset)
         self._stepper = Stepper(config, self._runner)
 
         self._clock_pub = self.create_publisher(Clock, ri.CLOCK, qos.SENSOR_QOS)

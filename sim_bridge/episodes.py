@@ -95,6 +95,12 @@ class CrowdSimNodeConfig:
     lockstep: bool = True
     """Step only when the policy has answered the last state (deterministic); False = step on a
     timer with the latest cmd_vel, like a real robot."""
+    policy_phase: float = 0.5
+    """Real time: the fraction of a step between publishing a state (with its camera frame) and the
+    clock tick on the dt grid that fires the policy's timer, i.e. the time perception has for the
+    frame before the policy reads its humans (a multiple of 1/8 in (0, 1); 0.5 = half a step). The
+    synthetic camera renders one frame per step, so a frame not processed by then is a step old
+    when the policy reads it."""
     answer_timeout: float = 5.0
     """Wall seconds to wait for a cmd_vel (lockstep), or the age after which the last cmd_vel is
     ignored (real time); the action is then zero."""
@@ -136,6 +142,8 @@ class CrowdSimNodeConfig:
             raise ValueError(f"real_time_factor must be >= 0, got {self.real_time_factor}")
         if self.real_time_factor == 0.0 and not self.lockstep:
             raise ValueError("real_time_factor 0 (as fast as possible) needs lockstep: true")
+        if not (0.0 < self.policy_phase < 1.0 and float(self.policy_phase * PHASE_GRID).is_integer()):
+            raise ValueError(f"policy_phase must be a multiple of 1/{PHASE_GRID} in (0, 1), got {self.policy_phase}")
         for name in ("answer_timeout", "goal_ack_timeout", "peer_timeout"):
             value = getattr(self, name)
             if not (math.isfinite(value) and value > 0.0):
@@ -183,7 +191,7 @@ class EpisodeRunner:
     gif_path, gif_index : write a GIF of episode ``gif_index`` (0-based) to ``gif_path``.
     title : GIF title prefix.
     gamma : as in :func:`~crowdnav_dsrnn.rl.rollout.run_episodes`.
-    clock_offset_ns : added to every stamp (the real-time mode's half step).
+    clock_offset_ns : added to every stamp (real time: (1 - policy_phase) of a step, so the policy's tick is on the dt grid).
     """
 
     def __init__(self, sim_config: SimConfig, seeds: list[int], cases: list[int] | None = None,
@@ -302,6 +310,16 @@ class Events:
     """Every episode has been played."""
 
 
+PHASE_GRID = 8
+"""``policy_phase`` takes multiples of 1 / PHASE_GRID (the real-time timer then runs at that many
+calls per step; 2 for the default half step)."""
+
+
+def timer_calls_per_step(phase: float) -> int:
+    """The fewest timer calls per step (2, 4 or 8) that put the policy's clock tick at ``phase``."""
+    return next(m for m in (2, 4, PHASE_GRID) if float(phase * m).is_integer())
+
+
 class Stepper:
     """When the sim bridge publishes and steps (see the module docstring). Times ``now`` are wall
     seconds of a monotonic clock."""
@@ -319,7 +337,7 @@ class Stepper:
         self._state_time = -math.inf
         self._ack_start = self._goal_time = -math.inf
         self._goal_stamp_ns = -1
-        self._mid_step_pending = False
+        self._calls = 0  # real time: timer calls since the last state
         self._timeouts = 0  # the episode's missed commands
         self._acknowledged = False  # the episode's goal, before its first state
         self._episode_time = -math.inf  # wall time of the episode's first state
@@ -343,7 +361,8 @@ class Stepper:
     def timer_period(self) -> float:
         """How often the node should call :meth:`on_timer` (wall s)."""
         if not self.config.lockstep:
-            return self.period / 2.0  # step, mid-step clock tick, step, ...
+            # step, the policy's clock tick at policy_phase, step, ...
+            return self.period / timer_calls_per_step(self.config.policy_phase)
         return min(self.period, WATCHDOG_PERIOD)
 
     # -- events -------------------------------------------------------------------------
@@ -384,10 +403,11 @@ class Stepper:
                 self._timeouts += 1
                 self._advance(np.zeros(3), now, events)
         elif self.phase == self.RUNNING:
-            if self._mid_step_pending:
-                self._mid_step_pending = False
-                events.clock_ns = self.runner.stamp_ns + self.runner.dt_ns // 2
-            else:
+            calls = timer_calls_per_step(self.config.policy_phase)
+            self._calls += 1
+            if self._calls == round(self.config.policy_phase * calls):
+                events.clock_ns = self.runner.stamp_ns + round(self.config.policy_phase * self.runner.dt_ns)
+            elif self._calls >= calls:
                 self._advance(self._real_time_action(now, events), now, events)
             if self.phase == self.RUNNING and now - max(self._heard, self._probe_time) >= PROBE_PERIOD:
                 self._probe_time = now
@@ -464,7 +484,7 @@ class Stepper:
         events.publish_state = True
         self._state_time = now
         self._answered = False
-        self._mid_step_pending = True
+        self._calls = 0
         self.phase = self.WAIT_ANSWER if self.config.lockstep else self.RUNNING
         self._wait_on_peer(now)
 

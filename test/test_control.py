@@ -614,6 +614,30 @@ def test_paced_lockstep_and_real_time_stepping():
     np.testing.assert_allclose(runner.sim.state.robot_pos[0], x1)
 
 
+def test_real_time_policy_phase_moves_the_policys_tick_later_in_the_step():
+    """policy_phase 0.75: four timer calls per step, the clock tick on the dt grid after three of
+    them (perception has 3/4 of a step for the frame), the step after the fourth."""
+    config = CrowdSimNodeConfig(real_time_factor=1.0, lockstep=False, policy_phase=0.75)
+    runner = _short_runner()
+    runner.clock_offset_ns = runner.dt_ns // 4  # as the node sets it: dt - 0.75 dt
+    stepper = Stepper(config, runner)
+    assert stepper.timer_period == pytest.approx(0.0625)
+    stepper.on_timer(0.0)
+    assert stepper.on_goal_status(stepper.goal_stamp_ns, 0.0).publish_state
+    assert runner.stamp_ns == 250_000_000 + 62_500_000  # a quarter step past the grid
+    stepper.on_cmd(1.0, 0.0, 0.0, 0.0)
+    events = [stepper.on_timer(0.0625 * k) for k in (1, 2, 3, 4)]
+    assert [e.clock_ns for e in events[:3]] == [None, None, 500_000_000]
+    assert not any(e.publish_state for e in events[:3]) and events[3].publish_state
+    assert runner.stamp_ns == 500_000_000 + 62_500_000
+
+
+@pytest.mark.parametrize("phase", [0.0, 1.0, 0.3, -0.5])
+def test_a_policy_phase_off_the_eighths_grid_is_rejected(phase):
+    with pytest.raises(ValueError, match="policy_phase"):
+        CrowdSimNodeConfig(policy_phase=phase)
+
+
 @pytest.mark.parametrize("bad", [dict(real_time_factor=0.0, lockstep=False), dict(num_episodes=0),
                                  dict(first_case=999, num_episodes=2), dict(gif_episode=10, num_episodes=10)])
 def test_invalid_crowdsim_parameters_are_rejected(bad):
