@@ -116,7 +116,7 @@ def test_the_command_replays_an_evaluations_failures(tmp_path, capsys):
     data = json.loads(out.read_text())
     assert [c["seed"] for c in data["cases"]] == [r["seed"] for r in failed]
     # One GIF per (outcome, class), of its first case, named after it.
-    classes = list(dict.fromkeys((c["outcome"], c["class"]) for c in data["cases"]))
+    classes = list(dict.fromkeys((c["outcome"], c["class"]) for c in data["cases"] if c["class"] != "replay differs"))
     drawn = [c for c in data["cases"] if "gif" in c]
     assert [(c["outcome"], c["class"]) for c in drawn] == classes
     assert sorted(p.name for p in gifs.iterdir()) == sorted(Path(c["gif"]).name for c in drawn)

@@ -124,7 +124,8 @@ def replay_failures(summary: dict[str, Any], limit: int | None = None, progress:
     """Re-play and classify the failed cases of the evaluation ``summary`` (its ``records``,
     ``sim_config`` and ``model`` or ``method``); returns the failures JSON (see the module doc).
 
-    ``gif_dir``: also write a GIF of the first case of each (outcome, class) there,
+    ``gif_dir``: also write a GIF of the first case of each (outcome, class) there (not of a case
+    whose re-play ends differently),
     ``<gif_stem>_case<k>_<class>.gif`` (its path in the case's ``gif``)."""
     from tqdm import tqdm
 
@@ -154,7 +155,7 @@ def replay_failures(summary: dict[str, Any], limit: int | None = None, progress:
         else:
             case.update(classify_timeout(episode.frames))
         key = (case["outcome"], case["class"])
-        if gif_dir is not None and key not in drawn:
+        if gif_dir is not None and key not in drawn and case["class"] != "replay differs":
             drawn.add(key)
             from crowdnav_dsrnn.sim.render import save_gif
 

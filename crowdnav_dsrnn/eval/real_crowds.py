@@ -151,11 +151,38 @@ def real_crowds_markdown(results_dir: Path, figure: Path | None = None) -> str:
             cells.append(f"{r['success_rate']:.2f} / {r['collision_rate']:.2f} / {r['timeout_rate']:.2f}, "
                          + ("n/a" if nav is None else f"{nav:.1f}"))
         lines.append(f"| {method_label(m)} | " + " | ".join(cells) + " |")
+    lines += _failures_lines(results_dir)
     if figure is not None:
         lines += ["", f"![Trajectories among the recorded crowds]({figure.name})", "",
                   f"Test case 0 of each scene: {', '.join(method_label(m) for m in FIGURE_METHODS)} "
                   "(the robot's path coloured by method; people in grey)."]
     return "\n".join(lines)
+
+
+def _failures_lines(results_dir: Path) -> list[str]:
+    """The classified failures of ``results/real/failures/<scene>_<method>.json`` (``crowdnav
+    failures --out``), each with links to its GIFs."""
+    from crowdnav_dsrnn.eval.failures import failures_markdown
+
+    files = sorted((results_dir / REAL_DIR / "failures").glob("*.json"))
+    if not files:
+        return []
+    lines = ["", "### What the failures were", "",
+             "`crowdnav failures results/real/<scene>/<method>.json --limit 60 --out "
+             "results/real/failures/<scene>_<method>.json [--gifs results/real/failures/gifs]` re-plays the first "
+             "60 failed cases and classifies each by what the robot knew of the person it hit (with a 360° view, "
+             "'came into view late' means the person had entered the recording less than a second before)."]
+    for path in files:
+        data = json.loads(path.read_text(encoding="utf-8"))
+        src = data["source"]
+        lines += ["", f"**{path.stem}** ({src['experiment']}, {src['episodes']} test cases, success "
+                      f"{src['success_rate']:.3f}; {len(data['cases'])} failures re-played):", "", failures_markdown(data)]
+        gifs = [c for c in data["cases"] if "gif" in c]
+        if gifs:
+            links = ", ".join(f"[case {c['case']}, {c['outcome']}: {c['class']}]"
+                              f"({Path(c['gif']).relative_to(results_dir).as_posix()})" for c in gifs)
+            lines += ["", f"GIFs: {links}."]
+    return lines
 
 
 def plot_real_trajectories(results_dir: Path, models_dir: Path | None, case: int = 0) -> Path | None:
