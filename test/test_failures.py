@@ -128,7 +128,7 @@ def test_the_command_replays_an_evaluations_failures(tmp_path, capsys):
     from crowdnav_dsrnn.eval.deploy import deploy_failures_markdown
 
     section = deploy_failures_markdown(tmp_path)
-    assert "### What the robot knew when it failed" in section and "**orca_sim** (12 test cases from 0" in section
+    assert "### What the robot knew when it failed" in section and "**orca_sim** (fov90, 12 test cases from 0" in section
     assert deploy_failures_markdown(tmp_path / "nowhere") == ""
 
 

@@ -105,7 +105,7 @@ def deploy_markdown(results_dir: Path) -> str:
 def deploy_failures_markdown(results_dir: Path) -> str:
     """The classified failures of each ``results/deploy/failures/<method>_<mode>.json``
     (``crowdnav failures``) ('' without any)."""
-    from crowdnav_dsrnn.eval.failures import failures_markdown
+    from crowdnav_dsrnn.eval.failures import failure_files_markdown
 
     files = sorted((results_dir / "deploy" / "failures").glob("*.json"))
     if not files:
@@ -116,11 +116,7 @@ def deploy_failures_markdown(results_dir: Path) -> str:
              "impact, out of view for the last second, in view only for the last second, or in view for at least "
              "a second (crowdnav_dsrnn/eval/failures.py). Bearings are from the camera axis (the view's half-width "
              "is half the FoV)."]
-    for path in files:
-        data = json.loads(path.read_text(encoding="utf-8"))
-        src = data["source"]
-        lines += ["", f"**{path.stem}** ({src['episodes']} test cases from {src['first_case']}, success "
-                      f"{src['success_rate']:.3f}, FoV {data['fov_deg']:g}°):", "", failures_markdown(data)]
+    lines += failure_files_markdown(files, results_dir)
     return "\n".join(lines)
 
 

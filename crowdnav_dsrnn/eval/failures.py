@@ -206,6 +206,25 @@ def failures_markdown(data: dict[str, Any]) -> str:
     return "\n".join(lines)
 
 
+def failure_files_markdown(files: list[Path], link_root: Path) -> list[str]:
+    """Markdown lines for failures JSON files (``crowdnav failures --out``): per file a caption,
+    the table of :func:`failures_markdown` and links to its GIFs, relative to ``link_root`` (the
+    folder of the document that shows them)."""
+    lines: list[str] = []
+    for path in files:
+        data = json.loads(path.read_text(encoding="utf-8"))
+        src = data["source"]
+        lines += ["", f"**{path.stem}** ({src['experiment']}, {src['episodes']} test cases from {src['first_case']}, "
+                      f"success {src['success_rate']:.3f}, FoV {data['fov_deg']:g}°; {len(data['cases'])} failures "
+                      "re-played):", "", failures_markdown(data)]
+        gifs = [c for c in data["cases"] if "gif" in c]
+        if gifs:
+            links = ", ".join(f"[case {c['case']}, {c['outcome']}: {c['class']}]"
+                              f"({Path(c['gif']).relative_to(link_root).as_posix()})" for c in gifs)
+            lines += ["", f"GIFs: {links}."]
+    return lines
+
+
 def main_failures(args) -> int:
     """``crowdnav failures EVAL.json [--out F] [--limit N]``."""
     path = Path(args.evaluation)

@@ -162,7 +162,7 @@ def real_crowds_markdown(results_dir: Path, figure: Path | None = None) -> str:
 def _failures_lines(results_dir: Path) -> list[str]:
     """The classified failures of ``results/real/failures/<scene>_<method>.json`` (``crowdnav
     failures --out``), each with links to its GIFs."""
-    from crowdnav_dsrnn.eval.failures import failures_markdown
+    from crowdnav_dsrnn.eval.failures import failure_files_markdown
 
     files = sorted((results_dir / REAL_DIR / "failures").glob("*.json"))
     if not files:
@@ -172,16 +172,7 @@ def _failures_lines(results_dir: Path) -> list[str]:
              "results/real/failures/<scene>_<method>.json [--gifs results/real/failures/gifs]` re-plays the first "
              "60 failed cases and classifies each by what the robot knew of the person it hit (with a 360° view, "
              "'came into view late' means the person had entered the recording less than a second before)."]
-    for path in files:
-        data = json.loads(path.read_text(encoding="utf-8"))
-        src = data["source"]
-        lines += ["", f"**{path.stem}** ({src['experiment']}, {src['episodes']} test cases, success "
-                      f"{src['success_rate']:.3f}; {len(data['cases'])} failures re-played):", "", failures_markdown(data)]
-        gifs = [c for c in data["cases"] if "gif" in c]
-        if gifs:
-            links = ", ".join(f"[case {c['case']}, {c['outcome']}: {c['class']}]"
-                              f"({Path(c['gif']).relative_to(results_dir).as_posix()})" for c in gifs)
-            lines += ["", f"GIFs: {links}."]
+    lines += failure_files_markdown(files, results_dir)
     return lines
 
 
