@@ -10,6 +10,9 @@ crowdsim_node:
     real_time_factor: 1.0
     # Step only after the policy answered each state: results independent of machine speed.
     lockstep: true
+    # Real time: the fraction of a step perception has for a camera frame before the clock tick that
+    # fires the policy's timer (multiples of 1/8; 0.75 lets a 120 ms detector finish each frame).
+    policy_phase: 0.5
     answer_timeout: 5.0
     goal_ack_timeout: 10.0
     # Nothing from the policy (cmd_vel, goal status) for this long while waiting on it (in real time

@@ -362,6 +362,6 @@ def test_a_value_network_run_ships_like_a_ppo_run(tmp_path, capsys):
     assert shipped.kind == "cadrl" and shipped.experiments == ("fov360",)
     assert "Deep V-Learning: imitation of 4 ORCA episodes" in shipped.training
     capsys.readouterr()
-    assert main(["evaluate", "--method", "cadrl", "--experiment", "fov90", "--episodes", "1", "--quiet"]) == 2
+    assert main(["evaluate", "--method", "cadrl", "--experiment", "fov180", "--episodes", "1", "--quiet"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 1 and "--method cadrl: no shipped CADRL model for the experiment 'fov90' (shipped for: fov360)" in err[0]
+    assert len(err) == 1 and "--method cadrl: no shipped CADRL model for the experiment 'fov180' (shipped for: fov90, fov360)" in err[0]

@@ -203,7 +203,9 @@ def shipped_model_of(method: str, experiment: str | None) -> str:
 
     experiment = experiment or "fov360"
     if (method, experiment) not in MODEL_FILES:
-        served = sorted(e for m, e in MODEL_FILES if m == method)
+        from crowdnav_dsrnn.paths import EXPERIMENTS
+
+        served = sorted((e for m, e in MODEL_FILES if m == method), key=EXPERIMENTS.index)
         raise SystemExit(f"error: --method {method}: no shipped {METHOD_LABELS[method]} model for the experiment "
                          f"{experiment!r} (shipped for: {', '.join(served) or 'none yet'}); pass --model PATH")
     return MODEL_FILES[(method, experiment)]
