@@ -41,14 +41,20 @@ def real_methods(models_dir: Path | None) -> list[tuple[str, str]]:
     return methods
 
 
+def split_name(name: str) -> tuple[str | None, str]:
+    """``dsrnn_fov360`` -> (``dsrnn``, ``fov360``); a baseline -> (its name, ''); unknown -> (None, name)."""
+    for kind in sorted(METHOD_LABELS, key=len, reverse=True):
+        if name == kind or name.startswith(kind + "_"):
+            return kind, name[len(kind) + 1:]
+    return None, name
+
+
 def method_label(name: str) -> str:
     """``dsrnn_fov360`` -> ``DS-RNN (fov360)``; a baseline's label as in Table I."""
-    if name in METHOD_LABELS:
-        return METHOD_LABELS[name]
-    for kind in sorted(METHOD_LABELS, key=len, reverse=True):
-        if name.startswith(kind + "_"):
-            return f"{METHOD_LABELS[kind]} ({name[len(kind) + 1:]})"
-    return name
+    kind, rest = split_name(name)
+    if kind is None:
+        return name
+    return f"{METHOD_LABELS[kind]} ({rest})" if rest else METHOD_LABELS[kind]
 
 
 def on_own_robot(name: str, spec: str):
@@ -65,10 +71,9 @@ def _table_order(name: str) -> tuple[int, int, str]:
     from crowdnav_dsrnn.eval.registry import METHODS
     from crowdnav_dsrnn.paths import EXPERIMENTS
 
-    kind = next((k for k in sorted(METHODS, key=len, reverse=True) if name == k or name.startswith(k + "_")), None)
+    kind, rest = split_name(name)
     if kind is None:
         return (len(METHODS), 0, name)
-    rest = name[len(kind) + 1:]
     return (METHODS.index(kind), EXPERIMENTS.index(rest) if rest in EXPERIMENTS else len(EXPERIMENTS), name)
 
 

@@ -60,15 +60,14 @@ import yaml
 from tqdm import tqdm
 
 from crowdnav_dsrnn.argtypes import positive_int
-from crowdnav_dsrnn.config import from_dict, load_config, to_dict
+from crowdnav_dsrnn.config import load_config, to_dict
 from crowdnav_dsrnn.policies import OrcaPolicy
 from crowdnav_dsrnn.policies.value_planner import (HUMAN_FIELDS, ROBOT_FIELDS, JointState, PlannerConfig,
                                                    ValuePlannerPolicy, monte_carlo_values, observation_arrays,
                                                    step_discount, td_targets)
-from crowdnav_dsrnn.rl.checkpoint import (check_resume_config, checkpoint_payload, load_checkpoint,
-                                          save_update_checkpoints, trim_top)
-from crowdnav_dsrnn.rl.ppo import (_csv_value, default_run_dir, env_state, episode_stats, open_run_files,
-                                   restore_env_state, run_training, sim_config_of, warm_start)
+from crowdnav_dsrnn.rl.checkpoint import checkpoint_payload, save_update_checkpoints, trim_top
+from crowdnav_dsrnn.rl.ppo import (_csv_value, env_state, episode_stats, open_run, open_run_files, restore_env_state,
+                                   run_training, sim_config_of, warm_start)
 from crowdnav_dsrnn.rl.rollout import run_episodes, summarize_episodes
 from crowdnav_dsrnn.rl.value_networks import ValueNetwork, ValueNetworkConfig, build_value_network
 from crowdnav_dsrnn.seeds import TRAIN_SEED_BASE
@@ -498,21 +497,7 @@ def train(cfg: DVLConfig, resume: str | os.PathLike | None = None, progress: boo
     KeyboardInterrupt
         After saving the state, when Ctrl-C or SIGTERM stopped the run (resume continues it).
     """
-    saved = None
-    if resume is not None:
-        run_dir = Path(resume)
-        saved = load_checkpoint(run_dir / "checkpoints" / "last.pt")
-        if saved.get("kind") != "training" or "state" not in saved:
-            raise ValueError(f"{run_dir}/checkpoints/last.pt holds no training state")
-        check_resume_config(to_dict(cfg), saved["config"], RESUME_MUTABLE, run_dir / "checkpoints" / "last.pt")
-        sim_config = from_dict(SimConfig, saved["sim_config"])
-    else:
-        run_dir = Path(cfg.run_dir) if cfg.run_dir else default_run_dir(cfg.experiment)
-        if (run_dir / "checkpoints" / "last.pt").exists():
-            raise FileExistsError(f"{run_dir} already holds a run; resume it or choose another run_dir")
-        sim_config = sim_config_of(cfg)
-    cfg = dataclasses.replace(cfg, run_dir=str(run_dir))
-    (run_dir / "checkpoints").mkdir(parents=True, exist_ok=True)
+    cfg, run_dir, sim_config, saved = open_run(cfg, resume, "cpu", RESUME_MUTABLE)
 
     torch.set_num_threads(cfg.torch_threads)
     random.seed(cfg.seed)

@@ -642,10 +642,12 @@ class RunLog:
 # Checkpoint and resume
 
 
-def open_run(cfg: TrainConfig, resume: str | os.PathLike | None,
-             device: torch.device) -> tuple[TrainConfig, Path, SimConfig, dict[str, Any] | None]:
+def open_run(cfg: TrainConfig, resume: str | os.PathLike | None, device: torch.device | str,
+             mutable: Sequence[str] = RESUME_MUTABLE) -> tuple[TrainConfig, Path, SimConfig, dict[str, Any] | None]:
     """The run directory (its ``checkpoints/`` made), the simulator config and, on resume, the
-    checkpoint to continue from.
+    checkpoint to continue from. ``cfg`` is a training config of ``crowdnav train`` or
+    ``train-dvl`` (its ``experiment``, ``run_dir`` and simulator fields); ``mutable``: the fields a
+    resume may change (the Deep V-Learning trainer passes its own).
 
     Returns
     -------
@@ -659,7 +661,7 @@ def open_run(cfg: TrainConfig, resume: str | os.PathLike | None,
     ------
     ValueError
         On resume: the checkpoint holds no training state, or ``cfg`` differs from its config in
-        a field outside ``RESUME_MUTABLE``.
+        a field outside ``mutable``.
     FileExistsError
         Without resume: ``run_dir`` already holds a run.
     """
@@ -670,7 +672,7 @@ def open_run(cfg: TrainConfig, resume: str | os.PathLike | None,
         saved = load_checkpoint(last, device)
         if saved.get("kind") != "training" or "state" not in saved:
             raise ValueError(f"{last} holds no training state (an exported model cannot be resumed)")
-        check_resume_config(to_dict(cfg), saved["config"], RESUME_MUTABLE, last)
+        check_resume_config(to_dict(cfg), saved["config"], tuple(mutable), last)
         sim_config = from_dict(SimConfig, saved["sim_config"])
     else:
         run_dir = Path(cfg.run_dir) if cfg.run_dir else default_run_dir(cfg.experiment)
