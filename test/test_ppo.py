@@ -120,6 +120,21 @@ def test_resume_is_exact(tmp_path):
     assert a["state"]["episodes"] == b["state"]["episodes"]
 
 
+def test_a_run_saved_before_newer_config_fields_existed_resumes(tmp_path):
+    cfg = tiny_config(tmp_path / "old", updates=2)
+    run = train(dataclasses.replace(cfg, total_steps=32), progress=False)
+    last = run / "checkpoints" / "last.pt"
+    saved = torch.load(last, weights_only=False)
+    for newer in ("init_skip", "replay_scenes", "replay_num_envs"):  # fields added after runs were shipped
+        del saved["config"][newer]
+    torch.save(saved, last)
+    train(cfg, resume=run, progress=False)
+    assert [int(r["update"]) for r in read_csv(run)] == [1, 2]
+    with pytest.raises(ValueError, match="replay_num_envs"):
+        train(dataclasses.replace(cfg, total_steps=3 * 32, replay_scenes=("eth",), replay_num_envs=2),
+              resume=run, progress=False)
+
+
 def test_fresh_start_in_a_used_run_dir_starts_the_csv_over(tmp_path):
     """A run killed before its first checkpoint leaves rows but nothing to resume; starting it again
     in the same directory must not append its updates after the old ones."""

@@ -4,6 +4,7 @@ Synthetic recordings (written here) test the mechanics without the data; the tes
 scenes skip when ../shared/data/ethucy (or $CROWDNAV_ETHUCY_DIR) is missing.
 """
 
+import csv
 import json
 import math
 import warnings
@@ -412,3 +413,207 @@ def test_real_crowds_names_unknown_scenes_and_methods(capsys):
     assert "unknown --scenes ['atlantis']" in err and len(err.strip().splitlines()) == 1
     assert main(["real-crowds", "--methods", "orca,teleport"]) == 2
     assert "['teleport'] not available" in capsys.readouterr().err
+
+
+# -- training among recorded crowds: mixed batches -------------------------------------------
+
+
+def test_extra_slots_stay_empty_and_leave_the_episode_unchanged():
+    from crowdnav_dsrnn.sim.env import CrowdSimVectorEnv, padded
+
+    for experiment in ("fov90", "group10"):
+        config = load_sim_config(experiment)
+        n = config.humans.max_humans
+        plain, wide = CrowdSimVectorEnv(config, 3), CrowdSimVectorEnv(padded(config, n + 7), 3)
+        assert wide.config.humans.max_humans == n + 7 and padded(config, n) is config
+        a, _ = plain.reset(seed=1000)
+        b, _ = wide.reset(seed=1000)
+        rng = np.random.default_rng(0)
+        for _ in range(60):
+            action = rng.uniform(-1.0, 1.0, (3, 2))
+            a, ra, *_ = plain.step(action)
+            b, rb, *_ = wide.step(action)
+            np.testing.assert_array_equal(ra, rb)
+            for key in ("spatial_edges", "spatial_mask", "visible", "human_velocities"):
+                np.testing.assert_allclose(b[key][:, :n], a[key], err_msg=key)
+            assert not b["spatial_mask"][:, n:].any() and not b["visible"][:, n:].any()
+            np.testing.assert_allclose(b["spatial_edges"][:, n:],
+                                       np.broadcast_to(b["spatial_edges"][:, n:n + 1], (3, 7, 2)))
+
+
+def test_a_mixed_batch_is_its_parts_side_by_side(street):
+    from crowdnav_dsrnn.sim.env import CrowdSimVectorEnv, MixedCrowdVectorEnv, padded
+
+    recorded = street_config(street)
+    slots = max(FOV360.humans.max_humans, recorded.humans.max_humans)
+    mixed = MixedCrowdVectorEnv([(FOV360, 2), (recorded, 3)])
+    alone = [CrowdSimVectorEnv(padded(FOV360, slots), 2), CrowdSimVectorEnv(padded(recorded, slots), 3)]
+    obs, _ = mixed.reset(seed=1000)
+    alone[0].reset(seed=[1000, 1001])
+    alone[1].reset(seed=[1002, 1003, 1004])
+    assert mixed.num_envs == 5 and obs["spatial_edges"].shape == (5, slots, 2)
+    assert mixed.observation_space.contains(obs)
+    finished = 0
+    for _ in range(FOV360.max_steps + 1):  # at least every first episode ends
+        action = np.tile([[0.0, 0.8]], (5, 1))
+        obs, reward, terminated, truncated, info = mixed.step(action)
+        parts = [alone[0].step(action[:2]), alone[1].step(action[2:])]
+        for key in obs:
+            np.testing.assert_array_equal(obs[key], np.concatenate([p[0][key] for p in parts]), err_msg=key)
+        np.testing.assert_array_equal(reward, np.concatenate([p[1] for p in parts]))
+        done = terminated | truncated
+        if done.any():
+            finished += int(done.sum())
+            np.testing.assert_array_equal(info["_final_obs"], done)
+            for i in np.flatnonzero(done):
+                part, j = (parts[0], i) if i < 2 else (parts[1], i - 2)
+                assert info["episode_return"][i] == part[4]["episode_return"][j]
+                np.testing.assert_array_equal(info["final_obs"]["spatial_edges"][i],
+                                              part[4]["final_obs"]["spatial_edges"][j])
+            assert not info["episode_return"][~done].any()
+    assert finished > 0
+
+
+def test_a_mixed_batch_resumes_exactly_and_keeps_case_seeds_not_frames(street):
+    from crowdnav_dsrnn.sim.env import MixedCrowdVectorEnv
+
+    parts = [(FOV360, 2), (street_config(street), 2)]
+    a, b = MixedCrowdVectorEnv(parts), MixedCrowdVectorEnv(parts)
+    a.reset(seed=2000)
+    rng = np.random.default_rng(3)
+    for _ in range(30):
+        a.step(rng.uniform(-1.0, 1.0, (4, 2)))
+    saved = a.state_dict()
+    assert set(saved["part1"]["frames"]) == {"case_seed"} and "frames" not in saved["part0"]
+    b.load_state_dict(saved)
+    for _ in range(60):
+        action = rng.uniform(-1.0, 1.0, (4, 2))
+        ra, rb = a.step(action), b.step(action)
+        for key in ra[0]:
+            np.testing.assert_array_equal(ra[0][key], rb[0][key])
+        np.testing.assert_array_equal(ra[1], rb[1])
+    with pytest.raises(ValueError, match="parts"):
+        MixedCrowdVectorEnv(parts[:1]).load_state_dict(saved)
+
+
+def test_a_replay_state_saved_with_every_frame_still_loads(street):
+    cfg = street_config(street)
+    a, b = BatchCrowdSim(cfg, 2), BatchCrowdSim(cfg, 2)
+    a.reset(seeds=[1000, 1001])
+    a.step(np.full((2, 2), 0.3))
+    saved = a.state_dict()
+    f = a.frames
+    saved["frames"] = {"position": f.position, "present": f.present, "velocity": f.velocity,
+                       "window_start": f.window_start}  # the format before case seeds were kept
+    b.load_state_dict(saved)
+    np.testing.assert_equal(a.step(np.full((2, 2), -0.2)), b.step(np.full((2, 2), -0.2)))
+
+
+def test_mixed_batch_parts_must_share_the_robot(street):
+    import dataclasses
+
+    from crowdnav_dsrnn.sim.env import MixedCrowdVectorEnv
+
+    other = dataclasses.replace(FOV360, robot=dataclasses.replace(FOV360.robot, fov_deg=90.0))
+    with pytest.raises(ValueError, match="robot"):
+        MixedCrowdVectorEnv([(FOV360, 2), (other, 2)])
+    with pytest.raises(ValueError, match="at least one part"):
+        MixedCrowdVectorEnv([(FOV360, 0)])
+
+
+def test_training_among_a_recorded_crowd_validates_on_both_and_resumes(street, tmp_path, monkeypatch):
+    import dataclasses
+
+    from crowdnav_dsrnn.rl.networks import NetworkConfig
+    from crowdnav_dsrnn.rl.ppo import TrainConfig, crowd_parts, make_env, sim_config_of, train
+
+    tiny = NetworkConfig(edge_rnn_size=8, node_rnn_size=8, output_size=8, head_hidden_size=8,
+                         edge_input_embedding_size=8, edge_embedding_size=8, attention_size=8,
+                         robot_embedding_size=8)
+    cfg = TrainConfig(network=tiny, num_envs=4, num_steps=8, total_steps=3 * 32, validate_every=3,
+                      val_episodes=2, val_num_envs=2, checkpoint_every=1, torch_threads=1,
+                      replay_scenes=(str(street),), replay_num_envs=2, run_dir=str(tmp_path / "full"))
+    crowds = crowd_parts(cfg, sim_config_of(cfg))
+    assert [c.scenario for c in crowds] == ["fov", "replay"] and crowds[1].replay.source == str(street)
+    assert crowds[1].robot == crowds[0].robot
+    vec = make_env(cfg, sim_config_of(cfg))
+    assert [p.num_envs for p in vec.parts] == [2, 2] and vec.parts[1].config.scenario == "replay"
+    full = train(cfg, progress=False)
+    part = train(dataclasses.replace(cfg, total_steps=2 * 32, run_dir=str(tmp_path / "part")), progress=False)
+    train(dataclasses.replace(cfg, run_dir=str(tmp_path / "part")), resume=part, progress=False)
+    rows = []
+    for run in (full, part):
+        with open(run / "progress.csv", newline="") as fh:
+            rows.append(list(csv.DictReader(fh)))
+    assert [int(r["update"]) for r in rows[1]] == [1, 2, 3]
+    for key in ("episodes", "value_loss", "val_success_rate"):
+        assert [r[key] for r in rows[0]] == [r[key] for r in rows[1]], key
+    last = rows[0][-1]
+    assert float(last["val_success_rate"]) + float(last["val_collision_rate"]) + \
+        float(last["val_timeout_rate"]) == pytest.approx(1.0)
+
+    # crowdnav export --revalidate picks among the run's checkpoints in the crowds it trained among.
+    import crowdnav_dsrnn.rl.rollout as rollout
+    from crowdnav_dsrnn.eval.shipping import revalidate, revalidation_candidates
+
+    played, real_run_episodes = [], rollout.run_episodes
+
+    def spy(policy, config, seeds, **kwargs):
+        played.append((config.scenario, list(seeds)))
+        return real_run_episodes(policy, config, seeds, **kwargs)
+
+    monkeypatch.setattr(rollout, "run_episodes", spy)
+    ranked = revalidate(revalidation_candidates(full, "best")[:1], episodes=2, num_envs=2, progress=False)
+    assert played == [("fov", [100, 101]), ("replay", [100, 101])]
+    assert set(ranked[0]["revalidation"]) >= {"success_rate", "collision_rate"}
+
+
+def test_replay_training_settings_are_checked():
+    from crowdnav_dsrnn.rl.ppo import TrainConfig
+
+    with pytest.raises(ValueError, match="go together"):
+        TrainConfig(replay_scenes=("eth",))
+    with pytest.raises(ValueError, match="multiple"):
+        TrainConfig(num_envs=12, replay_scenes=("eth", "univ"), replay_num_envs=3)
+    with pytest.raises(ValueError, match="below num_envs"):
+        TrainConfig(num_envs=12, replay_scenes=("eth",), replay_num_envs=12)
+
+
+def test_a_model_trained_among_a_scene_is_marked_seen_there_and_listed_as_a_real_crowd_model(
+        street, tmp_path, monkeypatch):
+    import shutil
+
+    from crowdnav_dsrnn.eval.real_crowds import evaluate_real_crowds, real_crowds_markdown, real_methods
+    from crowdnav_dsrnn.eval.shipping import read_shipped_model
+    from crowdnav_dsrnn.eval.tables import models_markdown
+    from crowdnav_dsrnn.rl.checkpoint import export_model
+    from crowdnav_dsrnn.rl.networks import NetworkConfig
+    from crowdnav_dsrnn.rl.ppo import TrainConfig, train
+    from crowdnav_dsrnn.sim.recordings import DATA_DIR_ENV
+
+    data = tmp_path / "data"
+    data.mkdir()
+    for scene in ("hotel", "zara2"):  # two "scenes" of the synthetic street
+        shutil.copyfile(street, data / SCENES[scene])
+    monkeypatch.setenv(DATA_DIR_ENV, str(data))
+    tiny = NetworkConfig(edge_rnn_size=8, node_rnn_size=8, output_size=8, head_hidden_size=8,
+                         edge_input_embedding_size=8, edge_embedding_size=8, attention_size=8,
+                         robot_embedding_size=8)
+    run = train(TrainConfig(network=tiny, num_envs=2, num_steps=8, total_steps=16, validate_every=0,
+                            torch_threads=1, replay_scenes=("hotel",), replay_num_envs=1,
+                            run_dir=str(tmp_path / "run")), progress=False)
+    models = tmp_path / "models"
+    models.mkdir()
+    export_model(run / "checkpoints" / "last.pt", models / "dsrnn_real_mix.pt")
+    assert ("dsrnn_real_mix", str(models / "dsrnn_real_mix.pt")) in real_methods(models)
+    shipped = read_shipped_model(models / "dsrnn_real_mix.pt")
+    assert shipped.training_scenes == ("hotel",) and "1 of them among the recorded crowds of hotel" in shipped.training
+    assert "[real crowds table]" in models_markdown([shipped], {})
+
+    results = tmp_path / "results"
+    evaluate_real_crowds(["hotel", "zara2"], [("dsrnn_real_mix", str(models / "dsrnn_real_mix.pt"))], results,
+                         episodes=2, progress=False)
+    assert json.loads((results / "real" / "hotel" / "dsrnn_real_mix.json").read_text())["trained_among"] == ["hotel"]
+    row = next(line for line in real_crowds_markdown(results).splitlines() if line.startswith("| DS-RNN (real_mix)"))
+    hotel, zara2 = row.split("|")[2:4]
+    assert hotel.strip().endswith("*seen*") and "seen" not in zara2

@@ -18,7 +18,7 @@ import json
 from pathlib import Path
 from typing import Any
 
-from crowdnav_dsrnn.eval.registry import METHOD_LABELS, MODEL_FILES
+from crowdnav_dsrnn.eval.registry import METHOD_LABELS, MODEL_FILES, REAL_CROWD_MODEL_FILES
 
 REAL_DIR = "real"
 """Under the results directory: ``real/<scene>/<method>.json``."""
@@ -32,10 +32,10 @@ FIGURE_METHODS = ("orca", "dsrnn_group10_20", "dsrnn_fov360")
 
 def real_methods(models_dir: Path | None) -> list[tuple[str, str]]:
     """(method name, spec) of every method to evaluate: ORCA, SF, then each shipped model file of the
-    paper's grid found in ``models_dir`` (its stem names it), each once."""
+    paper's grid and each real-crowd model found in ``models_dir`` (its stem names it), each once."""
     methods = [("orca", "orca"), ("sf", "sf")]
     if models_dir is not None:
-        for name in dict.fromkeys(MODEL_FILES.values()):
+        for name in (*dict.fromkeys(MODEL_FILES.values()), *REAL_CROWD_MODEL_FILES):
             if (models_dir / name).is_file():
                 methods.append((Path(name).stem, str(models_dir / name)))
     return methods
@@ -102,6 +102,9 @@ def evaluate_real_crowds(scenes: list[str], methods: list[tuple[str, str]], resu
                 if old.get("episodes") == episodes and old.get("model_global_step") == step:
                     continue
             extra: dict[str, Any] = {**method.extra, "robot_experiment": robot.experiment, "real_crowd": str(resolve_source(replay))}
+            trained_among = list(((method.meta or {}).get("config") or {}).get("replay_scenes") or ())
+            if trained_among:
+                extra["trained_among"] = trained_among
             if step is not None:
                 extra.update(model=f"models/{Path(spec).name}", model_global_step=step)
             summary = evaluate(method.policy, method.sim_config, method=name, experiment=f"real-{scene}",
@@ -143,7 +146,9 @@ def real_crowds_markdown(results_dir: Path, figure: Path | None = None) -> str:
              "(`crowdnav_dsrnn/sim/replay.py`). Each model drives its own training robot (FoV), ORCA and SF the "
              f"FoV 360° robot. `crowdnav real-crowds --episodes {some['episodes']}` writes "
              "`results/real/<scene>/<method>.json`.", "",
-             "Success / collision / timeout, navigation time (s) of the successful episodes:", "",
+             "Success / collision / timeout, navigation time (s) of the successful episodes"
+             + ("; *seen*: a scene the model was trained among (other windows of it), the others are held out"
+                if any(r.get("trained_among") for r in results.values()) else "") + ":", "",
              "| method | " + " | ".join(scenes) + " |", "|---|" + "---|" * len(scenes)]
     for m in methods:
         cells = []
@@ -154,7 +159,8 @@ def real_crowds_markdown(results_dir: Path, figure: Path | None = None) -> str:
                 continue
             nav = r["nav_time_s"]
             cells.append(f"{r['success_rate']:.2f} / {r['collision_rate']:.2f} / {r['timeout_rate']:.2f}, "
-                         + ("n/a" if nav is None else f"{nav:.1f}"))
+                         + ("n/a" if nav is None else f"{nav:.1f}")
+                         + (" *seen*" if s in (r.get("trained_among") or ()) else ""))
         lines.append(f"| {method_label(m)} | " + " | ".join(cells) + " |")
     lines += _failures_lines(results_dir)
     if figure is not None:

@@ -55,7 +55,11 @@ DEPLOYMENT_MODEL_FILES = ("dsrnn_turtlebot.pt", "dsrnn_turtlebot_perfect.pt", "d
 """Shipped models of the deployment experiment (not a paper experiment: their results are the
 deployment table's, :mod:`crowdnav_dsrnn.eval.deploy`)."""
 
-SHIPPED_MODEL_FILES = (*dict.fromkeys(MODEL_FILES.values()), *DEPLOYMENT_MODEL_FILES)
+REAL_CROWD_MODEL_FILES = ("dsrnn_real_mix.pt",)
+"""Shipped models trained among recorded crowds as well as ORCA ones (issue 17; their results are
+the "Real crowds" table's, :mod:`crowdnav_dsrnn.eval.real_crowds`)."""
+
+SHIPPED_MODEL_FILES = (*dict.fromkeys(MODEL_FILES.values()), *DEPLOYMENT_MODEL_FILES, *REAL_CROWD_MODEL_FILES)
 """Every shipped model file, each once, in the order of the models table."""
 
 Results = dict[tuple[str, str], dict[str, Any]]

@@ -86,14 +86,16 @@ def revalidation_candidates(run_dir: Path, checkpoint: str) -> list[dict[str, An
 
 def revalidate(candidates: list[dict[str, Any]], episodes: int, num_envs: int = 50,
                progress: bool = True) -> list[dict[str, Any]]:
-    """Play ``episodes`` deterministic episodes (seeds 100..) with every candidate; adds
-    "revalidation" (success / collision / timeout rates, nav time) to each and returns them
+    """Play ``episodes`` deterministic episodes (seeds 100..) with every candidate, in each crowd
+    the run trained among (its experiment, and the recorded scenes of ``replay_scenes``, pooled);
+    adds "revalidation" (success / collision / timeout rates, nav time) to each and returns them
     best first (success, then collision, then the earlier step)."""
     from tqdm import tqdm
 
     from crowdnav_dsrnn.methods import load_method
-    from crowdnav_dsrnn.rl.checkpoint import top_rank
+    from crowdnav_dsrnn.rl.checkpoint import load_checkpoint, top_rank
     from crowdnav_dsrnn.rl.rollout import run_episodes, summarize_episodes
+    from crowdnav_dsrnn.sim.replay import with_recorded_crowds
 
     if not 1 <= episodes <= MAX_REVALIDATION:
         raise ValueError(f"--revalidate takes 1..{MAX_REVALIDATION} episodes (seeds {REVALIDATION_SEED0}.."
@@ -102,8 +104,11 @@ def revalidate(candidates: list[dict[str, Any]], episodes: int, num_envs: int = 
     for cand in tqdm(candidates, desc=f"re-validating on {episodes} episodes", unit="checkpoint", disable=not progress):
         # The one resolver, so that a value network plays with its planner as in the evaluation.
         method = load_method(cand["path"])
-        cand["revalidation"] = summarize_episodes(run_episodes(method.policy, method.sim_config, seeds,
-                                                               num_envs=num_envs, deterministic=True))
+        scenes = (load_checkpoint(cand["path"]).get("config") or {}).get("replay_scenes") or ()
+        episodes_played = []
+        for config in with_recorded_crowds(method.sim_config, scenes):
+            episodes_played += run_episodes(method.policy, config, seeds, num_envs=num_envs, deterministic=True)
+        cand["revalidation"] = summarize_episodes(episodes_played)
     return sorted(candidates, key=lambda c: top_rank({**c["revalidation"], "global_step": c["global_step"]}))
 
 
@@ -192,7 +197,9 @@ class ShippedModel:
     selection: dict[str, Any] | None
     """``<name>_selection.json`` (``crowdnav export --revalidate``), if shipped."""
     experiments: tuple[str, ...]
-    """The paper experiments it plays (none for a deployment model)."""
+    """The paper experiments it plays (none for a deployment or real-crowd model)."""
+    training_scenes: tuple[str, ...] = ()
+    """The recorded scenes it was trained among (``replay_scenes``; none for most models)."""
     training: str = ""
     """How it was trained, in a few words (experiment, algorithm, its main settings)."""
 
@@ -218,6 +225,9 @@ def read_shipped_model(path: Path) -> ShippedModel:
                     f"RL (up to {cfg['rl_episodes']:,} episodes, {cfg['num_envs']} envs, lr {cfg['rl_lr']:g})")
     elif cfg.get("lr"):
         training = f"{where}, PPO, {cfg.get('num_envs')} envs, lr {cfg['lr']:g}"
+        if cfg.get("replay_scenes"):
+            training += (f", {cfg['replay_num_envs']} of them among the recorded crowds of "
+                         f"{', '.join(cfg['replay_scenes'])}")
     else:
         training = where
     if cfg.get("init_from"):
@@ -232,7 +242,8 @@ def read_shipped_model(path: Path) -> ShippedModel:
         progress=progress if progress.is_file() else None,
         validation=validation_at(progress, meta["global_step"]) if progress.is_file() else {},
         selection=json.loads(selection.read_text(encoding="utf-8")) if selection.is_file() else None,
-        experiments=served_experiments(path.name), training=training)
+        experiments=served_experiments(path.name), training_scenes=tuple(cfg.get("replay_scenes") or ()),
+        training=training)
 
 
 def shipped_models(models_dir: Path | None) -> list[ShippedModel]:

@@ -89,7 +89,9 @@ def models_markdown(models: list[ShippedModel], results: Results, link_prefix: s
             tests.append(f"{EXPERIMENT_LABELS[e]}: " + (
                 f"{r['success_rate']:.3f} / {r['collision_rate']:.3f} / {r['timeout_rate']:.3f}, "
                 f"{_fmt(r['nav_time_s'])} s" if r else "not evaluated yet"))
-        if not m.experiments:
+        if m.training_scenes:
+            tests.append(f"[real crowds table]({link_prefix}results/README.md#real-crowds-ethucy)")
+        elif not m.experiments:
             tests.append(f"[deployment table]({link_prefix}results/README.md"
                          "#deployment-the-turtlebot-experiment-three-ways-of-sensing)")
         lines.append(f"| `models/{m.file}` | {METHOD_LABELS[m.kind]} ({m.parameters:,} parameters) | "

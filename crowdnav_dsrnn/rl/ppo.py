@@ -62,7 +62,8 @@ from crowdnav_dsrnn.rl.rollout import run_episodes, summarize_episodes
 from crowdnav_dsrnn.seeds import TRAIN_SEED_BASE
 from crowdnav_dsrnn.sim import kernels as K
 from crowdnav_dsrnn.sim.config import SimConfig, load_sim_config, with_fidelity, with_sensing
-from crowdnav_dsrnn.sim.env import CrowdSimVectorEnv
+from crowdnav_dsrnn.sim.env import CrowdSimVectorEnv, MixedCrowdVectorEnv
+from crowdnav_dsrnn.sim.replay import with_recorded_crowds
 
 
 # ---------------------------------------------------------------------------------------------
@@ -91,6 +92,16 @@ class TrainConfig:
     plays with the heading rule it was trained with."""
     network: NetworkConfig = field(default_factory=NetworkConfig)
     """The actor-critic network (kind "dsrnn" or "rnn_attn" and its sizes)."""
+    replay_scenes: tuple[str, ...] = ()
+    """Recorded crowds to train among as well (scene names or 4-column files,
+    :mod:`crowdnav_dsrnn.sim.replay`), each with the experiment's robot, reward and sensing:
+    ``replay_num_envs`` of the environments play them (split evenly, in this order), the others
+    the experiment's own crowd (:class:`~crowdnav_dsrnn.sim.env.MixedCrowdVectorEnv`). Validation
+    then plays ``val_episodes`` on the experiment and on every scene, pooled. Empty = the
+    experiment only (every shipped model but the real-crowd one)."""
+    replay_num_envs: int = 0
+    """Environments among the recorded crowds of ``replay_scenes`` (a multiple of their number,
+    below num_envs)."""
     total_steps: int = 10_000_000
     """Env steps to train for (rounded down to whole updates); may be raised on resume."""
     num_envs: int = 12
@@ -169,6 +180,14 @@ class TrainConfig:
                              f"{self.num_envs * self.num_steps}), got {self.total_steps}")
         if not (math.isfinite(self.lr) and self.lr > 0.0):
             raise ValueError(f"lr must be a positive number, got {self.lr}")
+        self.replay_scenes = tuple(self.replay_scenes)
+        if bool(self.replay_scenes) != (self.replay_num_envs > 0):
+            raise ValueError("replay_scenes and replay_num_envs > 0 go together, got "
+                             f"{list(self.replay_scenes)} and {self.replay_num_envs}")
+        if self.replay_scenes and (self.replay_num_envs % len(self.replay_scenes)
+                                   or self.replay_num_envs >= self.num_envs):
+            raise ValueError(f"replay_num_envs ({self.replay_num_envs}) must be a multiple of the "
+                             f"{len(self.replay_scenes)} replay scenes and below num_envs ({self.num_envs})")
 
     @property
     def batch_size(self) -> int:
@@ -234,9 +253,23 @@ def run_training(train_fn, cfg, args, default_stem: str, command: str) -> int:
 # Env factory
 
 
-def make_env(cfg: TrainConfig, sim_config: SimConfig) -> CrowdSimVectorEnv:
-    """The training vector env (same-step autoreset), reset with seeds 2000 + i."""
-    vec = CrowdSimVectorEnv(sim_config, cfg.num_envs)
+def crowd_parts(cfg: TrainConfig, sim_config: SimConfig) -> list[SimConfig]:
+    """The crowds a run trains and validates among: the experiment's, then each of
+    ``cfg.replay_scenes`` with its robot (:func:`~crowdnav_dsrnn.sim.replay.with_recorded_crowds`)."""
+    return with_recorded_crowds(sim_config, cfg.replay_scenes)
+
+
+def make_env(cfg: TrainConfig, sim_config: SimConfig) -> CrowdSimVectorEnv | MixedCrowdVectorEnv:
+    """The training vector env (same-step autoreset), reset with seeds 2000 + i: the
+    experiment's, or with ``cfg.replay_scenes`` a mixed batch (the experiment's crowd in the
+    first num_envs - replay_num_envs environments, then each scene's)."""
+    if cfg.replay_scenes:
+        parts = crowd_parts(cfg, sim_config)
+        per_scene = cfg.replay_num_envs // len(cfg.replay_scenes)
+        vec = MixedCrowdVectorEnv([(parts[0], cfg.num_envs - cfg.replay_num_envs)]
+                                  + [(config, per_scene) for config in parts[1:]])
+    else:
+        vec = CrowdSimVectorEnv(sim_config, cfg.num_envs)
     vec.reset(seed=TRAIN_SEED_BASE)
     return vec
 
@@ -500,9 +533,13 @@ def episode_stats(recent: deque) -> dict[str, float]:
 
 def validate(policy: Policy, sim_config: SimConfig, cfg: TrainConfig) -> dict[str, float]:
     """Deterministic episodes on seeds 0..val_episodes-1: success / collision / timeout rates and
-    the mean navigation time of the successes."""
-    episodes = run_episodes(policy, sim_config, range(cfg.val_episodes), num_envs=cfg.val_num_envs,
-                            deterministic=True)
+    the mean navigation time of the successes; with ``cfg.replay_scenes``, those seeds in the
+    experiment and in every scene, pooled (a scene's cases of seeds 0..99 are other windows than
+    its test cases, seeds 1000..)."""
+    episodes = []
+    for config in crowd_parts(cfg, sim_config):
+        episodes += run_episodes(policy, config, range(cfg.val_episodes), num_envs=cfg.val_num_envs,
+                                 deterministic=True)
     return summarize_episodes(episodes)
 
 
@@ -672,7 +709,8 @@ def open_run(cfg: TrainConfig, resume: str | os.PathLike | None, device: torch.d
         saved = load_checkpoint(last, device)
         if saved.get("kind") != "training" or "state" not in saved:
             raise ValueError(f"{last} holds no training state (an exported model cannot be resumed)")
-        check_resume_config(to_dict(cfg), saved["config"], tuple(mutable), last)
+        # Fields added since the run was saved take their defaults, which keep its behaviour.
+        check_resume_config(to_dict(cfg), to_dict(from_dict(type(cfg), saved["config"])), tuple(mutable), last)
         sim_config = from_dict(SimConfig, saved["sim_config"])
     else:
         run_dir = Path(cfg.run_dir) if cfg.run_dir else default_run_dir(cfg.experiment)
@@ -805,7 +843,7 @@ def train(cfg: TrainConfig, resume: str | os.PathLike | None = None, progress: b
     vec = make_env(cfg, sim_config)
     policy = build_network(cfg.network).to(device)
     optimizer = torch.optim.Adam(policy.parameters(), lr=cfg.lr, eps=cfg.adam_eps)
-    hidden = policy.initial_hidden(cfg.num_envs, vec.sim.observation["spatial_edges"].shape[1], device)
+    hidden = policy.initial_hidden(cfg.num_envs, vec.observation["spatial_edges"].shape[1], device)
     next_done = torch.ones(cfg.num_envs, device=device)
     counters = Counters()
     if saved is not None:
@@ -813,7 +851,7 @@ def train(cfg: TrainConfig, resume: str | os.PathLike | None = None, progress: b
         trim_top(run_dir / "checkpoints" / "top", counters.global_step)
     elif cfg.init_from:
         warm_start(policy, cfg.init_from, cfg.init_skip, device)
-    next_obs = vec.sim.observation
+    next_obs = vec.observation
 
     buf = RolloutBuffer.allocate(policy, next_obs, cfg.num_steps, device)
     config_dict = to_dict(cfg)

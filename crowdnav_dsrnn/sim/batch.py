@@ -83,11 +83,13 @@ class ReplayFrames:
     present: np.ndarray   #: (B, T + 1, N) bool
     velocity: np.ndarray  #: (B, T + 1, N, 2) m/s, as observed at each step
     window_start: np.ndarray  #: (B,) s, where each episode's window starts in the recording
+    case_seed: np.ndarray  #: (B,) int64, the seed of each environment's case (which fixes the rest)
 
     @classmethod
     def zeros(cls, num_envs: int, num_frames: int, num_slots: int) -> "ReplayFrames":
         b, t, n = num_envs, num_frames, num_slots
-        return cls(np.zeros((b, t, n, 2)), np.zeros((b, t, n), bool), np.zeros((b, t, n, 2)), np.zeros(b))
+        return cls(np.zeros((b, t, n, 2)), np.zeros((b, t, n), bool), np.zeros((b, t, n, 2)), np.zeros(b),
+                   np.zeros(b, np.int64))
 
 
 class BatchCrowdSim:
@@ -136,7 +138,9 @@ class BatchCrowdSim:
     def state_dict(self) -> dict[str, Any]:
         """Everything that determines the simulator's future, as copies of its numpy arrays:
         ``state``, ``memory`` and ``sensing`` (a dict per dataclass field), ``outcome``,
-        ``min_dist``, ``reward_terms``, ``reward`` and the last observation ``obs``."""
+        ``min_dist``, ``reward_terms``, ``reward`` and the last observation ``obs``; in the replay
+        scenario ``frames`` holds each environment's case seed only (its frames are drawn again on
+        load), which keeps a training checkpoint small."""
         def fields(obj) -> dict[str, np.ndarray]:
             return {f.name: np.array(getattr(obj, f.name), copy=True) for f in dataclasses.fields(obj)}
 
@@ -145,7 +149,7 @@ class BatchCrowdSim:
             "outcome": self.outcome.copy(), "min_dist": self.min_dist.copy(),
             "reward_terms": self.reward_terms.copy(), "reward": self._reward.copy(),
             "obs": {k: np.array(v, copy=True) for k, v in self.observation.items()},
-            **({"frames": fields(self.frames)} if self.frames is not None else {}),
+            **({"frames": {"case_seed": self.frames.case_seed.copy()}} if self.frames is not None else {}),
         }
 
     def load_state_dict(self, saved: dict[str, Any]) -> None:
@@ -163,8 +167,13 @@ class BatchCrowdSim:
         self.reward_terms = np.array(saved["reward_terms"], copy=True)
         self._reward = np.array(saved["reward"], copy=True)
         self._obs = {k: np.array(v, copy=True) for k, v in saved["obs"].items()}
-        for name, value in saved.get("frames", {}).items():
-            setattr(self.frames, name, np.array(value, copy=True))
+        frames = saved.get("frames", {})
+        if "position" in frames:  # saved with every frame (before case seeds were kept)
+            for name, value in frames.items():
+                setattr(self.frames, name, np.array(value, copy=True))
+        elif "case_seed" in frames:
+            for i, seed in enumerate(np.array(frames["case_seed"], dtype=np.int64)):
+                self._draw_case(i, int(seed))
 
     # -- resets -------------------------------------------------------------------------
     def seed_envs(self, indices: Sequence[int], seeds: Sequence[int]) -> None:
@@ -240,16 +249,22 @@ class BatchCrowdSim:
     # -- replay ---------------------------------------------------------------------------
     def _start_replay(self, envs: np.ndarray, seeds: Sequence[int]) -> None:
         """Draw the test case of each seed into environments ``envs``: robot start, goal, humans."""
-        s, f = self.state, self.frames
+        s = self.state
         for i, seed in zip(envs, seeds):
-            case = self.replay.case(int(seed))
-            f.position[i], f.present[i], f.velocity[i] = case.position, case.present, case.velocity
-            f.window_start[i] = case.window_start
+            case = self._draw_case(i, int(seed))
             s.robot_pos[i], s.robot_goal[i] = case.robot_start, case.robot_goal
             s.human_radius[i] = self.config.humans.radius
             s.human_v_pref[i] = self.config.humans.v_pref
             s.human_static[i] = False
         self._set_replay_humans(envs, np.zeros(self.num_envs, np.int64))
+
+    def _draw_case(self, i: int, seed: int):
+        """The case of ``seed`` into environment ``i``'s frames; returns it."""
+        f = self.frames
+        case = self.replay.case(seed)
+        f.position[i], f.present[i], f.velocity[i] = case.position, case.present, case.velocity
+        f.window_start[i], f.case_seed[i] = case.window_start, seed
+        return case
 
     def _replay_frame(self, k: np.ndarray):
         """Frame ``k[i]`` of each environment i (``k`` (B,) int; frames past the window are empty).

@@ -138,21 +138,24 @@ class HumanConfig:
     """Probability of a new goal when a human reaches its goal (continuous flow)."""
     orca: OrcaParams = field(default_factory=OrcaParams)
     """ORCA parameters of the humans."""
+    slots: int = 0
+    """Human slots in arrays and observations when more than the humans need (0 = as many as the
+    most humans of an episode): a training batch that mixes crowds pads every part to its
+    largest (:class:`~crowdnav_dsrnn.sim.env.MixedCrowdVectorEnv`). Extra slots stay empty."""
 
     @property
     def max_humans(self) -> int:
         """Number of human slots in arrays and observations."""
-        if self.num_humans_range is not None:
-            return int(self.num_humans_range[1])
-        return int(self.num_humans)
+        most = int(self.num_humans_range[1]) if self.num_humans_range is not None else int(self.num_humans)
+        return max(most, int(self.slots))
 
     def __post_init__(self) -> None:
         if self.num_humans_range is not None:
             lo, hi = self.num_humans_range
             if not 0 <= lo <= hi:
                 raise ValueError(f"humans.num_humans_range must satisfy 0 <= lo <= hi, got {self.num_humans_range}")
-        if self.num_humans < 0:
-            raise ValueError("humans.num_humans must be >= 0")
+        if self.num_humans < 0 or self.slots < 0:
+            raise ValueError("humans.num_humans and humans.slots must be >= 0")
         for name in ("radius", "v_pref", "goal_change_interval"):
             _require(f"humans.{name}", getattr(self, name))
         for name in ("radius_range", "v_pref_range"):

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 from typing import Any
 
 import gymnasium as gym
@@ -206,6 +207,12 @@ class CrowdSimVectorEnv(VectorEnv):
         self.sim.load_state_dict(saved)
         self._returns = np.array(saved["returns"], copy=True)
 
+    @property
+    def observation(self) -> dict[str, np.ndarray]:
+        """The latest observation of all environments (the first of the next episode where one
+        just ended)."""
+        return self.sim.observation
+
     def step(self, actions):
         obs, reward, terminated, truncated, outcome = self.sim.step(np.asarray(actions, dtype=np.float64))
         self._returns += reward
@@ -228,6 +235,115 @@ class CrowdSimVectorEnv(VectorEnv):
         return {k: v.copy() for k, v in obs.items()}, reward, terminated, truncated, info
 
 
+def padded(config: SimConfig, num_slots: int) -> SimConfig:
+    """``config`` with at least ``num_slots`` human slots (the extra ones stay empty)."""
+    if config.humans.max_humans >= num_slots:
+        return config
+    return dataclasses.replace(config, humans=dataclasses.replace(config.humans, slots=int(num_slots)))
+
+
+class MixedCrowdVectorEnv(VectorEnv):
+    """Several crowds in one training batch: parts of :class:`CrowdSimVectorEnv` side by side
+    (e.g. the FoV 360 ORCA crowd and recorded crowds, :mod:`crowdnav_dsrnn.sim.replay`), each with
+    its own config and number of environments, their human slots padded to the largest part's
+    (empty slots look as in any env: dummy position, mask 0). Environments are numbered part
+    after part; ``reset(seed=s)`` seeds environment i with ``s + i`` in every part, so a mixed
+    batch of one part is that part's :class:`CrowdSimVectorEnv`. Steps, autoreset and infos are
+    the parts' own, concatenated.
+
+    Parameters
+    ----------
+    parts : (config, num_envs) per crowd; the robot (kinematics, FoV, time step) must be the same
+        in all, as the policy is one.
+
+    Raises
+    ------
+    ValueError
+        No part, a part without environments, or parts whose robots or time steps differ.
+    """
+
+    metadata = {"autoreset_mode": AutoresetMode.SAME_STEP, "render_modes": []}
+
+    def __init__(self, parts: list[tuple[SimConfig, int]]):
+        if not parts or any(n < 1 for _, n in parts):
+            raise ValueError("a mixed batch needs at least one part, each with >= 1 environment")
+        first = parts[0][0]
+        for config, _ in parts[1:]:
+            if config.robot != first.robot or config.time_step != first.time_step:
+                raise ValueError("the parts of a mixed batch must share the robot and the time step "
+                                 f"(got {first.robot} at {first.time_step} s and {config.robot} at "
+                                 f"{config.time_step} s)")
+        num_slots = max(config.humans.max_humans for config, _ in parts)
+        self.parts = [CrowdSimVectorEnv(padded(config, num_slots), n) for config, n in parts]
+        """The crowds, in environment order."""
+        self.config = self.parts[0].config
+        self.num_envs = sum(p.num_envs for p in self.parts)
+        self._bounds = np.cumsum([0] + [p.num_envs for p in self.parts])
+        self.single_observation_space = self.parts[0].single_observation_space
+        self.single_action_space = self.parts[0].single_action_space
+        self.observation_space = batch_space(self.single_observation_space, self.num_envs)
+        self.action_space = batch_space(self.single_action_space, self.num_envs)
+
+    def _slices(self):
+        return [slice(a, b) for a, b in zip(self._bounds[:-1], self._bounds[1:])]
+
+    def reset(self, *, seed: int | list[int] | None = None, options: dict[str, Any] | None = None):
+        super().reset(seed=seed if isinstance(seed, int) or seed is None else None)
+        if isinstance(seed, int):
+            seed = [seed + i for i in range(self.num_envs)]
+        for part, sl in zip(self.parts, self._slices()):
+            part.reset(seed=None if seed is None else [int(s) for s in seed[sl]])
+        return {k: v.copy() for k, v in self.observation.items()}, {}
+
+    @property
+    def observation(self) -> dict[str, np.ndarray]:
+        """The latest observation of all environments, part after part."""
+        return _concat([p.observation for p in self.parts])
+
+    def state_dict(self) -> dict[str, Any]:
+        """Each part's :meth:`CrowdSimVectorEnv.state_dict` under ``part<k>``."""
+        return {f"part{k}": p.state_dict() for k, p in enumerate(self.parts)}
+
+    def load_state_dict(self, saved: dict[str, Any]) -> None:
+        """Inverse of :meth:`state_dict`."""
+        if set(saved) != {f"part{k}" for k in range(len(self.parts))}:
+            raise ValueError(f"saved state of parts {sorted(saved)} does not fit a batch of {len(self.parts)} parts")
+        for k, p in enumerate(self.parts):
+            p.load_state_dict(saved[f"part{k}"])
+
+    def step(self, actions):
+        actions = np.asarray(actions, dtype=np.float64)
+        results = [p.step(actions[sl]) for p, sl in zip(self.parts, self._slices())]
+        obs = _concat([r[0] for r in results])
+        reward, terminated, truncated = (np.concatenate([r[k] for r in results]) for k in (1, 2, 3))
+        info: dict[str, Any] = {
+            "outcome": np.concatenate([r[4]["outcome"] for r in results]),
+            "min_dist": np.concatenate([r[4]["min_dist"] for r in results]),
+        }
+        done = terminated | truncated
+        if done.any():
+            # Parts without a finished episode contribute their current observation, masked out.
+            final = [r[4]["final_obs"] if "final_obs" in r[4] else r[0] for r in results]
+            info["final_obs"] = _concat(final)
+            info["_final_obs"] = done.copy()
+            info["final_info"] = {
+                "outcome": info["outcome"].copy(),
+                "episode_return": np.concatenate([r[4].get("episode_return", np.zeros(len(r[1]))) for r in results]),
+                "episode_time": np.concatenate([r[4].get("episode_time", np.zeros(len(r[1]))) for r in results]),
+                "_outcome": done.copy(), "_episode_return": done.copy(), "_episode_time": done.copy(),
+            }
+            info["_final_info"] = done.copy()
+            info["episode_return"] = info["final_info"]["episode_return"].copy()
+            info["episode_time"] = info["final_info"]["episode_time"].copy()
+        return obs, reward, terminated, truncated, info
+
+
+def _concat(observations: list[dict[str, np.ndarray]]) -> dict[str, np.ndarray]:
+    if len(observations) == 1:
+        return {k: v.copy() for k, v in observations[0].items()}
+    return {k: np.concatenate([o[k] for o in observations]) for k in observations[0]}
+
+
 def make_env(experiment: str = "fov360", **kwargs) -> CrowdSimEnv:
     """Factory used by the Gymnasium registry."""
     return CrowdSimEnv(experiment=experiment, **kwargs)
@@ -243,4 +359,4 @@ def make_replay_env(scene: str, experiment: str = "fov360", data_dir: str = "", 
     return CrowdSimEnv(config, **kwargs)
 
 
-__all__ = ["CrowdSimEnv", "CrowdSimVectorEnv", "observation_space", "action_space", "make_env", "make_replay_env"]
+__all__ = ["CrowdSimEnv", "CrowdSimVectorEnv", "MixedCrowdVectorEnv", "padded", "observation_space", "action_space", "make_env", "make_replay_env"]

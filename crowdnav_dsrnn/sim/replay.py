@@ -46,6 +46,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -249,5 +250,18 @@ def replay_sim_config(base: SimConfig, replay: ReplayConfig) -> SimConfig:
     return dataclasses.replace(base, scenario="replay", replay=replay, humans=humans)
 
 
-__all__ = ["ReplayCase", "ReplayCrowd", "TEST_CASES_PER_SCENE", "interpolate_track", "sample_window",
+def with_recorded_crowds(base: SimConfig, scenes: Sequence[str]) -> list[SimConfig]:
+    """``base`` and, for each of ``scenes`` (scene names or 4-column files), its robot among that
+    recorded crowd (:func:`replay_sim_config`): the crowds a run trains, validates and is
+    re-validated among (``TrainConfig.replay_scenes``).
+
+    Raises
+    ------
+    FileNotFoundError
+        A recording is missing.
+    """
+    return [base] + [replay_sim_config(base, ReplayConfig(source=scene)) for scene in scenes]
+
+
+__all__ = ["ReplayCase", "with_recorded_crowds", "ReplayCrowd", "TEST_CASES_PER_SCENE", "interpolate_track", "sample_window",
            "observed_velocity", "flow_axis", "replay_sim_config"]
