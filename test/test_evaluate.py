@@ -269,3 +269,13 @@ def test_merged_perception_adds_counts_and_weights_per_frame_figures():
     assert merged["perception"]["node"]["skipped"] == {"no pose": 2}
     assert merged["perception"]["accuracy"]["recall_in_view"] == pytest.approx(0.4)
     assert merged["wall_time_s"] == 10.0 and [r["case"] for r in merged["records"]] == [0, 1]
+
+
+def test_the_report_states_the_protocol_its_tables_were_measured_under():
+    from crowdnav_dsrnn.eval.readme import protocol_line
+
+    ours = {("dsrnn", "fov90"): {"sim_config": {"fidelity": {"heading": False, "timeout": False}}},
+            ("orca", "fov90"): {"sim_config": {}}}  # written before the switches existed
+    assert "our rules" in protocol_line(ours) and "Reference protocol" in protocol_line(ours)
+    mixed = {**ours, ("sf", "fov90"): {"sim_config": {"fidelity": {"heading": True, "timeout": False}}}}
+    assert "mixed" in protocol_line(mixed) and protocol_line(mixed).endswith("heading.")

@@ -18,6 +18,7 @@ import crowdnav_dsrnn  # noqa: F401  (registers the CrowdNav-* ids)
 from crowdnav_dsrnn.cli import main
 from crowdnav_dsrnn.envs import REPLAY_ENV_IDS
 from crowdnav_dsrnn.policies import make_baseline
+from crowdnav_dsrnn.rl.networks import NetworkConfig
 from crowdnav_dsrnn.rl.rollout import run_episodes
 from crowdnav_dsrnn.sim.batch import BatchCrowdSim
 from crowdnav_dsrnn.sim.config import load_sim_config
@@ -418,6 +419,11 @@ def test_real_crowds_names_unknown_scenes_and_methods(capsys):
 # -- training among recorded crowds: mixed batches -------------------------------------------
 
 
+TINY_NET = NetworkConfig(edge_rnn_size=8, node_rnn_size=8, output_size=8, head_hidden_size=8,
+                         edge_input_embedding_size=8, edge_embedding_size=8, attention_size=8, robot_embedding_size=8)
+"""A DS-RNN small enough for a few training updates in a test."""
+
+
 def test_extra_slots_stay_empty_and_leave_the_episode_unchanged():
     from crowdnav_dsrnn.sim.env import CrowdSimVectorEnv, padded
 
@@ -524,13 +530,9 @@ def test_mixed_batch_parts_must_share_the_robot(street):
 def test_training_among_a_recorded_crowd_validates_on_both_and_resumes(street, tmp_path, monkeypatch):
     import dataclasses
 
-    from crowdnav_dsrnn.rl.networks import NetworkConfig
     from crowdnav_dsrnn.rl.ppo import TrainConfig, crowd_parts, make_env, sim_config_of, train
 
-    tiny = NetworkConfig(edge_rnn_size=8, node_rnn_size=8, output_size=8, head_hidden_size=8,
-                         edge_input_embedding_size=8, edge_embedding_size=8, attention_size=8,
-                         robot_embedding_size=8)
-    cfg = TrainConfig(network=tiny, num_envs=4, num_steps=8, total_steps=3 * 32, validate_every=3,
+    cfg = TrainConfig(network=TINY_NET, num_envs=4, num_steps=8, total_steps=3 * 32, validate_every=3,
                       val_episodes=2, val_num_envs=2, checkpoint_every=1, torch_threads=1,
                       replay_scenes=(str(street),), replay_num_envs=2, run_dir=str(tmp_path / "full"))
     crowds = crowd_parts(cfg, sim_config_of(cfg))
@@ -587,7 +589,6 @@ def test_a_model_trained_among_a_scene_is_marked_seen_there_and_listed_as_a_real
     from crowdnav_dsrnn.eval.shipping import read_shipped_model
     from crowdnav_dsrnn.eval.tables import models_markdown
     from crowdnav_dsrnn.rl.checkpoint import export_model
-    from crowdnav_dsrnn.rl.networks import NetworkConfig
     from crowdnav_dsrnn.rl.ppo import TrainConfig, train
     from crowdnav_dsrnn.sim.recordings import DATA_DIR_ENV
 
@@ -596,10 +597,7 @@ def test_a_model_trained_among_a_scene_is_marked_seen_there_and_listed_as_a_real
     for scene in ("hotel", "zara2"):  # two "scenes" of the synthetic street
         shutil.copyfile(street, data / SCENES[scene])
     monkeypatch.setenv(DATA_DIR_ENV, str(data))
-    tiny = NetworkConfig(edge_rnn_size=8, node_rnn_size=8, output_size=8, head_hidden_size=8,
-                         edge_input_embedding_size=8, edge_embedding_size=8, attention_size=8,
-                         robot_embedding_size=8)
-    run = train(TrainConfig(network=tiny, num_envs=2, num_steps=8, total_steps=16, validate_every=0,
+    run = train(TrainConfig(network=TINY_NET, num_envs=2, num_steps=8, total_steps=16, validate_every=0,
                             torch_threads=1, replay_scenes=("hotel",), replay_num_envs=1,
                             run_dir=str(tmp_path / "run")), progress=False)
     models = tmp_path / "models"
