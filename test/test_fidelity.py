@@ -496,4 +496,10 @@ def test_reference_command_writes_the_grid_per_flag_and_the_report_section(tmp_p
     row = next(line for line in text.splitlines() if line.startswith("| ORCA |"))
     assert f"{ref['success_rate']:.2f}, {ref['nav_time_s']:.2f} s ({ref['success_rate'] - ours['success_rate']:+.2f})" in row
     assert all(f"| `{flag}` |" in text for flag in FIDELITY_FLAGS)
+    rows = {line.split("|")[1].strip(" `"): line for line in text.splitlines() if line.startswith("| `")}
+    heading = json.loads((results / "reference" / "heading" / "fov90" / "orca.json").read_text())
+    change = heading["success_rate"] - ours["success_rate"]
+    assert f"{change:+.3f}, " in rows["heading"]
+    assert (f"largest {change:+.3f} (FoV 90°)" in rows["heading"]) == (change != 0)
+    assert "not yet" in rows["group_layout"]  # the Group env's layout cannot change a FoV case
     assert reference_markdown(tmp_path / "none") == ""

@@ -19,7 +19,8 @@ import json
 from pathlib import Path
 from typing import Any
 
-from crowdnav_dsrnn.eval.registry import EXPERIMENT_LABELS, METHOD_LABELS, METHODS, MODEL_FILES, load_results
+from crowdnav_dsrnn.eval.registry import (EXPERIMENT_LABELS, FOV_EXPERIMENTS, GROUP_EXPERIMENTS, METHOD_LABELS,
+                                          METHODS, MODEL_FILES, load_results)
 from crowdnav_dsrnn.paths import EXPERIMENTS
 from crowdnav_dsrnn.sim.config import FIDELITY_FLAGS
 
@@ -27,6 +28,17 @@ REFERENCE_DIR = "reference"
 """Under the results directory."""
 ALL = "reference"
 """The preset with every switch on: ``results/reference/<experiment>/<method>.json``."""
+
+
+FLAG_SCOPE = {"heading": ("fov90", "fov180"), "group_layout": GROUP_EXPERIMENTS, "first_goals": FOV_EXPERIMENTS}
+"""The experiments in which a switch can change anything (:class:`~crowdnav_dsrnn.sim.config.
+FidelityConfig`): the heading rule only where the robot's view is narrower than 360 degrees, the
+group layout in the Group env, first human goals in the FoV env; the others everywhere."""
+
+
+def flag_scope(flag: str) -> tuple[str, ...]:
+    """:data:`FLAG_SCOPE` of ``flag``, every experiment for the others."""
+    return FLAG_SCOPE.get(flag, EXPERIMENTS)
 
 
 def fidelity_dir(results_dir: Path, fidelity: str) -> Path:
@@ -114,8 +126,10 @@ def reference_markdown(results_dir: Path) -> str:
     flags = [f for f in FIDELITY_FLAGS if (base / f).is_dir()]
     if flags:
         lines += ["", "What each difference moves on its own (`crowdnav reference --per-flag`): the change in "
-                  "success and in navigation time (s) from our rules, per method, over the experiments with "
-                  "results (mean):", "",
+                  "success and in navigation time (s) from our rules, per method, as the mean over the experiments "
+                  "the switch applies to (`heading`: FoV 90° and 180°; `group_layout`: the Group env; "
+                  "`first_goals`: the FoV env; the others: all), then the largest single change in success. A model "
+                  "keeps the heading rule it was trained with, so `heading` moves only ORCA and SF.", "",
                   "| switch | " + " | ".join(METHOD_LABELS[m] for m in METHODS
                                            if any((m, e) in ref for e in EXPERIMENTS)) + " |",
                   "|" + "---|" * (1 + sum(any((m, e) in ref for e in EXPERIMENTS) for m in METHODS))]
@@ -125,21 +139,26 @@ def reference_markdown(results_dir: Path) -> str:
             for m in METHODS:
                 if not any((m, e) in ref for e in EXPERIMENTS):
                     continue
-                pairs = [(ours[(m, e)], alone[(m, e)]) for e in EXPERIMENTS
+                pairs = [(ours[(m, e)], alone[(m, e)], e) for e in flag_scope(flag)
                          if same_cases(ours.get((m, e)), alone.get((m, e)))]
                 cells.append(_mean_delta(pairs))
             lines.append(f"| `{flag}` | " + " | ".join(cells) + " |")
     return "\n".join(lines)
 
 
-def _mean_delta(pairs: list[tuple[dict, dict]]) -> str:
+def _mean_delta(pairs: list[tuple[dict, dict, str]]) -> str:
+    """Mean change in success and nav time of (ours, switched, experiment) triples, then the
+    largest change in success and where."""
     if not pairs:
         return "not yet"
-    ds = sum(b["success_rate"] - a["success_rate"] for a, b in pairs) / len(pairs)
-    navs = [(a["nav_time_s"], b["nav_time_s"]) for a, b in pairs
+    changes = [(b["success_rate"] - a["success_rate"], e) for a, b, e in pairs]
+    ds = sum(d for d, _ in changes) / len(changes)
+    navs = [(a["nav_time_s"], b["nav_time_s"]) for a, b, _ in pairs
             if a["nav_time_s"] is not None and b["nav_time_s"] is not None]
     dt = sum(b - a for a, b in navs) / len(navs) if navs else None
-    return f"{ds:+.3f}, {'–' if dt is None else f'{dt:+.2f} s'}"
+    largest, where = max(changes, key=lambda c: abs(c[0]))
+    text = f"{ds:+.3f}, {'–' if dt is None else f'{dt:+.2f} s'}"
+    return text + (f"; largest {largest:+.3f} ({EXPERIMENT_LABELS[where]})" if largest else "")
 
 
 def _keep(cells: list[tuple[str, str, str]], column: int, given: str | None, choices: tuple[str, ...],
