@@ -615,3 +615,15 @@ def test_a_model_trained_among_a_scene_is_marked_seen_there_and_listed_as_a_real
     row = next(line for line in real_crowds_markdown(results).splitlines() if line.startswith("| DS-RNN (real_mix)"))
     hotel, zara2 = row.split("|")[2:4]
     assert hotel.strip().endswith("*seen*") and "seen" not in zara2
+    # The held-out scenes against the goal, beside the ORCA-only model of the same robot.
+    table = real_crowds_markdown(results)
+    assert "### DS-RNN (real_mix) on the scenes it never saw" in table
+    held_out = [line for line in table.splitlines() if line.startswith("| zara2 |") or line.startswith("| hotel |")]
+    assert len(held_out) == 1 and held_out[0].startswith("| zara2 |") and "not yet" in held_out[0]
+    mine = json.loads((results / "real" / "zara2" / "dsrnn_real_mix.json").read_text())
+    orca_only = dict(mine, success_rate=0.5, collision_rate=0.5, method="dsrnn_fov360")
+    orca_only.pop("trained_among")
+    (results / "real" / "zara2" / "dsrnn_fov360.json").write_text(json.dumps(orca_only))
+    row = next(line for line in real_crowds_markdown(results).splitlines() if line.startswith("| zara2 |"))
+    met = mine["success_rate"] >= 0.90 and mine["collision_rate"] <= 0.05
+    assert "0.500 / 0.500" in row and row.endswith("| yes |" if met else "| no |")

@@ -162,12 +162,47 @@ def real_crowds_markdown(results_dir: Path, figure: Path | None = None) -> str:
                          + ("n/a" if nav is None else f"{nav:.1f}")
                          + (" *seen*" if s in (r.get("trained_among") or ()) else ""))
         lines.append(f"| {method_label(m)} | " + " | ".join(cells) + " |")
+    lines += _held_out_lines(results)
     lines += _failures_lines(results_dir)
     if figure is not None:
         lines += ["", f"![Trajectories among the recorded crowds]({figure.name})", "",
                   f"Test case 0 of each scene: {', '.join(method_label(m) for m in FIGURE_METHODS)} "
                   "(the robot's path coloured by method; people in grey)."]
     return "\n".join(lines)
+
+
+REAL_GOAL_SUCCESS = 0.90
+"""Issue 17's goal for a model trained among recorded crowds, on the scenes it never saw."""
+REAL_GOAL_COLLISION = 0.05
+
+
+def _held_out_lines(results: dict[tuple[str, str], dict[str, Any]]) -> list[str]:
+    """Each real-crowd model on the scenes it was not trained among, against the goal and beside the
+    DS-RNN model of the same robot trained on ORCA crowds only, on the same cases."""
+    lines = []
+    for m in sorted({m for (_, m), r in results.items() if r.get("trained_among")}):
+        mine = {scene: r for (scene, name), r in results.items() if name == m}
+        first = next(iter(mine.values()))
+        base_name = f"dsrnn_{first.get('robot_experiment')}"
+        rows = []
+        for scene, r in mine.items():
+            if scene in r["trained_among"]:
+                continue
+            base = results.get((scene, base_name))
+            met = r["success_rate"] >= REAL_GOAL_SUCCESS and r["collision_rate"] <= REAL_GOAL_COLLISION
+            rows.append(f"| {scene} | {r['success_rate']:.3f} / {r['collision_rate']:.3f} | "
+                        + (f"{base['success_rate']:.3f} / {base['collision_rate']:.3f}"
+                           if base is not None and base.get("episodes") == r["episodes"] else "not yet")
+                        + f" | {'yes' if met else 'no'} |")
+        if rows:
+            lines += ["", f"### {method_label(m)} on the scenes it never saw", "",
+                      f"Trained among ORCA crowds and the recordings of {', '.join(first['trained_among'])}. Goal on "
+                      f"each held-out scene: success >= {REAL_GOAL_SUCCESS:.2f} and collision <= "
+                      f"{REAL_GOAL_COLLISION:.2f}; beside it, {method_label(base_name)}, trained on ORCA crowds only, "
+                      "on the same cases.", "",
+                      f"| held-out scene | {method_label(m)}: success / collision | {method_label(base_name)} | goal met |",
+                      "|---|---|---|---|", *rows]
+    return lines
 
 
 def _failures_lines(results_dir: Path) -> list[str]:
