@@ -362,6 +362,13 @@ def test_a_value_network_run_ships_like_a_ppo_run(tmp_path, capsys):
     assert shipped.kind == "cadrl" and shipped.experiments == ("fov360",)
     assert "Deep V-Learning: imitation of 4 ORCA episodes" in shipped.training
     capsys.readouterr()
-    assert main(["evaluate", "--method", "cadrl", "--experiment", "fov180", "--episodes", "1", "--quiet"]) == 2
+    # An experiment without a shipped CADRL model (the registry says which exist, in experiment order).
+    from crowdnav_dsrnn.eval.registry import MODEL_FILES
+    from crowdnav_dsrnn.paths import EXPERIMENTS
+
+    served = [e for e in EXPERIMENTS if ("cadrl", e) in MODEL_FILES]
+    missing = next(e for e in EXPERIMENTS if e not in served)
+    assert main(["evaluate", "--method", "cadrl", "--experiment", missing, "--episodes", "1", "--quiet"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 1 and "--method cadrl: no shipped CADRL model for the experiment 'fov180' (shipped for: fov90, fov360)" in err[0]
+    assert len(err) == 1 and (f"--method cadrl: no shipped CADRL model for the experiment '{missing}' "
+                              f"(shipped for: {', '.join(served)})") in err[0]
