@@ -279,3 +279,11 @@ def test_the_report_states_the_protocol_its_tables_were_measured_under():
     assert "our rules" in protocol_line(ours) and "Reference protocol" in protocol_line(ours)
     mixed = {**ours, ("sf", "fov90"): {"sim_config": {"fidelity": {"heading": True, "timeout": False}}}}
     assert "mixed" in protocol_line(mixed) and protocol_line(mixed).endswith("heading.")
+
+
+def test_a_table_that_gains_a_column_loses_no_cell():
+    before = "| switch | ORCA | SF |\n|---|---|---|\n| `heading` | +0.001 | +0.002 |\n"
+    gained = "| switch | ORCA | SF | OM-SARL |\n|---|---|---|---|\n| `heading` | +0.001 | +0.002 | +0.000 |\n"
+    assert lost_cells(before, gained) == []
+    emptied = "| switch | ORCA | SF | OM-SARL |\n|---|---|---|---|\n| `heading` | not yet | +0.002 | +0.000 |\n"
+    assert lost_cells(before, emptied) == ["`heading` / ORCA"]

@@ -137,10 +137,11 @@ def findings_markdown(results: Results) -> str:
 
 
 def table_cells(text: str) -> dict[tuple, str]:
-    """Every body cell of the markdown tables in ``text``, keyed by (table header, occurrence of that
-    header, row label, column label)."""
+    """Every body cell of the markdown tables in ``text``, keyed by (the table header's first cell,
+    occurrence of tables with that first cell, row label, column label): a table that gains a
+    column (a new method) keeps the keys of its other cells."""
     cells: dict[tuple, str] = {}
-    seen: dict[tuple, int] = {}
+    seen: dict[str, int] = {}
     header: tuple | None = None
     for line in text.splitlines():
         line = line.strip()
@@ -150,10 +151,10 @@ def table_cells(text: str) -> dict[tuple, str]:
         row = tuple(c.strip() for c in line.strip("|").split("|"))
         if header is None:
             header = row
-            seen[header] = seen.get(header, 0) + 1
+            seen[header[0]] = seen.get(header[0], 0) + 1
         elif not all(set(c) <= set("-: ") for c in row):
             for col, cell in zip(header[1:], row[1:]):
-                cells[(header, seen[header], row[0], col)] = cell
+                cells[(header[0], seen[header[0]], row[0], col)] = cell
     return cells
 
 
