@@ -87,6 +87,7 @@ def evaluate_real_crowds(scenes: list[str], methods: list[tuple[str, str]], resu
     or number of episodes); returns the files written."""
     from crowdnav_dsrnn.eval.evaluate import evaluate, format_summary, write_summary
     from crowdnav_dsrnn.methods import among_real_crowd
+    from crowdnav_dsrnn.rl.checkpoint import training_scenes
     from crowdnav_dsrnn.sim.recordings import ReplayConfig, resolve_source
 
     written = []
@@ -102,9 +103,8 @@ def evaluate_real_crowds(scenes: list[str], methods: list[tuple[str, str]], resu
                 if old.get("episodes") == episodes and old.get("model_global_step") == step:
                     continue
             extra: dict[str, Any] = {**method.extra, "robot_experiment": robot.experiment, "real_crowd": str(resolve_source(replay))}
-            trained_among = list(((method.meta or {}).get("config") or {}).get("replay_scenes") or ())
-            if trained_among:
-                extra["trained_among"] = trained_among
+            if trained_among := training_scenes(method.meta):
+                extra["trained_among"] = list(trained_among)
             if step is not None:
                 extra.update(model=f"models/{Path(spec).name}", model_global_step=step)
             summary = evaluate(method.policy, method.sim_config, method=name, experiment=f"real-{scene}",

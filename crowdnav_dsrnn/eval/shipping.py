@@ -93,7 +93,7 @@ def revalidate(candidates: list[dict[str, Any]], episodes: int, num_envs: int = 
     from tqdm import tqdm
 
     from crowdnav_dsrnn.methods import load_method
-    from crowdnav_dsrnn.rl.checkpoint import load_checkpoint, top_rank
+    from crowdnav_dsrnn.rl.checkpoint import top_rank, training_scenes
     from crowdnav_dsrnn.rl.rollout import run_episodes, summarize_episodes
     from crowdnav_dsrnn.sim.replay import with_recorded_crowds
 
@@ -104,9 +104,8 @@ def revalidate(candidates: list[dict[str, Any]], episodes: int, num_envs: int = 
     for cand in tqdm(candidates, desc=f"re-validating on {episodes} episodes", unit="checkpoint", disable=not progress):
         # The one resolver, so that a value network plays with its planner as in the evaluation.
         method = load_method(cand["path"])
-        scenes = (load_checkpoint(cand["path"]).get("config") or {}).get("replay_scenes") or ()
         episodes_played = []
-        for config in with_recorded_crowds(method.sim_config, scenes):
+        for config in with_recorded_crowds(method.sim_config, training_scenes(method.meta)):
             episodes_played += run_episodes(method.policy, config, seeds, num_envs=num_envs, deterministic=True)
         cand["revalidation"] = summarize_episodes(episodes_played)
     return sorted(candidates, key=lambda c: top_rank({**c["revalidation"], "global_step": c["global_step"]}))
@@ -210,7 +209,7 @@ class ShippedModel:
 
 def read_shipped_model(path: Path) -> ShippedModel:
     """The :class:`ShippedModel` record of the model file ``path``."""
-    from crowdnav_dsrnn.rl.checkpoint import load_policy
+    from crowdnav_dsrnn.rl.checkpoint import load_policy, training_scenes
 
     network, meta = load_policy(path)
     cfg = meta["config"] or {}
@@ -242,8 +241,7 @@ def read_shipped_model(path: Path) -> ShippedModel:
         progress=progress if progress.is_file() else None,
         validation=validation_at(progress, meta["global_step"]) if progress.is_file() else {},
         selection=json.loads(selection.read_text(encoding="utf-8")) if selection.is_file() else None,
-        experiments=served_experiments(path.name), training_scenes=tuple(cfg.get("replay_scenes") or ()),
-        training=training)
+        experiments=served_experiments(path.name), training_scenes=training_scenes(meta), training=training)
 
 
 def shipped_models(models_dir: Path | None) -> list[ShippedModel]:

@@ -174,6 +174,12 @@ def _check_fits(path: Path, policy: Policy, weights: dict[str, torch.Tensor]) ->
     )
 
 
+def training_scenes(meta: dict[str, Any] | None) -> tuple[str, ...]:
+    """The recorded scenes a model was trained among (its training config's ``replay_scenes``;
+    empty for a baseline, a model trained on simulated crowds only, or one without a config)."""
+    return tuple(((meta or {}).get("config") or {}).get("replay_scenes") or ())
+
+
 def load_policy(path: str | os.PathLike, device: torch.device | str = "cpu") -> tuple[Policy, dict[str, Any]]:
     """Rebuild the network from the config stored in ``path`` and load its weights.
 
@@ -338,5 +344,5 @@ def save_update_checkpoints(checkpoints: Path, payload: dict[str, Any], *, last:
 __all__ = [
     "FORMAT", "VERSION", "CheckpointError", "atomic_torch_save", "checkpoint_payload", "save_checkpoint",
     "load_checkpoint", "load_policy", "export_model", "TOP_INDEX", "top_rank", "read_top_index", "keep_top",
-    "trim_top", "check_resume_config", "save_update_checkpoints",
+    "trim_top", "check_resume_config", "save_update_checkpoints", "training_scenes",
 ]
