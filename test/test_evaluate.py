@@ -137,11 +137,12 @@ def test_the_report_grid_has_one_home():
     assert registry.FOV_EXPERIMENTS + registry.GROUP_EXPERIMENTS == EXPERIMENTS
     assert all(len(registry.PAPER_NAV_TIME[m]) == len(EXPERIMENTS) for m in registry.METHODS)
     assert registry.served_experiments("dsrnn_group10_20.pt") == registry.GROUP_EXPERIMENTS
-    assert registry.served_experiments("dsrnn_fov90.pt") == ("fov90",)
+    assert registry.served_experiments("dsrnn_fov90_anneal.pt") == ("fov90",)
+    assert registry.served_experiments("dsrnn_fov90.pt") == ()
     assert registry.served_experiments("dsrnn_turtlebot.pt") == ()
     files = registry.SHIPPED_MODEL_FILES
     assert len(files) == len(set(files)) and set(registry.MODEL_FILES.values()) <= set(files)
-    assert set(registry.DEPLOYMENT_MODEL_FILES) <= set(files)
+    assert set(registry.DEPLOYMENT_MODEL_FILES) <= set(files) and set(registry.BASE_MODEL_FILES) <= set(files)
 
 
 def test_report_never_turns_a_measured_cell_into_not_yet(tmp_path, capsys):

@@ -11,7 +11,7 @@ from crowdnav_dsrnn.cli import main
 from crowdnav_dsrnn.eval import readme as readme_doc
 from crowdnav_dsrnn.eval.curves import read_progress
 from crowdnav_dsrnn.eval.figures import plot_training_curves
-from crowdnav_dsrnn.eval.registry import load_results
+from crowdnav_dsrnn.eval.registry import MODEL_FILES, load_results
 from crowdnav_dsrnn.eval.shipping import evaluate_shipped, export_run, revalidate, shipped_models, validation_at
 from crowdnav_dsrnn.eval.tables import findings_markdown, models_markdown
 from crowdnav_dsrnn.seeds import REVALIDATION_SEED0
@@ -137,17 +137,17 @@ def test_export_revalidates_the_candidates_on_fresh_seeds(run_dir, tmp_path):
 
 
 def test_models_table_and_training_figure_come_from_the_files(run_dir, tmp_path):
-    models = tmp_path / "models"
-    export_run(run_dir, models / "dsrnn_fov90.pt")
+    models, name = tmp_path / "models", MODEL_FILES[("dsrnn", "fov90")]
+    export_run(run_dir, models / name)
     results = {("dsrnn", "fov90"): {"success_rate": 0.9, "collision_rate": 0.08, "timeout_rate": 0.02,
                                     "nav_time_s": 12.0}}
     shipped = shipped_models(models)
-    assert [m.file for m in shipped] == ["dsrnn_fov90.pt"]
+    assert [m.file for m in shipped] == [name]
     m = shipped[0]
     assert m.kind == "dsrnn" and m.train_experiment == "fov90" and m.experiments == ("fov90",)
-    assert m.parameters == sum(p.numel() for p in load_policy(models / "dsrnn_fov90.pt")[0].parameters())
+    assert m.parameters == sum(p.numel() for p in load_policy(models / name)[0].parameters())
     table = models_markdown(shipped, results)
-    assert "`models/dsrnn_fov90.pt`" in table and "FoV 90°: 0.900 / 0.080 / 0.020, 12.00 s" in table
+    assert f"`models/{name}`" in table and "FoV 90°: 0.900 / 0.080 / 0.020, 12.00 s" in table
     assert f"{m.global_step / 1e6:.2f}M env steps" in table
     assert models_markdown([], results) == "No trained model shipped yet."
     png = plot_training_curves(shipped, tmp_path / "curves.png")
@@ -158,7 +158,7 @@ def test_models_table_and_training_figure_come_from_the_files(run_dir, tmp_path)
                       f"{readme_doc.MODELS_END}\nc\n")
     assert readme_doc.update_readme_table(readme, results, shipped)
     text = readme.read_text()
-    assert "old" not in text and "models/dsrnn_fov90_curve.png" in text and text.endswith("c\n")
+    assert "old" not in text and f"models/{name[:-3]}_curve.png" in text and text.endswith("c\n")
 
 
 def _r(success, collision, timeout, nav):
@@ -199,7 +199,7 @@ def test_report_on_committed_results_is_consistent():
 
 def test_evaluate_shipped_runs_missing_or_stale_results_only(run_dir, tmp_path):
     models, results = tmp_path / "models", tmp_path / "results"
-    export_run(run_dir, models / "dsrnn_fov90.pt")
+    export_run(run_dir, models / MODEL_FILES[("dsrnn", "fov90")])
     shipped = shipped_models(models)
     [written] = evaluate_shipped(shipped, results, episodes=3, progress=False)
     data = json.loads(written.read_text())

@@ -41,8 +41,8 @@ PAPER_NAV_TIME = {
 (from shared/REFERENCE.md)."""
 
 MODEL_FILES = {
-    ("dsrnn", "fov90"): "dsrnn_fov90.pt", ("dsrnn", "fov180"): "dsrnn_fov180.pt",
-    ("dsrnn", "fov360"): "dsrnn_fov360.pt", ("rnn_attn", "fov90"): "rnn_attn_fov90.pt",
+    ("dsrnn", "fov90"): "dsrnn_fov90_anneal.pt", ("dsrnn", "fov180"): "dsrnn_fov180.pt",
+    ("dsrnn", "fov360"): "dsrnn_fov360.pt", ("rnn_attn", "fov90"): "rnn_attn_fov90_anneal.pt",
     ("rnn_attn", "fov180"): "rnn_attn_fov180.pt", ("rnn_attn", "fov360"): "rnn_attn_fov360.pt",
     **{("dsrnn", g): "dsrnn_group10_20.pt" for g in GROUP_EXPERIMENTS},
     **{("rnn_attn", g): "rnn_attn_group10_20.pt" for g in GROUP_EXPERIMENTS},
@@ -50,7 +50,13 @@ MODEL_FILES = {
     ("om_sarl", "fov360"): "om_sarl_fov360.pt",
 }
 """The model under ``models/`` that plays each (method, experiment); the Group experiments share
-one model trained with 10-20 humans per episode."""
+one model trained with 10-20 humans per episode. A ``_anneal`` model is its experiment's paper-protocol
+model fine-tuned with a decaying learning rate (issue 16, part B; :data:`BASE_MODEL_FILES`)."""
+
+BASE_MODEL_FILES = ("dsrnn_fov90.pt", "rnn_attn_fov90.pt")
+"""Paper-protocol models (constant lr 4e-4) replaced in the grid by their fine-tuned ``_anneal``
+models, and kept: they are the fine-tunes' starting point (``init_from``), the TurtleBot models'
+warm start, and the holonomic model of the deployment and perception-loop tables."""
 
 DEPLOYMENT_MODEL_FILES = ("dsrnn_turtlebot.pt", "dsrnn_turtlebot_perfect.pt", "dsrnn_turtlebot_360.pt")
 """Shipped models of the deployment experiment (not a paper experiment: their results are the
@@ -60,7 +66,8 @@ REAL_CROWD_MODEL_FILES = ("dsrnn_real_mix.pt",)
 """Shipped models trained among recorded crowds as well as ORCA ones (issue 17; their results are
 the "Real crowds" table's, :mod:`crowdnav_dsrnn.eval.real_crowds`)."""
 
-SHIPPED_MODEL_FILES = (*dict.fromkeys(MODEL_FILES.values()), *DEPLOYMENT_MODEL_FILES, *REAL_CROWD_MODEL_FILES)
+SHIPPED_MODEL_FILES = (*dict.fromkeys(MODEL_FILES.values()), *BASE_MODEL_FILES, *DEPLOYMENT_MODEL_FILES,
+                       *REAL_CROWD_MODEL_FILES)
 """Every shipped model file, each once, in the order of the models table."""
 
 Results = dict[tuple[str, str], dict[str, Any]]
