@@ -5,7 +5,7 @@
 policy_node:
   ros__parameters:
     # A checkpoint (relative paths are also looked up in the package's models/), or orca / sf.
-    model: dsrnn_fov360.pt
+    model: dsrnn_fov360_anneal.pt
     # Configures the baselines only; a checkpoint brings its training experiment.
     experiment: fov360
     lockstep: false

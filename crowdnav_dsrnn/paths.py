@@ -58,7 +58,7 @@ def experiment_config_path(name_or_path: str | os.PathLike) -> Path:
     return candidate
 
 
-DEFAULT_MODEL = "dsrnn_fov360.pt"
+DEFAULT_MODEL = "dsrnn_fov360_anneal.pt"
 """The shipped model the policy node and ``crowdnav graph`` run by default."""
 
 

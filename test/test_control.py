@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import re
 
 import numpy as np
 import pytest
@@ -16,7 +17,7 @@ from crowdnav_dsrnn.control.tracks import HumanDetections, TrackSlots
 from crowdnav_dsrnn.frames import (
     base_to_world, quaternion_to_yaw, rpy_to_matrix, world_to_base, yaw_to_quaternion,
 )
-from crowdnav_dsrnn.paths import ModelNotFoundError, resolve_model
+from crowdnav_dsrnn.paths import DEFAULT_MODEL, ModelNotFoundError, resolve_model
 from crowdnav_dsrnn.policies.orca import OrcaPolicy
 from crowdnav_dsrnn.rl.rollout import TorchPolicyAdapter, run_episodes
 from crowdnav_dsrnn.sim.batch import BatchCrowdSim
@@ -432,15 +433,15 @@ def test_model_resolution_fails_clearly(tmp_path):
     missing = tmp_path / "none.pt"
     with pytest.raises(ModelNotFoundError, match=r"none\.pt.*crowdnav train.*`model` parameter"):
         resolve_model(str(missing))
-    with pytest.raises(ModelNotFoundError, match="dsrnn_fov360.pt"):
-        load_policy_for_node(PolicyNodeConfig(model="dsrnn_fov360.pt" if not _shipped() else str(missing)))
+    with pytest.raises(ModelNotFoundError, match=re.escape(DEFAULT_MODEL)):
+        load_policy_for_node(PolicyNodeConfig(model=DEFAULT_MODEL if not _shipped() else str(missing)))
     policy, sim_config, description = load_policy_for_node(PolicyNodeConfig(model="orca", experiment="fov90"))
     assert isinstance(policy, OrcaPolicy) and sim_config.robot.fov_deg == 90.0 and "orca" in description
 
 
 def _shipped() -> bool:
     try:
-        resolve_model("dsrnn_fov360.pt")
+        resolve_model(DEFAULT_MODEL)
     except ModelNotFoundError:
         return False
     return True
