@@ -179,30 +179,39 @@ REAL_GOAL_COLLISION = 0.05
 
 def _held_out_lines(results: dict[tuple[str, str], dict[str, Any]]) -> list[str]:
     """Each real-crowd model on the scenes it was not trained among, against the goal and beside the
-    DS-RNN model of the same robot trained on ORCA crowds only, on the same cases."""
+    DS-RNN models of the same robot trained on ORCA crowds only (its experiment's model and that
+    model's fine-tunes, e.g. ``dsrnn_fov360`` and ``dsrnn_fov360_anneal``), on the same cases."""
     lines = []
     for m in sorted({m for (_, m), r in results.items() if r.get("trained_among")}):
         mine = {scene: r for (scene, name), r in results.items() if name == m}
         first = next(iter(mine.values()))
-        base_name = f"dsrnn_{first.get('robot_experiment')}"
+        experiment = first.get("robot_experiment")
+        bases = sorted({name for (_, name), r in results.items() if not r.get("trained_among")
+                        and split_name(name)[0] == "dsrnn"
+                        and (split_name(name)[1] == experiment or split_name(name)[1].startswith(f"{experiment}_"))})
+        bases = bases or [f"dsrnn_{experiment}"]
         rows = []
         for scene, r in mine.items():
             if scene in r["trained_among"]:
                 continue
-            base = results.get((scene, base_name))
+            cells = []
+            for base_name in bases:
+                base = results.get((scene, base_name))
+                cells.append(f"{base['success_rate']:.3f} / {base['collision_rate']:.3f}"
+                             if base is not None and base.get("episodes") == r["episodes"] else "not yet")
             met = r["success_rate"] >= REAL_GOAL_SUCCESS and r["collision_rate"] <= REAL_GOAL_COLLISION
             rows.append(f"| {scene} | {r['success_rate']:.3f} / {r['collision_rate']:.3f} | "
-                        + (f"{base['success_rate']:.3f} / {base['collision_rate']:.3f}"
-                           if base is not None and base.get("episodes") == r["episodes"] else "not yet")
-                        + f" | {'yes' if met else 'no'} |")
+                        + " | ".join(cells) + f" | {'yes' if met else 'no'} |")
         if rows:
+            labels = ", ".join(method_label(b) for b in bases)
             lines += ["", f"### {method_label(m)} on the scenes it never saw", "",
                       f"Trained among ORCA crowds and the recordings of {', '.join(first['trained_among'])}. Goal on "
                       f"each held-out scene: success >= {REAL_GOAL_SUCCESS:.2f} and collision <= "
-                      f"{REAL_GOAL_COLLISION:.2f}; beside it, {method_label(base_name)}, trained on ORCA crowds only, "
+                      f"{REAL_GOAL_COLLISION:.2f}; beside it, {labels}, trained on ORCA crowds only, "
                       "on the same cases.", "",
-                      f"| held-out scene | {method_label(m)}: success / collision | {method_label(base_name)} | goal met |",
-                      "|---|---|---|---|", *rows]
+                      f"| held-out scene | {method_label(m)}: success / collision | "
+                      + " | ".join(method_label(b) for b in bases) + " | goal met |",
+                      "|---" * (len(bases) + 3) + "|", *rows]
     return lines
 
 
