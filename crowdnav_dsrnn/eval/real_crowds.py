@@ -177,6 +177,13 @@ REAL_GOAL_SUCCESS = 0.90
 REAL_GOAL_COLLISION = 0.05
 
 
+def _is_model_of(name: str, kind: str, experiment: str | None) -> bool:
+    """Whether result name ``name`` is a ``kind`` model of ``experiment`` (``dsrnn_fov360``) or one of
+    its fine-tunes (``dsrnn_fov360_anneal``)."""
+    got, rest = split_name(name)
+    return got == kind and (rest == experiment or rest.startswith(f"{experiment}_"))
+
+
 def _held_out_lines(results: dict[tuple[str, str], dict[str, Any]]) -> list[str]:
     """Each real-crowd model on the scenes it was not trained among, against the goal and beside the
     DS-RNN models of the same robot trained on ORCA crowds only (its experiment's model and that
@@ -187,9 +194,7 @@ def _held_out_lines(results: dict[tuple[str, str], dict[str, Any]]) -> list[str]
         first = next(iter(mine.values()))
         experiment = first.get("robot_experiment")
         bases = sorted({name for (_, name), r in results.items() if not r.get("trained_among")
-                        and split_name(name)[0] == "dsrnn"
-                        and (split_name(name)[1] == experiment or split_name(name)[1].startswith(f"{experiment}_"))})
-        bases = bases or [f"dsrnn_{experiment}"]
+                        and _is_model_of(name, "dsrnn", experiment)}) or [f"dsrnn_{experiment}"]
         rows = []
         for scene, r in mine.items():
             if scene in r["trained_among"]:
