@@ -136,7 +136,7 @@ def test_the_report_grid_has_one_home():
 
     assert registry.FOV_EXPERIMENTS + registry.GROUP_EXPERIMENTS == EXPERIMENTS
     assert all(len(registry.PAPER_NAV_TIME[m]) == len(EXPERIMENTS) for m in registry.METHODS)
-    assert registry.served_experiments("dsrnn_group10_20.pt") == registry.GROUP_EXPERIMENTS
+    assert registry.served_experiments("dsrnn_group10_20_anneal.pt") == registry.GROUP_EXPERIMENTS
     assert registry.served_experiments("dsrnn_fov90_anneal.pt") == ("fov90",)
     assert registry.served_experiments("dsrnn_fov90.pt") == ()
     assert registry.served_experiments("dsrnn_turtlebot.pt") == ()

@@ -12,7 +12,9 @@ from crowdnav_dsrnn.eval import readme as readme_doc
 from crowdnav_dsrnn.eval.curves import read_progress
 from crowdnav_dsrnn.eval.figures import plot_training_curves
 from crowdnav_dsrnn.eval.registry import MODEL_FILES, load_results
-from crowdnav_dsrnn.eval.shipping import evaluate_shipped, export_run, revalidate, shipped_models, validation_at
+from crowdnav_dsrnn.eval.shipping import (
+    evaluate_shipped, export_run, read_shipped_model, revalidate, shipped_models, validation_at,
+)
 from crowdnav_dsrnn.eval.tables import findings_markdown, models_markdown
 from crowdnav_dsrnn.seeds import REVALIDATION_SEED0
 from crowdnav_dsrnn.rl.checkpoint import load_checkpoint, load_policy
@@ -159,6 +161,24 @@ def test_models_table_and_training_figure_come_from_the_files(run_dir, tmp_path)
     assert readme_doc.update_readme_table(readme, results, shipped)
     text = readme.read_text()
     assert "old" not in text and f"models/{name[:-3]}_curve.png" in text and text.endswith("c\n")
+
+
+def test_a_base_model_row_points_at_its_fine_tune_and_its_own_results(run_dir, tmp_path):
+    from dataclasses import replace
+
+    export_run(run_dir, tmp_path / "dsrnn_fov90_anneal.pt")
+    m = read_shipped_model(tmp_path / "dsrnn_fov90_anneal.pt")
+    base = replace(m, file="dsrnn_group10_20.pt", experiments=(), init_from=None)
+    fine = replace(m, file="dsrnn_group10_20_anneal.pt", experiments=("group10", "group15"),
+                   init_from="dsrnn_group10_20.pt")
+    deployed = replace(m, file="dsrnn_fov90.pt", experiments=(), init_from=None)
+    rows = models_markdown([fine, base, deployed], {}).splitlines()
+    base_row = next(r for r in rows if r.startswith("| `models/dsrnn_group10_20.pt`"))
+    assert "fine-tune `models/dsrnn_group10_20_anneal.pt`" in base_row
+    assert "(../results/levers/group10_lr4e-4_dsrnn.json)" in base_row and "group15_lr4e-4" in base_row
+    assert "deployment table" not in base_row   # not a model of the deployment tables
+    # a model without a fine-tune and without experiments is a deployment model
+    assert "deployment table" in next(r for r in rows if r.startswith("| `models/dsrnn_fov90.pt`"))
 
 
 def _r(success, collision, timeout, nav):

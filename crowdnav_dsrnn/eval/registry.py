@@ -44,8 +44,8 @@ MODEL_FILES = {
     ("dsrnn", "fov90"): "dsrnn_fov90_anneal.pt", ("dsrnn", "fov180"): "dsrnn_fov180.pt",
     ("dsrnn", "fov360"): "dsrnn_fov360_anneal.pt", ("rnn_attn", "fov90"): "rnn_attn_fov90_anneal.pt",
     ("rnn_attn", "fov180"): "rnn_attn_fov180.pt", ("rnn_attn", "fov360"): "rnn_attn_fov360_anneal.pt",
-    **{("dsrnn", g): "dsrnn_group10_20.pt" for g in GROUP_EXPERIMENTS},
-    **{("rnn_attn", g): "rnn_attn_group10_20.pt" for g in GROUP_EXPERIMENTS},
+    **{("dsrnn", g): "dsrnn_group10_20_anneal.pt" for g in GROUP_EXPERIMENTS},
+    **{("rnn_attn", g): "rnn_attn_group10_20_anneal.pt" for g in GROUP_EXPERIMENTS},
     ("cadrl", "fov90"): "cadrl_fov90.pt", ("cadrl", "fov180"): "cadrl_fov180.pt", ("cadrl", "fov360"): "cadrl_fov360.pt",
     ("om_sarl", "fov360"): "om_sarl_fov360.pt",
 }
@@ -53,7 +53,8 @@ MODEL_FILES = {
 one model trained with 10-20 humans per episode. A ``_anneal`` model is its experiment's paper-protocol
 model fine-tuned with a decaying learning rate (issue 16, part B; :data:`BASE_MODEL_FILES`)."""
 
-BASE_MODEL_FILES = ("dsrnn_fov90.pt", "rnn_attn_fov90.pt", "dsrnn_fov360.pt", "rnn_attn_fov360.pt")
+BASE_MODEL_FILES = ("dsrnn_fov90.pt", "rnn_attn_fov90.pt", "dsrnn_fov360.pt", "rnn_attn_fov360.pt",
+                    "dsrnn_group10_20.pt", "rnn_attn_group10_20.pt")
 """Paper-protocol models (constant lr 4e-4) replaced in the grid by their fine-tuned ``_anneal``
 models, and kept: they are the fine-tunes' starting point (``init_from``), the warm start of the
 TurtleBot and real-crowd models, and the holonomic models of the deployment and perception-loop
@@ -83,6 +84,12 @@ def served_experiments(model_file: str) -> tuple[str, ...]:
 def result_path(results_dir: Path, method: str, experiment: str) -> Path:
     """The summary file of ``method`` on ``experiment``."""
     return results_dir / experiment / f"{method}.json"
+
+
+def base_result_path(results_dir: Path, method: str, experiment: str) -> Path:
+    """The summary file of the base model (:data:`BASE_MODEL_FILES`) of ``method`` on ``experiment``,
+    kept when its fine-tune took its place in the grid: ``<results>/levers/<experiment>_lr4e-4_<method>.json``."""
+    return results_dir / "levers" / f"{experiment}_lr4e-4_{method}.json"
 
 
 def load_results(results_dir: Path) -> Results:

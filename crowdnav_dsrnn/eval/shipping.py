@@ -201,6 +201,8 @@ class ShippedModel:
     """The recorded scenes it was trained among (``replay_scenes``; none for most models)."""
     training: str = ""
     """How it was trained, in a few words (experiment, algorithm, its main settings)."""
+    init_from: str | None = None
+    """The model file it was fine-tuned from (its config's ``init_from``), if any."""
 
     @property
     def stem(self) -> str:
@@ -241,7 +243,8 @@ def read_shipped_model(path: Path) -> ShippedModel:
         progress=progress if progress.is_file() else None,
         validation=validation_at(progress, meta["global_step"]) if progress.is_file() else {},
         selection=json.loads(selection.read_text(encoding="utf-8")) if selection.is_file() else None,
-        experiments=served_experiments(path.name), training_scenes=training_scenes(meta), training=training)
+        experiments=served_experiments(path.name), training_scenes=training_scenes(meta), training=training,
+        init_from=cfg.get("init_from"))
 
 
 def shipped_models(models_dir: Path | None) -> list[ShippedModel]:

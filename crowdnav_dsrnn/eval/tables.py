@@ -10,10 +10,12 @@ which measured cells a new version of a file would lose.
 from __future__ import annotations
 
 import math
+from pathlib import Path
 from typing import TYPE_CHECKING
 
+from crowdnav_dsrnn.eval.deploy import HOLONOMIC_MODELS
 from crowdnav_dsrnn.eval.registry import (
-    EXPERIMENT_LABELS, GROUP_EXPERIMENTS, METHOD_LABELS, METHODS, PAPER_NAV_TIME, Results,
+    EXPERIMENT_LABELS, GROUP_EXPERIMENTS, METHOD_LABELS, METHODS, PAPER_NAV_TIME, Results, base_result_path,
 )
 from crowdnav_dsrnn.paths import EXPERIMENTS
 
@@ -89,9 +91,14 @@ def models_markdown(models: list[ShippedModel], results: Results, link_prefix: s
             tests.append(f"{EXPERIMENT_LABELS[e]}: " + (
                 f"{r['success_rate']:.3f} / {r['collision_rate']:.3f} / {r['timeout_rate']:.3f}, "
                 f"{_fmt(r['nav_time_s'])} s" if r else "not evaluated yet"))
+        fine_tunes = [f for f in models if f.init_from == m.file and f.experiments] if not m.experiments else []
+        for f in fine_tunes:
+            tests.append(f"replaced in the grid by its fine-tune `models/{f.file}`; its own test results: " + ", ".join(
+                f"[{EXPERIMENT_LABELS[e]}]({link_prefix}{base_result_path(Path('results'), m.kind, e).as_posix()})"
+                for e in f.experiments))
         if m.training_scenes:
             tests.append(f"[real crowds table]({link_prefix}results/README.md#real-crowds-ethucy)")
-        elif not m.experiments:
+        elif not m.experiments and (not fine_tunes or m.stem in HOLONOMIC_MODELS):
             tests.append(f"[deployment table]({link_prefix}results/README.md"
                          "#deployment-the-turtlebot-experiment-three-ways-of-sensing)")
         lines.append(f"| `models/{m.file}` | {METHOD_LABELS[m.kind]} ({m.parameters:,} parameters) | "
