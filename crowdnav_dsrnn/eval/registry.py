@@ -47,6 +47,7 @@ MODEL_FILES = {
     **{("dsrnn", g): "dsrnn_group10_20_anneal.pt" for g in GROUP_EXPERIMENTS},
     **{("rnn_attn", g): "rnn_attn_group10_20_anneal.pt" for g in GROUP_EXPERIMENTS},
     ("cadrl", "fov90"): "cadrl_fov90.pt", ("cadrl", "fov180"): "cadrl_fov180.pt", ("cadrl", "fov360"): "cadrl_fov360.pt",
+    **{("cadrl", g): "cadrl_group10_20.pt" for g in GROUP_EXPERIMENTS},
     ("om_sarl", "fov360"): "om_sarl_fov360.pt", ("rgl", "fov360"): "rgl_fov360.pt",
 }
 """The model under ``models/`` that plays each (method, experiment); the Group experiments share
