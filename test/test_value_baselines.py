@@ -340,7 +340,7 @@ def test_the_policy_node_controller_plays_the_planner_as_the_simulator_does():
         stamp += cfg.time_step
 
 
-def test_a_value_network_run_ships_like_a_ppo_run(tmp_path, capsys):
+def test_a_value_network_run_ships_like_a_ppo_run(tmp_path, capsys, monkeypatch):
     """crowdnav export takes a Deep V-Learning run (its curve shows the imitation phase, the
     re-validation plays the planner), the models table says how it was trained, and
     ``crowdnav evaluate --method cadrl`` names what is shipped when a model is missing."""
@@ -362,12 +362,14 @@ def test_a_value_network_run_ships_like_a_ppo_run(tmp_path, capsys):
     assert shipped.kind == "cadrl" and shipped.experiments == ("fov360",)
     assert "Deep V-Learning: imitation of 4 ORCA episodes" in shipped.training
     capsys.readouterr()
-    # An experiment without a shipped CADRL model (the registry says which exist, in experiment order).
+    # An experiment without a shipped CADRL model (the registry says which exist, in experiment
+    # order); the last one is taken out of the registry, so the case exists once all are shipped.
     from crowdnav_dsrnn.eval.registry import MODEL_FILES
     from crowdnav_dsrnn.paths import EXPERIMENTS
 
+    missing = [e for e in EXPERIMENTS if ("cadrl", e) in MODEL_FILES][-1]
+    monkeypatch.delitem(MODEL_FILES, ("cadrl", missing))
     served = [e for e in EXPERIMENTS if ("cadrl", e) in MODEL_FILES]
-    missing = next(e for e in EXPERIMENTS if e not in served)
     assert main(["evaluate", "--method", "cadrl", "--experiment", missing, "--episodes", "1", "--quiet"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and (f"--method cadrl: no shipped CADRL model for the experiment '{missing}' "
