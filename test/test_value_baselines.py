@@ -5,6 +5,7 @@ from __future__ import annotations
 import csv
 import dataclasses
 import math
+import pickle
 
 import numpy as np
 import pytest
@@ -223,6 +224,27 @@ def demonstrations(cfg, sim_config, seed, episodes, learner):
     discount = dvl.step_discount(cfg.planner, sim_config)
     dvl.collect_demonstrations(dataclasses.replace(cfg, il_episodes=episodes), vec, learner, buffer, discount, False)
     return buffer
+
+
+def test_replay_memory_state_is_lossless_and_smaller_than_its_arrays():
+    sim_config = load_sim_config("fov360")
+    learner = ValuePlannerPolicy(build_value_network(ValueNetworkConfig(kind="cadrl")), sim_config)
+    buffer = demonstrations(dvl.DVLConfig(), sim_config, 9000, 16, learner)
+    rows = buffer.size
+    buffer.push(**{k: v[:5] for k, v in buffer.data.items()})  # rows whose s' is no other row's s
+    saved = buffer.state_dict()
+    restored = dvl.ReplayBuffer(20_000, sim_config.humans.max_humans)
+    restored.load_state_dict(pickle.loads(pickle.dumps(saved)))
+    assert (restored.size, restored.pos) == (rows + 5, rows + 5)
+    for key, value in buffer.data.items():
+        assert np.array_equal(restored.data[key], value, equal_nan=True), key
+    raw = sum(v[:buffer.size].nbytes for v in buffer.data.values())
+    assert len(pickle.dumps(saved)) < 0.5 * raw
+    old_format = {"pos": buffer.pos, "size": buffer.size,  # checkpoints written before the compact one
+                  "data": {k: torch.from_numpy(v[:buffer.size].copy()) for k, v in buffer.data.items()}}
+    older = dvl.ReplayBuffer(20_000, sim_config.humans.max_humans)
+    older.load_state_dict(old_format)
+    assert all(np.array_equal(older.data[k], v, equal_nan=True) for k, v in buffer.data.items())
 
 
 @pytest.mark.parametrize("kind", KINDS)

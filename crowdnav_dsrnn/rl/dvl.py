@@ -42,6 +42,7 @@ from __future__ import annotations
 import argparse
 import copy
 import dataclasses
+import lzma
 import math
 import os
 import random
@@ -260,14 +261,49 @@ class ReplayBuffer:
                 "reward": torch.from_numpy(d["reward"]), "terminal": torch.from_numpy(d["terminal"]),
                 "mc_value": torch.from_numpy(d["mc_value"])}
 
+    STATE_KEYS = (("robot", "humans", "mask"), ("next_robot", "next_humans", "next_mask"))
+
     def state_dict(self) -> dict[str, Any]:
-        return {"pos": self.pos, "size": self.size,
-                "data": {k: torch.from_numpy(v[:self.size].copy()) for k, v in self.data.items()}}
+        """The filled rows, lossless and compact enough to commit a run's resume state: a state
+        and the next state of the transition before it are the same row, so the joint states (s and
+        s') are stored once each, with an index per transition, and every array is lzma-compressed
+        (preset 1). About 30 % of the raw arrays' size: 6.5 MB instead of 22.3 MB for the 79k rows of
+        the RGL FoV 180 deg demonstrations, ~1 s to write."""
+        n = self.size
+        parts = [np.concatenate([self.data[k][:n].reshape(n, -1).view(np.uint8) for k in keys], axis=1)
+                 for keys in self.STATE_KEYS]
+        rows = np.ascontiguousarray(np.concatenate(parts))
+        unique, index = np.unique(rows.view(np.dtype((np.void, rows.shape[1]))).ravel(), return_inverse=True)
+        unique = unique.view(np.uint8).reshape(len(unique), rows.shape[1])
+        arrays: dict[str, np.ndarray] = {"index": index.astype(np.int32)}
+        offset = 0
+        for key in self.STATE_KEYS[0]:  # split back into fields: they compress better one by one
+            width = self.data[key][0].nbytes
+            arrays[key] = np.ascontiguousarray(unique[:, offset:offset + width]).view(self.data[key].dtype)
+            offset += width
+        for key in ("reward", "terminal", "mc_value"):
+            arrays[key] = self.data[key][:n]
+        return {"pos": self.pos, "size": n, "format": "unique-lzma",
+                "arrays": {k: (lzma.compress(np.ascontiguousarray(a).tobytes(), preset=1), str(a.dtype), a.shape)
+                           for k, a in arrays.items()}}
 
     def load_state_dict(self, saved: dict[str, Any]) -> None:
-        self.pos, self.size = int(saved["pos"]), int(saved["size"])
-        for k, v in saved["data"].items():
-            self.data[k][:self.size] = v.numpy()
+        """Restore :meth:`state_dict` (or the plain per-key tensors of checkpoints written before it)."""
+        self.pos, n = int(saved["pos"]), int(saved["size"])
+        self.size = n
+        if "data" in saved:
+            for k, v in saved["data"].items():
+                self.data[k][:n] = v.numpy()
+            return
+        arrays = {k: np.frombuffer(lzma.decompress(raw), dtype=dtype).reshape(shape)
+                  for k, (raw, dtype, shape) in saved["arrays"].items()}
+        index = arrays.pop("index")
+        for half, keys in enumerate(self.STATE_KEYS):
+            rows = index[half * n:(half + 1) * n]
+            for key, field_name in zip(keys, self.STATE_KEYS[0]):
+                self.data[key][:n] = arrays[field_name][rows].reshape(self.data[key][:n].shape)
+        for key in ("reward", "terminal", "mc_value"):
+            self.data[key][:n] = arrays[key]
 
 
 # ---------------------------------------------------------------------------------------------
