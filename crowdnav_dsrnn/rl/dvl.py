@@ -270,8 +270,8 @@ class ReplayBuffer:
         (preset 1). About 30 % of the raw arrays' size: 6.5 MB instead of 22.3 MB for the 79k rows of
         the RGL FoV 180 deg demonstrations, ~1 s to write."""
         n = self.size
-        parts = [np.concatenate([self.data[k][:n].reshape(n, -1).view(np.uint8) for k in keys], axis=1)
-                 for keys in self.STATE_KEYS]
+        parts = [np.concatenate([self.data[k][:n].reshape(n, self.data[k][0].size).view(np.uint8) for k in keys],
+                                axis=1) for keys in self.STATE_KEYS]
         rows = np.ascontiguousarray(np.concatenate(parts))
         unique, index = np.unique(rows.view(np.dtype((np.void, rows.shape[1]))).ravel(), return_inverse=True)
         unique = unique.view(np.uint8).reshape(len(unique), rows.shape[1])

@@ -159,6 +159,27 @@ def occupancy_maps(humans: torch.Tensor, mask: torch.Tensor, cell_num: int, cell
     return maps.flatten(-2)
 
 
+def linear_of_concat(layer: nn.Linear, inputs: list[torch.Tensor]) -> torch.Tensor:
+    """``layer(torch.cat(inputs, -1))`` with the inputs broadcast against each other, without
+    building the concatenation: each input meets its block of the weight at its own (smaller)
+    shape, and the results are broadcast-added."""
+    bounds = [0]
+    for x in inputs:
+        bounds.append(bounds[-1] + x.shape[-1])
+    if bounds[-1] != layer.in_features:
+        raise ValueError(f"inputs of {bounds[-1]} features for a layer of {layer.in_features}")
+    blocks = [torch.nn.functional.linear(x, layer.weight[:, a:b]) for x, a, b in zip(inputs, bounds, bounds[1:])]
+    shape = torch.broadcast_shapes(*(y.shape for y in blocks))
+    largest = max(range(len(blocks)), key=lambda k: blocks[k].numel())
+    out = blocks[largest] + layer.bias  # a fresh tensor, so the other blocks are added in place
+    if out.shape != shape:
+        out = out.expand(shape).contiguous()
+    for k, y in enumerate(blocks):
+        if k != largest:
+            out.add_(y)
+    return out
+
+
 def _value_head(in_size: int, sizes: tuple[int, ...]) -> nn.Sequential:
     """MLP with ReLU between layers ending in one linear output of gain 1."""
     net = mlp(in_size, tuple(sizes) + (1,), last_relu=False)
@@ -217,15 +238,16 @@ class SARLValue(ValueNetwork):
 
     def forward(self, state: JointState, return_attention: bool = False):
         self_feat, human_feat, mask = joint_features(state)
-        pairs = [self_feat[..., None, :].expand(*human_feat.shape[:-1], SELF_DIM), human_feat]
+        # mlp1 on [self, human, map] and the attention on [e, mean(e)], each first layer applied to its
+        # inputs' blocks: the robot's features once per candidate, the map (which depends on the crowd
+        # only) once per crowd and shared by its candidates, the mean once per candidate.
+        parts = [self_feat[..., None, :], human_feat]
         if self.cfg.occupancy_map:
-            # The map depends on the crowd only: computed once per crowd, shared by its candidates.
-            maps = occupancy_maps(state.humans, state.mask, self.cfg.om_cell_num, self.cfg.om_cell_size)
-            pairs.append(maps.expand(*human_feat.shape[:-1], maps.shape[-1]))
-        e = self.mlp1(torch.cat(pairs, dim=-1))                                   # (..., N, 100)
+            parts.append(occupancy_maps(state.humans, state.mask, self.cfg.om_cell_num, self.cfg.om_cell_size))
+        e = self.mlp1[1:](linear_of_concat(self.mlp1[0], parts))                 # (..., N, 100)
         weight = mask[..., None].to(e.dtype)
         mean = (e * weight).sum(dim=-2, keepdim=True) / weight.sum(dim=-2, keepdim=True).clamp_min(1.0)
-        scores = self.attention(torch.cat([e, mean.expand_as(e)], dim=-1)).squeeze(-1)
+        scores = self.attention[1:](linear_of_concat(self.attention[0], [e, mean])).squeeze(-1)
         alpha = masked_softmax(scores, mask)
         pooled = (alpha[..., None] * self.mlp2(e)).sum(dim=-2)
         value = self.mlp3(torch.cat([self_feat, pooled], dim=-1)).squeeze(-1)
@@ -310,5 +332,5 @@ def build_value_network(cfg: ValueNetworkConfig) -> ValueNetwork:
     return RGLValue(cfg)
 
 
-__all__ = ["VALUE_KINDS", "ValueNetworkConfig", "joint_features", "occupancy_maps", "ValueNetwork", "CADRLValue",
-           "SARLValue", "RelationalGraph", "RGLValue", "build_value_network"]
+__all__ = ["VALUE_KINDS", "ValueNetworkConfig", "joint_features", "occupancy_maps", "linear_of_concat", "ValueNetwork",
+           "CADRLValue", "SARLValue", "RelationalGraph", "RGLValue", "build_value_network"]
