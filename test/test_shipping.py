@@ -13,7 +13,7 @@ from crowdnav_dsrnn.eval.curves import read_progress
 from crowdnav_dsrnn.eval.figures import plot_training_curves
 from crowdnav_dsrnn.eval.registry import MODEL_FILES, load_results
 from crowdnav_dsrnn.eval.shipping import (
-    evaluate_shipped, export_run, read_shipped_model, revalidate, shipped_models, validation_at,
+    evaluate_shipped, export_run, read_shipped_model, revalidate, revalidation_rank, shipped_models, validation_at,
 )
 from crowdnav_dsrnn.eval.tables import findings_markdown, models_markdown
 from crowdnav_dsrnn.seeds import REVALIDATION_SEED0
@@ -110,6 +110,16 @@ def test_training_keeps_its_top_validations(run_dir):
         assert (top_best["model"][k] == v).all()
 
 
+def test_revalidation_breaks_ties_on_navigation_time_then_the_earlier_step():
+    def cand(step, success, collision, nav_time):
+        return {"global_step": step, "revalidation": {"success_rate": success, "collision_rate": collision,
+                                                      "nav_time": nav_time}}
+    candidates = [cand(10, 0.974, 0.026, 10.51), cand(20, 0.974, 0.026, 9.94), cand(30, 0.98, 0.02, 12.0),
+                  cand(40, 0.0, 0.0, math.nan), cand(50, 0.0, 0.0, 30.0), cand(5, 0.974, 0.026, 9.94)]
+    ranked = [c["global_step"] for c in sorted(candidates, key=revalidation_rank)]
+    assert ranked == [30, 5, 20, 10, 50, 40]
+
+
 def test_export_revalidates_the_candidates_on_fresh_seeds(run_dir, tmp_path):
     w = export_run(run_dir, tmp_path / "dsrnn_fov90.pt", revalidate_episodes=3, num_envs=3)
     sel = json.loads((tmp_path / "dsrnn_fov90_selection.json").read_text())
@@ -117,7 +127,8 @@ def test_export_revalidates_the_candidates_on_fresh_seeds(run_dir, tmp_path):
     steps = [c["global_step"] for c in sel["candidates"]]
     assert sorted(steps) == [16, 32, 48]                 # best.pt, top/ and last.pt, each step once
     # Ranked best first by re-validation, and the first one is what was shipped.
-    keys = [(-c["revalidation"]["success_rate"], c["revalidation"]["collision_rate"], c["global_step"])
+    keys = [(-c["revalidation"]["success_rate"], c["revalidation"]["collision_rate"],
+             c["revalidation"]["nav_time"] if c["revalidation"]["nav_time"] is not None else math.inf, c["global_step"])
             for c in sel["candidates"]]
     assert keys == sorted(keys)
     assert sel["picked_global_step"] == steps[0] == w["global_step"]

@@ -13,7 +13,9 @@ success (100 episodes on seeds 0..99, disjoint from the test cases), never chose
 With ``--revalidate N`` the pick is made on more episodes: every candidate (``best.pt``, the run's
 kept top checkpoints ``checkpoints/top/`` and ``last.pt``) plays N fresh validation episodes on seeds
 100..100+N-1 (still disjoint from the test cases 1000.. and the training seeds 2000..), and the
-best by success, then collision, then the earlier step is shipped. A maximum over many noisy
+best by success, then collision, then navigation time, then the earlier step is shipped (of the
+shipped models, only ``rgl_fov180`` had a tie on success and collision that navigation time broke,
+0.974 / 0.026 at 308k steps in 9.94 s against 215k steps in 10.51 s). A maximum over many noisy
 100-episode validations is biased upwards; the fresh episodes measure the candidates without that
 bias. The comparison is written to ``<name>_selection.json``::
 
@@ -89,11 +91,11 @@ def revalidate(candidates: list[dict[str, Any]], episodes: int, num_envs: int = 
     """Play ``episodes`` deterministic episodes (seeds 100..) with every candidate, in each crowd
     the run trained among (its experiment, and the recorded scenes of ``replay_scenes``, pooled);
     adds "revalidation" (success / collision / timeout rates, nav time) to each and returns them
-    best first (success, then collision, then the earlier step)."""
+    best first (:func:`revalidation_rank`)."""
     from tqdm import tqdm
 
     from crowdnav_dsrnn.methods import load_method
-    from crowdnav_dsrnn.rl.checkpoint import top_rank, training_scenes
+    from crowdnav_dsrnn.rl.checkpoint import training_scenes
     from crowdnav_dsrnn.rl.rollout import run_episodes, summarize_episodes
     from crowdnav_dsrnn.sim.replay import with_recorded_crowds
 
@@ -108,7 +110,16 @@ def revalidate(candidates: list[dict[str, Any]], episodes: int, num_envs: int = 
         for config in with_recorded_crowds(method.sim_config, training_scenes(method.meta)):
             episodes_played += run_episodes(method.policy, config, seeds, num_envs=num_envs, deterministic=True)
         cand["revalidation"] = summarize_episodes(episodes_played)
-    return sorted(candidates, key=lambda c: top_rank({**c["revalidation"], "global_step": c["global_step"]}))
+    return sorted(candidates, key=revalidation_rank)
+
+
+def revalidation_rank(candidate: dict[str, Any]) -> tuple[float, float, float, int]:
+    """Sort key of a re-validated candidate, best first: higher success, then lower collision, then
+    the shorter navigation time (no successful episode: last), then the earlier step."""
+    r = candidate["revalidation"]
+    nav_time = float(r["nav_time"])
+    return (-float(r["success_rate"]), float(r["collision_rate"]), math.inf if math.isnan(nav_time) else nav_time,
+            int(candidate["global_step"]))
 
 
 def _json_number(x: float) -> float | None:
@@ -158,7 +169,8 @@ def export_run(run_dir: str | Path, out: str | Path, checkpoint: str = "best", r
             "episodes": revalidate_episodes,
             "seeds": [REVALIDATION_SEED0, REVALIDATION_SEED0 + revalidate_episodes - 1],
             "picked_global_step": int(meta["global_step"]),
-            "rule": "highest re-validation success, then lowest collision, then the earlier step",
+            "rule": "highest re-validation success, then lowest collision, then shortest navigation time, "
+                    "then the earlier step",
             "candidates": [{"global_step": c["global_step"], "checkpoint": str(c["path"]),
                             "validation": {k: _json_number(v) for k, v in val_rows.get(c["global_step"], {}).items()},
                             "revalidation": {k: _json_number(v) for k, v in c["revalidation"].items()}}
