@@ -206,7 +206,11 @@ def test_findings_check_the_goal_and_the_papers_claims():
         ("orca", "group20"): _r(0.7, 0.0, 0.3, 18.0),
         ("sf", "group10"): _r(0.9, 0.0, 0.3, 15.0), ("sf", "group15"): _r(0.8, 0.0, 0.2, 16.0),
         ("sf", "group20"): _r(0.7, 0.0, 0.4, 18.0),
+        ("rgl", "fov90"): _r(0.98, 0.02, 0.00, 10.0), ("cadrl", "fov360"): _r(0.90, 0.10, 0.00, 11.0),
+        ("dsrnn", "group15"): _r(0.98, 0.02, 0.00, 13.0), ("cadrl", "group15"): _r(0.90, 0.02, 0.08, 14.0),
     }
+    assert "CADRL, OM-SARL and RGL below DS-RNN: not yet" in findings_markdown(
+        {k: v for k, v in results.items() if k[0] not in ("rgl", "cadrl")})
     text = findings_markdown(results)
     assert "| FoV 360° | 0.960 | 0.020 | 11.00 (11.79) | yes |" in text
     assert "| FoV 90° | 0.960 | 0.040 | 12.50 (11.83) | no (collision, nav time) |" in text
@@ -214,6 +218,10 @@ def test_findings_check_the_goal_and_the_papers_claims():
     assert "ORCA times out (freezes) more as the Group env gets denser: holds" in text
     assert "SF times out (freezes) more as the Group env gets denser: does not hold" in text
     assert "RNN+Attn below DS-RNN (success): 1 of 2 experiments" in text
+    assert ("CADRL, OM-SARL and RGL below DS-RNN (success): 2 of 3 (method, experiment) pairs; at or above it: "
+            "RGL FoV 90° 0.98 vs 0.96.") in text
+    assert ("time out more than DS-RNN in the Group env (the paper: \"large timeout rates\"): 1 of 1 (method, "
+            "density) pairs (timeout at 10 / 15 / 20 humans: CADRL 0.080; DS-RNN 0.000).") in text
 
 
 def test_report_on_committed_results_is_consistent():

@@ -140,7 +140,36 @@ def findings_markdown(results: Results) -> str:
         lines.append(f"- RNN+Attn below DS-RNN (success): {len(below)} of {len(pairs)} experiments ({detail}).")
     else:
         lines.append("- RNN+Attn below DS-RNN: not yet (needs both models on the same experiment).")
+    lines += _value_baseline_findings(results)
     return "\n".join(lines)
+
+
+VALUE_BASELINES = ("cadrl", "om_sarl", "rgl")
+"""The Deep V-Learning baselines (issue 15)."""
+
+
+def _value_baseline_findings(results: Results) -> list[str]:
+    """The paper's claims on CADRL, OM-SARL and RGL: below DS-RNN, and large timeouts in the Group env."""
+    pairs = [(m, e) for m in VALUE_BASELINES for e in EXPERIMENTS if (m, e) in results and ("dsrnn", e) in results]
+    if not pairs:
+        return ["- CADRL, OM-SARL and RGL below DS-RNN: not yet (needs a baseline and DS-RNN on the same experiment)."]
+    above = [(m, e) for m, e in pairs if results[(m, e)]["success_rate"] >= results[("dsrnn", e)]["success_rate"]]
+    detail = ", ".join(f"{METHOD_LABELS[m]} {EXPERIMENT_LABELS[e]} {results[(m, e)]['success_rate']:.2f} vs "
+                       f"{results[('dsrnn', e)]['success_rate']:.2f}" for m, e in above)
+    lines = [f"- CADRL, OM-SARL and RGL below DS-RNN (success): {len(pairs) - len(above)} of {len(pairs)} "
+             f"(method, experiment) pairs" + (f"; at or above it: {detail}." if above else ".")]
+    group = [(m, e) for m, e in pairs if e in GROUP_EXPERIMENTS]
+    if group:
+        more = [(m, e) for m, e in group if results[(m, e)]["timeout_rate"] > results[("dsrnn", e)]["timeout_rate"]]
+        detail = "; ".join(f"{METHOD_LABELS[m]} " + " / ".join(f"{results[(m, e)]['timeout_rate']:.3f}"
+                                                            for e in GROUP_EXPERIMENTS if (m, e) in results)
+                           for m in VALUE_BASELINES if any(pm == m for pm, _ in group))
+        dsrnn = " / ".join(f"{results[('dsrnn', e)]['timeout_rate']:.3f}" for e in GROUP_EXPERIMENTS
+                           if ("dsrnn", e) in results)
+        lines.append(f"- The Deep V-Learning baselines time out more than DS-RNN in the Group env (the paper: "
+                     f"\"large timeout rates\"): {len(more)} of {len(group)} (method, density) pairs (timeout at "
+                     f"10 / 15 / 20 humans: {detail}; DS-RNN {dsrnn}).")
+    return lines
 
 
 def table_cells(text: str) -> dict[tuple, str]:
