@@ -23,6 +23,8 @@ FOV_EXPERIMENTS = tuple(e for e in EXPERIMENTS if e.startswith("fov"))
 GROUP_EXPERIMENTS = tuple(e for e in EXPERIMENTS if e.startswith("group"))
 """The Group env with 10, 15 and 20 humans (paper Fig. 6)."""
 METHODS = ("orca", "sf", "cadrl", "om_sarl", "rgl", "rnn_attn", "dsrnn")
+VALUE_BASELINES = ("cadrl", "om_sarl", "rgl")
+"""The Deep V-Learning baselines of :data:`METHODS` (issue 15)."""
 METHOD_LABELS = {"orca": "ORCA", "sf": "SF", "cadrl": "CADRL", "om_sarl": "OM-SARL", "rgl": "RGL",
                  "rnn_attn": "RNN+Attn", "dsrnn": "DS-RNN"}
 EXPERIMENT_LABELS = {"fov90": "FoV 90°", "fov180": "FoV 180°", "fov360": "FoV 360°",

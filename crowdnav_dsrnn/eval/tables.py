@@ -15,7 +15,8 @@ from typing import TYPE_CHECKING
 
 from crowdnav_dsrnn.eval.deploy import HOLONOMIC_MODELS
 from crowdnav_dsrnn.eval.registry import (
-    EXPERIMENT_LABELS, GROUP_EXPERIMENTS, METHOD_LABELS, METHODS, PAPER_NAV_TIME, Results, base_result_path,
+    EXPERIMENT_LABELS, GROUP_EXPERIMENTS, METHOD_LABELS, METHODS, PAPER_NAV_TIME, VALUE_BASELINES, Results,
+    base_result_path,
 )
 from crowdnav_dsrnn.paths import EXPERIMENTS
 
@@ -142,10 +143,6 @@ def findings_markdown(results: Results) -> str:
         lines.append("- RNN+Attn below DS-RNN: not yet (needs both models on the same experiment).")
     lines += _value_baseline_findings(results)
     return "\n".join(lines)
-
-
-VALUE_BASELINES = ("cadrl", "om_sarl", "rgl")
-"""The Deep V-Learning baselines (issue 15)."""
 
 
 def _value_baseline_findings(results: Results) -> list[str]:
