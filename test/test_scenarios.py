@@ -292,3 +292,27 @@ def test_num_humans_range_draws_and_pads():
         obs, *_ = sim.step(np.zeros((len(SEEDS), 2)))
         np.testing.assert_array_equal(s.human_present, slots[None] < n[:, None])
         assert np.all(obs["spatial_mask"][padded] == 0.0)
+
+
+@pytest.mark.parametrize("preferred_speed", ["unit", "v_pref"])
+def test_preferred_speed_of_a_lone_human(preferred_speed):
+    # The reference's ORCA prefers a unit vector to the goal: alone, a human walks at 1 m/s (or
+    # its v_pref if slower); the "v_pref" option makes it walk at its own v_pref.
+    base = load_sim_config("fov360")
+    humans = dataclasses.replace(base.humans, num_humans=1, v_pref_range=(0.5, 2.0),
+                                 preferred_speed=preferred_speed)
+    sim = reset_batch(dataclasses.replace(base, humans=humans), SEEDS[:100])
+    s = sim.state
+    vpref = s.human_v_pref[:, 0].copy()
+    assert vpref.min() < 0.9 and vpref.max() > 1.5
+    sim.step(np.zeros((100, 2)))
+    far = np.linalg.norm(s.human_goal[:, 0] - s.human_pos[:, 0], axis=-1) > 2.0
+    assert far.sum() > 90
+    speed = np.linalg.norm(s.human_vel[far, 0], axis=-1)
+    expected = np.minimum(1.0, vpref[far]) if preferred_speed == "unit" else vpref[far]
+    np.testing.assert_allclose(speed, expected, rtol=1e-6)
+
+
+def test_preferred_speed_is_checked():
+    with pytest.raises(ValueError, match="preferred_speed"):
+        from_dict(SimConfig, {"humans": {"preferred_speed": "fast"}})

@@ -128,6 +128,12 @@ class HumanConfig:
     """Uniform range of the radius (m)."""
     v_pref_range: tuple[float, float] = (0.5, 1.5)
     """Uniform range of the maximum speed (m/s)."""
+    preferred_speed: str = "unit"
+    """What a human's ORCA prefers: "unit" (the reference, CrowdNav's ORCA policy) a unit vector
+    toward its goal (the raw vector within 1 m), so humans walk at about 1 m/s and ``v_pref`` only
+    caps the speed ORCA may pick to avoid others; "v_pref" (our option) that vector times
+    ``v_pref``, so each human walks at its own speed (recorded pedestrians: median 1.2-1.5 m/s in
+    four of the five ETH/UCY scenes)."""
     start_noise: float = 0.5
     """Start (and goal) noise: U(-start_noise, start_noise) * v_pref per axis (m)."""
     goal_change_interval: float = 5.0
@@ -163,6 +169,8 @@ class HumanConfig:
             _require(f"humans.{name}[0]", lo)
             _require(f"humans.{name}[1]", hi, lo, open_low=False)
         _require("humans.start_noise", self.start_noise, open_low=False)
+        if self.preferred_speed not in ("unit", "v_pref"):
+            raise ValueError(f"humans.preferred_speed must be 'unit' or 'v_pref', got {self.preferred_speed!r}")
         for name in ("goal_change_chance", "end_goal_change_chance"):
             _require(f"humans.{name}", getattr(self, name), 0.0, 1.0, open_low=False)
 

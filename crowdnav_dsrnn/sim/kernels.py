@@ -29,7 +29,7 @@ from crowdnav_dsrnn.sim.orca import compute_new_velocity
  P_ORCA_TH, P_ORCA_INFLATE, P_ORCA_RESP, P_RW_SUCCESS, P_RW_COLLISION, P_RW_TIMEOUT,
  P_RW_DISC_DIST, P_RW_DISC_FACTOR, P_RW_POT, P_RW_SPIN, P_RW_BACK, P_MIN_SPEED, P_MAX_OMEGA,
  P_ACC_V, P_ACC_OMEGA, P_GOAL_R, P_FID_GROUP, P_FID_FIRST_GOALS, P_FID_REDRAWS, P_FID_TIMEOUT,
- P_FID_SAMPLED, NUM_PARAMS) = range(56)
+ P_FID_SAMPLED, P_H_PREF_VPREF, NUM_PARAMS) = range(57)
 
 SCENARIO_FOV = 0
 SCENARIO_GROUP = 1
@@ -113,6 +113,7 @@ def pack_params(cfg: SimConfig) -> np.ndarray:
     p[P_FID_REDRAWS] = 1.0 if f.goal_redraws else 0.0
     p[P_FID_TIMEOUT] = 1.0 if f.timeout else 0.0
     p[P_FID_SAMPLED] = 1.0 if f.sampled_collisions else 0.0
+    p[P_H_PREF_VPREF] = 1.0 if h.preferred_speed == "v_pref" else 0.0
     return p
 
 
@@ -753,10 +754,14 @@ def human_velocities(p, i, h_pos, h_vel, h_goal, h_radius, h_vpref, h_present, h
         gx = h_goal[i, j, 0] - h_pos[i, j, 0]
         gy = h_goal[i, j, 1] - h_pos[i, j, 1]
         dist = math.hypot(gx, gy)
-        # The reference's ORCA prefers a unit vector to the goal (the raw vector within 1 m).
+        # The reference's ORCA prefers a unit vector to the goal (the raw vector within 1 m), so
+        # v_pref only caps the speed ORCA may pick; preferred_speed "v_pref" scales it to v_pref.
         if dist > 1.0:
             gx /= dist
             gy /= dist
+        if p[P_H_PREF_VPREF] > 0.5:
+            gx *= h_vpref[i, j]
+            gy *= h_vpref[i, j]
         pref[0] = gx
         pref[1] = gy
         n_lp3 += compute_new_velocity(j, pos, vel, radius_buf, pref, h_vpref[i, j], active,
