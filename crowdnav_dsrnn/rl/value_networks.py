@@ -274,7 +274,10 @@ class RelationalGraph(nn.Module):
         x = torch.cat([self.w_r(self_feat)[..., None, :], self.w_h(human_feat)], dim=-2)
         node_mask = torch.cat([torch.ones_like(mask[..., :1]), mask], dim=-1)
         logits = x @ self.w_a @ x.transpose(-1, -2)
-        relation = masked_softmax(logits, node_mask[..., None, :].expand_as(logits))
+        # The robot node is always there, so no row is all masked: a plain softmax over logits
+        # filled with -inf where a node is absent is masked_softmax's result (exp(-inf) = 0),
+        # without its guards (a fifth of the planner's time at 20 humans).
+        relation = torch.softmax(logits.masked_fill(~node_mask[..., None, :], float("-inf")), dim=-1)
         h = x
         for w in self.weights:
             h = torch.relu(relation @ h @ w) + h
