@@ -4,19 +4,22 @@ A planner step is one decision for one episode: the observation turned into a jo
 (velocities estimated), the lookahead over the 81 actions (reward from the simulator's kernel,
 every candidate through the value network) and the argmax. Batched: ``--batch`` episodes decide
 together (one network call for all their candidates); one at a time: the same policy called with
-one episode per call, as CrowdNav's planners run. Both in the same run, on the same observations
+one episode per call, as CrowdNav's planners run; with ``--chunk-rows R`` also the batch planned in
+chunks of at most R candidate x human rows (``PlannerConfig.chunk_rows``). All in the same run, on the same observations
 (simulator steps are not timed), untrained networks (the cost does not depend on the weights);
 alternating rounds, the best of each kept. Planner steps/s x 81 = candidate states valued per second.
 Writes ``bench/results/planner_throughput.json``::
 
     {"fov360": {"cadrl": {"batched": steps_per_s, "single": steps_per_s, "speedup": x}, ...}, ...}
 
-Usage: ``python bench/planner_throughput.py [--seconds S] [--batch B] [--experiments fov360,group20]``
+Usage: ``python bench/planner_throughput.py [--seconds S] [--batch B] [--experiments fov360,group20]
+[--chunk-rows R] [--out F]``
 """
 
 from __future__ import annotations
 
 import argparse
+import math
 import os
 import sys
 import time
@@ -77,11 +80,14 @@ def main(argv=None) -> int:
     parser.add_argument("--batch", type=int, default=32, help="episodes deciding together (batched)")
     parser.add_argument("--rounds", type=int, default=3, help="alternating rounds per method (best is kept)")
     parser.add_argument("--experiments", default="fov360,group20", help="comma-separated experiments")
+    parser.add_argument("--chunk-rows", type=int, default=0,
+                        help="also time the batched planner in chunks of this many rows (PlannerConfig.chunk_rows)")
     parser.add_argument("--out", type=Path, default=Path(__file__).parent / "results" / "planner_throughput.json")
     args = parser.parse_args(argv)
     torch.set_num_threads(1)
     results: dict = {}
-    print(f"{'experiment':10s} {'method':8s} {'batched':>9s} {'single':>8s} {'speedup':>8s}  (planner steps/s)")
+    chunk_head = f" {'chunked':>8s} {'vs batch':>8s}" if args.chunk_rows else ""
+    print(f"{'experiment':10s} {'method':8s} {'batched':>9s} {'single':>8s} {'speedup':>8s}{chunk_head}  (planner steps/s)")
     for experiment in args.experiments.split(","):
         sim_config = load_sim_config(experiment)
         obs_seq = observations(experiment, args.batch, 20)
@@ -90,15 +96,22 @@ def main(argv=None) -> int:
             torch.manual_seed(0)
             net = build_value_network(ValueNetworkConfig(kind=kind)).eval()
             policy = ValuePlannerPolicy(net, sim_config, PlannerConfig(depth=depth, width=2))
+            chunked = ValuePlannerPolicy(net, sim_config, PlannerConfig(depth=depth, width=2, chunk_rows=args.chunk_rows))
             rate(policy, obs_seq[:2], args.batch, False, 0.2)  # warm-up: compile the lookahead kernel
-            # Alternating rounds, best of each: other jobs on a shared core slow both alike.
-            rounds = [(rate(policy, obs_seq, args.batch, False, args.seconds / args.rounds),
-                       rate(policy, obs_seq, args.batch, True, args.seconds / args.rounds)) for _ in range(args.rounds)]
-            batched, single = (max(r[i] for r in rounds) for i in (0, 1))
-            results[experiment][label] = {"batched": round(batched, 1), "single": round(single, 1),
-                                          "speedup": round(batched / single, 1)}
-            print(f"{experiment:10s} {label:8s} {batched:9.0f} {single:8.0f} {batched / single:7.1f}x")
+            # Alternating rounds, best of each: other jobs on a shared core slow all alike.
+            share = args.seconds / args.rounds
+            rounds = [(rate(policy, obs_seq, args.batch, False, share), rate(policy, obs_seq, args.batch, True, share),
+                       rate(chunked, obs_seq, args.batch, False, share) if args.chunk_rows else math.nan)
+                      for _ in range(args.rounds)]
+            batched, single, in_chunks = (max(r[i] for r in rounds) for i in (0, 1, 2))
+            row = {"batched": round(batched, 1), "single": round(single, 1), "speedup": round(batched / single, 1)}
+            if args.chunk_rows:
+                row.update(chunked=round(in_chunks, 1), chunked_vs_batched=round(in_chunks / batched, 2))
+            results[experiment][label] = row
+            extra = f" {in_chunks:8.0f} {in_chunks / batched:7.2f}x" if args.chunk_rows else ""
+            print(f"{experiment:10s} {label:8s} {batched:9.0f} {single:8.0f} {batched / single:7.1f}x{extra}")
     results["batch"] = args.batch
+    results["chunk_rows"] = args.chunk_rows
     results["cpu"] = "1 core (sched_setaffinity), torch 1 thread, NUMBA_NUM_THREADS=1"
     results["seconds_per_method"] = args.seconds
     results["load_1min"] = round(os.getloadavg()[0], 2)

@@ -227,6 +227,33 @@ def test_depth_two_search_expands_the_best_width_actions():
         assert q2[0, a] == pytest.approx(float(expected), rel=1e-5)
 
 
+@pytest.mark.parametrize("kind, depth", [("om_sarl", 1), ("rgl", 2)])
+def test_chunked_planning_matches_one_call(kind, depth):
+    """Planning in chunks of states (chunk_rows) gives one call's Q values up to float rounding."""
+    cfg = load_sim_config("group10")
+    sim = BatchCrowdSim(cfg, 7)
+    obs = sim.reset(seeds=range(7))
+    torch.manual_seed(0)
+    net = build_value_network(ValueNetworkConfig(kind=kind)).eval()
+    whole = ValuePlannerPolicy(net, cfg, PlannerConfig(depth=depth))
+    # 81 actions x 10 humans = 810 rows per state: chunks of 2 states, the last one alone.
+    chunked = ValuePlannerPolicy(net, cfg, PlannerConfig(depth=depth, chunk_rows=2 * 810 + 5))
+    for policy in (whole, chunked):
+        policy.reset(7)
+    state = whole.observe(obs)
+    best, q = whole.planner.plan(state)
+    calls = []
+    q_values = chunked.planner.q_values
+    chunked.planner.q_values = lambda s: calls.append(s.robot.shape[0]) or q_values(s)
+    best_c, q_c = chunked.planner.plan(chunked.observe(obs))
+    assert calls == [2, 2, 2, 1]
+    assert q_c.shape == q.shape == (7, 81)
+    np.testing.assert_allclose(q_c.numpy(), q.numpy(), rtol=1e-5, atol=1e-5)
+    np.testing.assert_array_equal(best_c, best)
+    with pytest.raises(ValueError, match="chunk_rows"):
+        PlannerConfig(chunk_rows=-1)
+
+
 def test_monte_carlo_values():
     assert np.allclose(monte_carlo_values(np.array([1.0, 0.0, 10.0]), 0.5), [3.5, 5.0, 10.0])
 

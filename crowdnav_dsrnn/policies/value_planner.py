@@ -86,12 +86,21 @@ class PlannerConfig:
     """Lookahead depth: 1 = one-step lookahead (CADRL, OM-SARL); d > 1 = RGL's d-step tree search."""
     width: int = 2
     """Actions expanded per node below the root when depth > 1 (RGL's planning width)."""
+    chunk_rows: int = 0
+    """Speed only: plan the states of one call in chunks of at most this many candidate x human
+    rows (at least one state per chunk); 0 = all at once. Past ~8k rows a network call gets slower
+    per row on this CPU: OM-SARL at 20 humans plans ~1.2x faster in chunks of 5 episodes than all
+    32 at once (``bench/planner_throughput.py --chunk-rows 8192``). Q values then differ from
+    unchunked ones in the last float bits (matrix products of other shapes), so the default keeps
+    every committed evaluation reproducible; the Group training runs set 8192."""
 
     def __post_init__(self) -> None:
         if not 0.0 < self.gamma <= 1.0:
             raise ValueError(f"planner.gamma must be in (0, 1], got {self.gamma}")
         if self.speed_samples < 1 or self.rotation_samples < 1 or self.depth < 1 or self.width < 1:
             raise ValueError("planner.speed_samples, rotation_samples, depth and width must be >= 1")
+        if self.chunk_rows < 0:
+            raise ValueError(f"planner.chunk_rows must be >= 0, got {self.chunk_rows}")
 
 
 @dataclass
@@ -300,8 +309,15 @@ class ValuePlanner:
 
     @torch.no_grad()
     def plan(self, state: JointState) -> tuple[np.ndarray, torch.Tensor]:
-        """The best action index (M,) and Q (M, A) of states with leading shape (M,)."""
-        q = self.q_values(state)
+        """The best action index (M,) and Q (M, A) of states with leading shape (M,), planned in
+        chunks of states (``config.chunk_rows``)."""
+        m, rows = state.robot.shape[0], self.num_actions * max(1, state.humans.shape[-2])
+        per = max(1, self.config.chunk_rows // rows) if self.config.chunk_rows else m
+        if m <= per:
+            q = self.q_values(state)
+        else:
+            q = torch.cat([self.q_values(JointState(state.robot[i:i + per], state.humans[i:i + per],
+                                                    state.mask[i:i + per])) for i in range(0, m, per)])
         return q.argmax(dim=-1).numpy(), q
 
 
