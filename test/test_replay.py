@@ -408,6 +408,43 @@ def test_real_crowds_writes_one_summary_per_scene_and_method_and_skips_up_to_dat
     assert real_crowds_markdown(tmp_path / "empty") == ""
 
 
+def test_walking_speeds_of_the_simulated_and_the_recorded_crowds(tmp_path, monkeypatch, capsys):
+    from crowdnav_dsrnn.eval.real_crowds import real_crowds_markdown
+    from crowdnav_dsrnn.sim.recordings import DATA_DIR_ENV
+
+    results = tmp_path / "results"
+    monkeypatch.setenv(DATA_DIR_ENV, str(tmp_path / "nowhere"))
+    assert main(["real-crowds", "--walking-speeds", "--results", str(results)]) == 2
+    assert len(capsys.readouterr().err.strip().splitlines()) == 1
+    data = tmp_path / "data"
+    data.mkdir()
+    # 39 steps at 0.9 m/s, 19 at 1.2, 9 at 1.7, and one person standing.
+    people = write_recording(tmp_path / "people.txt", {
+        1: walker(0, 40, (-6.0, 0.0), (0.9, 0.0)), 2: walker(0, 20, (6.0, 1.0), (-1.2, 0.0)),
+        3: walker(0, 10, (0.0, -5.0), (0.0, 1.7)), 4: walker(0, 10, (2.0, 2.0), (0.0, 0.0))})
+    for name in SCENES.values():
+        (data / name).write_text(people.read_text())
+    monkeypatch.setenv(DATA_DIR_ENV, str(data))
+    assert main(["real-crowds", "--walking-speeds", "--results", str(results)]) == 0
+    crowds = json.loads((results / "real" / "walking_speeds.json").read_text())["crowds"]
+    recorded = crowds["hotel"]
+    assert recorded["samples"] == 67
+    assert recorded["above_1.0"] == pytest.approx(28 / 67, abs=1e-3)
+    assert recorded["above_1.5"] == pytest.approx(9 / 67, abs=1e-3)
+    assert recorded["percentiles"]["50"] == pytest.approx(0.9)
+    # The reference's ORCA humans walk at about 1 m/s; the fast crowd at its own drawn speeds.
+    unit, fast = crowds["ORCA, fov360"], crowds["ORCA, fov360_fast_humans"]
+    assert unit["percentiles"]["90"] <= 1.0 + 1e-6 and unit["above_1.5"] == 0.0
+    assert fast["percentiles"]["50"] > unit["percentiles"]["50"] + 0.15 and fast["above_1.5"] > 0.1
+    (results / "real" / "hotel").mkdir()
+    (results / "real" / "hotel" / "orca.json").write_text(json.dumps({
+        "method": "orca", "episodes": 1, "success_rate": 1.0, "collision_rate": 0.0, "timeout_rate": 0.0,
+        "nav_time_s": 10.0}))
+    table = real_crowds_markdown(results).splitlines()
+    assert any(line.startswith("| ORCA, fov360_fast_humans | 1.") for line in table)
+    assert any(line.startswith("| zara2 | 0.90 |") for line in table)
+
+
 def test_real_crowds_names_unknown_scenes_and_methods(capsys):
     assert main(["real-crowds", "--scenes", "atlantis"]) == 2
     err = capsys.readouterr().err

@@ -1,17 +1,16 @@
 # real_mix.yaml with one change, the lever the held-out failures point at (results/NOTES.md, issue
 # 17 part 4): the ORCA humans of the 16 simulated envs walk at their own drawn speed, up to 2 m/s
-# (humans.preferred_speed v_pref, v_pref_range 0.5-2.0; walking speeds then median 1.13, 90th
-# percentile 1.77 m/s) instead of the reference's ~1 m/s. The held-out collisions in hotel and
-# zara2 are people from behind at 1.4-1.6 m/s, faster than the robot's 1 m/s, which the ORCA crowd
+# (config/experiments/fov360_fast_humans.yaml: humans.preferred_speed v_pref, v_pref_range 0.5-2.0;
+# walking speeds then median 1.13, 90th percentile 1.77 m/s) instead of the reference's ~1 m/s.
+# The held-out collisions in hotel and zara2 are people from behind at 1.4-1.6 m/s, faster than the robot's 1 m/s, which the ORCA crowd
 # almost never shows (3.8 % of its walking speeds above 1 m/s, none above 1.5; eth 91 % and 49 %).
 # Same split, warm start, batch, learning rate and length as real_mix.yaml, so the two runs
 # compare: `crowdnav train --config config/train/real_mix_fast.yaml --run-dir runs/dsrnn_real_mix_fast`.
 # Validation pools seeds 0..99 of this run's ORCA crowd (the fast one) and of each training scene.
+# Against that crowd the ORCA-trained models collide 4-5x more often than in FoV 360 (500 cases,
+# `crowdnav evaluate --model M --experiment fov360_fast_humans`, results/levers/fov360_fast_humans_*.json).
 # Needs the ETH/UCY files (../shared/data/ethucy or $CROWDNAV_ETHUCY_DIR).
-experiment: fov360
-sim:
-  humans.preferred_speed: v_pref
-  humans.v_pref_range: [0.5, 2.0]
+experiment: fov360_fast_humans
 network:
   kind: dsrnn
 replay_scenes: [eth, univ, zara1]

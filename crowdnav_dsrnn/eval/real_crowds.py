@@ -18,6 +18,8 @@ import json
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from crowdnav_dsrnn.eval.registry import BASE_MODEL_FILES, METHOD_LABELS, MODEL_FILES, REAL_CROWD_MODEL_FILES
 
 REAL_DIR = "real"
@@ -28,6 +30,76 @@ FIGURE = "real_crowds.png"
 """The trajectory figure, in the results directory."""
 FIGURE_METHODS = ("orca", "dsrnn_group10_20", "dsrnn_fov360")
 """The methods drawn in the trajectory figure (those present)."""
+WALKING_SPEEDS = "walking_speeds.json"
+"""Under ``<results>/real/``: the walking speeds of the simulated and the recorded crowds."""
+SPEED_CROWDS = ("fov360", "fov360_fast_humans")
+"""The ORCA crowds whose walking speeds are measured beside the scenes'."""
+STANDING_SPEED = 0.2
+"""m/s: slower samples count as standing and are left out of the walking speeds."""
+SPEED_PERCENTILES = (50, 75, 90, 95)
+
+
+def simulated_walking_speeds(experiment: str, episodes: int = 50, steps: int = 200) -> np.ndarray:
+    """Speeds (m/s) of the moving humans of ``experiment``'s test cases 0..episodes-1, every step
+    of the first ``steps`` (or until the episode ends; the robot stands still, humans ignore it)."""
+    from crowdnav_dsrnn.sim.batch import BatchCrowdSim
+    from crowdnav_dsrnn.sim.config import load_sim_config
+
+    sim = BatchCrowdSim(load_sim_config(experiment), episodes)
+    sim.reset(seeds=range(episodes))
+    s, active, out = sim.state, np.ones(episodes, bool), []
+    for _ in range(steps):
+        _, _, terminated, truncated, _ = sim.step(np.zeros((episodes, 2)), active)
+        moving = s.human_present & ~s.human_static & active[:, None]
+        out.append(np.linalg.norm(s.human_vel, axis=-1)[moving])
+        active &= ~(terminated | truncated)
+        if not active.any():
+            break
+    return np.concatenate(out)
+
+
+def speed_summary(speeds: np.ndarray) -> dict[str, Any]:
+    """Percentiles of the walking samples (above :data:`STANDING_SPEED`), and the shares above
+    the robot's top speed (1 m/s) and above 1.5 m/s."""
+    walking = np.asarray(speeds, dtype=float)
+    walking = walking[walking > STANDING_SPEED]
+    return {"samples": int(len(walking)),
+            "percentiles": {str(q): round(float(np.percentile(walking, q)), 3) for q in SPEED_PERCENTILES},
+            "above_1.0": round(float((walking > 1.0).mean()), 3), "above_1.5": round(float((walking > 1.5).mean()), 3)}
+
+
+def write_walking_speeds(results_dir: Path) -> Path:
+    """``<results>/real/walking_speeds.json``: :func:`speed_summary` of each ORCA crowd of
+    :data:`SPEED_CROWDS` and of each recorded scene (samples one annotation step apart)."""
+    from crowdnav_dsrnn.sim.recordings import SCENES, ReplayConfig, load_recording
+    from crowdnav_dsrnn.strict_json import write_json
+
+    crowds = {f"ORCA, {name}": speed_summary(simulated_walking_speeds(name)) for name in SPEED_CROWDS}
+    for scene in SCENES:
+        crowds[scene] = speed_summary(load_recording(ReplayConfig(source=scene), 0.25).sample_speeds())
+    return write_json(results_dir / REAL_DIR / WALKING_SPEEDS,
+                      {"standing_below_m_s": STANDING_SPEED, "crowds": crowds}, indent=2)
+
+
+def _walking_speed_lines(results_dir: Path) -> list[str]:
+    path = results_dir / REAL_DIR / WALKING_SPEEDS
+    if not path.is_file():
+        return []
+    data = json.loads(path.read_text())
+    lines = ["", "### How fast the people walk", "",
+             "Walking speeds (m/s; samples below "
+             f"{data['standing_below_m_s']} m/s count as standing): the simulator's ORCA humans every step of "
+             "test cases 0..49, the recorded people between consecutive annotations. The reference's ORCA "
+             "humans prefer a unit vector to their goal, so they walk at about 1 m/s whatever their drawn "
+             "v_pref; `fov360_fast_humans` walks each at its own v_pref in 0.5-2.0 m/s (`humans.preferred_speed`). "
+             "`crowdnav real-crowds --walking-speeds` writes `results/real/walking_speeds.json`.", "",
+             "| crowd | " + " | ".join(f"{q}th pct" if q != 50 else "median" for q in SPEED_PERCENTILES)
+             + " | above 1.0 m/s (the robot's top speed) | above 1.5 m/s |",
+             "|---|" + "---|" * (len(SPEED_PERCENTILES) + 2)]
+    for name, r in data["crowds"].items():
+        lines.append(f"| {name} | " + " | ".join(f"{r['percentiles'][str(q)]:.2f}" for q in SPEED_PERCENTILES)
+                     + f" | {r['above_1.0']:.2f} | {r['above_1.5']:.2f} |")
+    return lines
 
 
 def real_methods(models_dir: Path | None) -> list[tuple[str, str]]:
@@ -164,6 +236,7 @@ def real_crowds_markdown(results_dir: Path, figure: Path | None = None) -> str:
                          + (" *seen*" if s in (r.get("trained_among") or ()) else ""))
         lines.append(f"| {method_label(m)} | " + " | ".join(cells) + " |")
     lines += _held_out_lines(results)
+    lines += _walking_speed_lines(results_dir)
     lines += _failures_lines(results_dir)
     if figure is not None:
         lines += ["", f"![Trajectories among the recorded crowds]({figure.name})", "",
@@ -279,6 +352,12 @@ def main_real_crowds(args) -> int:
     from crowdnav_dsrnn.paths import models_dir
     from crowdnav_dsrnn.sim.recordings import SCENES
 
+    if args.walking_speeds:
+        try:
+            print(f"wrote {write_walking_speeds(Path(args.results))}")
+        except FileNotFoundError as exc:
+            raise SystemExit(f"error: {exc}") from None
+        return 0
     scenes = args.scenes.split(",") if args.scenes else list(SCENES)
     unknown = sorted(set(scenes) - set(SCENES))
     if unknown:
@@ -311,3 +390,5 @@ def add_real_crowds_arguments(parser) -> None:
     parser.add_argument("--models", help="directory of shipped models (default: the package's models/)")
     parser.add_argument("--force", action="store_true", help="evaluate again even where the file is up to date")
     parser.add_argument("--quiet", action="store_true", help="no progress bars")
+    parser.add_argument("--walking-speeds", action="store_true",
+                        help=f"only measure how fast the simulated and the recorded people walk (<results>/real/{WALKING_SPEEDS})")

@@ -161,13 +161,17 @@ class Recording:
         """(P,) s, each track's last sample."""
         return self.time[self.offsets[1:] - 1]
 
-    def mean_speed(self) -> float:
-        """Mean speed (m/s) over consecutive samples of one track (NaN without any)."""
+    def sample_speeds(self) -> np.ndarray:
+        """Speed (m/s) between each pair of consecutive samples of one track."""
         same = np.ones(len(self.time) - 1, bool) if len(self.time) > 1 else np.zeros(0, bool)
         same[self.offsets[1:-1] - 1] = False
         step = np.diff(self.time)[same]
-        dist = np.linalg.norm(np.diff(self.position, axis=0)[same], axis=1)
-        return float(np.mean(dist / step)) if len(step) else math.nan
+        return np.linalg.norm(np.diff(self.position, axis=0)[same], axis=1) / step
+
+    def mean_speed(self) -> float:
+        """Mean speed (m/s) over consecutive samples of one track (NaN without any)."""
+        speeds = self.sample_speeds()
+        return float(np.mean(speeds)) if len(speeds) else math.nan
 
 
 def read_recording(path: str | os.PathLike, frame_step: float = 0.4, frame_id_step: float = 0.0,
