@@ -1,7 +1,8 @@
 # OM-SARL (Chen et al., ICRA 2019, "Crowd-Robot Interaction": SARL with a local occupancy map)
 # trained by Deep V-Learning on the FoV environment, robot FoV 360 deg, 5 humans (paper Table I,
 # "FoV 360"): `crowdnav train-dvl --config config/train/om_sarl_fov360.yaml`.
-# The other experiments: --set experiment=fov90 | fov180 | group10_20 (and a --run-dir of their own).
+# The Group model: --set experiment=group10_20 (and a --run-dir of its own). FoV 90 and 180 deg
+# use om_sarl_fov_limited.yaml (Adam: with this SGD imitation diverged there).
 # Settings not listed here keep DVLConfig's defaults (crowdnav_dsrnn/rl/dvl.py): CrowdNav's
 # train.config (3,000 ORCA demonstrations, 50 IL epochs, 10,000 RL episodes, batch 100, SGD with
 # momentum, target network every 50 episodes, epsilon 0.5 -> 0.1 over 4,000 episodes, memory

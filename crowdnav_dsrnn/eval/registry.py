@@ -50,7 +50,7 @@ MODEL_FILES = {
     **{("rnn_attn", g): "rnn_attn_group10_20_anneal.pt" for g in GROUP_EXPERIMENTS},
     ("cadrl", "fov90"): "cadrl_fov90.pt", ("cadrl", "fov180"): "cadrl_fov180.pt", ("cadrl", "fov360"): "cadrl_fov360.pt",
     **{("cadrl", g): "cadrl_group10_20.pt" for g in GROUP_EXPERIMENTS},
-    ("om_sarl", "fov360"): "om_sarl_fov360.pt",
+    ("om_sarl", "fov90"): "om_sarl_fov90.pt", ("om_sarl", "fov180"): "om_sarl_fov180.pt", ("om_sarl", "fov360"): "om_sarl_fov360.pt",
     ("rgl", "fov90"): "rgl_fov90.pt", ("rgl", "fov180"): "rgl_fov180.pt", ("rgl", "fov360"): "rgl_fov360.pt",
 }
 """The model under ``models/`` that plays each (method, experiment); the Group experiments share
