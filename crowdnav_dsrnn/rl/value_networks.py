@@ -276,7 +276,7 @@ class RelationalGraph(nn.Module):
         logits = x @ self.w_a @ x.transpose(-1, -2)
         # The robot node is always there, so no row is all masked: a plain softmax over logits
         # filled with -inf where a node is absent is masked_softmax's result (exp(-inf) = 0),
-        # without its guards (a fifth of the planner's time at 20 humans).
+        # without its guards (planner at 20 humans, depth 2: best 190 against 164 steps/s).
         relation = torch.softmax(logits.masked_fill(~node_mask[..., None, :], float("-inf")), dim=-1)
         h = x
         for w in self.weights:

@@ -132,8 +132,8 @@ class HumanConfig:
     """What a human's ORCA prefers: "unit" (the reference, CrowdNav's ORCA policy) a unit vector
     toward its goal (the raw vector within 1 m), so humans walk at about 1 m/s and ``v_pref`` only
     caps the speed ORCA may pick to avoid others; "v_pref" (our option) that vector times
-    ``v_pref``, so each human walks at its own speed (recorded pedestrians: median 1.2-1.5 m/s in
-    four of the five ETH/UCY scenes)."""
+    ``v_pref``, so each human walks at its own speed (recorded pedestrians: median 1.16-1.50 m/s
+    in four of the five ETH/UCY scenes, results/real/walking_speeds.json)."""
     start_noise: float = 0.5
     """Start (and goal) noise: U(-start_noise, start_noise) * v_pref per axis (m)."""
     goal_change_interval: float = 5.0
