@@ -124,6 +124,58 @@ def test_a_skipped_step_splits_a_track(tmp_path):
     np.testing.assert_array_equal(present.any(axis=1), [1, 1, 0, 0, 0, 0, 0, 1, 1])
 
 
+
+def test_extended_tracks_walk_in_and_out_straight_on(street):
+    """extend_tracks: person 4 (annotated 2.8 .. 10.4 s at 1.2 m/s) walks in 1.2 s earlier from
+    1.44 m further back and on 1.2 s after; persons 2 and 3 (whole recording) gain nothing after
+    15.6 s or before 0 s; person 1 (0 .. 2 s) only a tail."""
+    plain = read_recording(street)
+    longer = read_recording(street, extend=1.2)
+    assert read_recording(street, extend=0.3).time.tolist() == plain.time.tolist()  # less than a step
+    by_id = {int(i): p for p, i in enumerate(longer.ped_id)}
+    start, end = longer.start, longer.end
+    assert start[by_id[4]] == pytest.approx(2.8 - 1.2) and end[by_id[4]] == pytest.approx(10.4 + 1.2)
+    assert start[by_id[1]] == pytest.approx(0.0) and end[by_id[1]] == pytest.approx(2.0 + 1.2)
+    assert (start[by_id[2]], end[by_id[2]]) == pytest.approx((0.0, 15.6))
+    rows = slice(longer.offsets[by_id[4]], longer.offsets[by_id[4] + 1])
+    t, x = longer.time[rows], longer.position[rows]
+    np.testing.assert_allclose(np.diff(t), 0.4)
+    np.testing.assert_allclose(x, np.stack([-4.0 + 1.2 * (t - 2.8), np.full_like(t, 2.0)], axis=1), atol=1e-9)
+    # Every annotated sample is kept as it was.
+    kept = {(round(t, 6), *np.round(x, 6)) for t, x in zip(longer.time, longer.position)}
+    assert all((round(t, 6), *np.round(x, 6)) in kept for t, x in zip(plain.time, plain.position))
+    # Person 4's lead now overlaps person 1's extended tail: they get separate slots.
+    assert longer.num_slots == 4 and longer.slot[by_id[4]] != longer.slot[by_id[1]]
+
+
+def test_an_extension_never_puts_one_person_in_two_places(tmp_path):
+    """A pedestrian who skipped frames (two tracks, 0.4 .. 1.2 s missing) is extended only up to the
+    gap's midpoint from both sides; a one-sample track is not extended."""
+    path = tmp_path / "gap.txt"
+    path.write_text("0\t1\t0\t0\n10\t1\t0.4\t0\n40\t1\t1.6\t0\n50\t1\t2.0\t0\n"
+                    "60\t2\t5\t5\n100\t3\t0\t3\n110\t3\t0\t2\n")
+    rec = read_recording(path, extend=2.0)
+    assert len(rec.start) == 4
+    np.testing.assert_allclose(rec.start[:2], [0.0, 1.2])   # person 1's second track walks back to 1.2 s
+    np.testing.assert_allclose(rec.end[:2], [0.8, 4.0])     # the first on to 0.8 s (midpoint 1.0 s), the second 2 s on
+    assert rec.start[2] == rec.end[2] == pytest.approx(2.4)  # person 2: one sample, as annotated
+    # Person 3 (4.0 .. 4.4 s at 2.5 m/s towards -y): 2 s back, none after the recording's last 4.4 s.
+    np.testing.assert_allclose([rec.start[3], rec.end[3]], [2.0, 4.4])
+    np.testing.assert_allclose(rec.position[rec.offsets[3]], [0.0, 8.0])
+    with pytest.raises(ValueError, match="extend_tracks"):
+        ReplayConfig(source=str(path), extend_tracks=-1.0)
+
+
+def test_a_replay_with_extended_tracks_shows_people_earlier(street):
+    plain, longer = street_config(street), street_config(street, extend_tracks=1.2)
+    assert longer.replay.extend_tracks == 1.2 and longer.humans.max_humans == 4
+    sims = [BatchCrowdSim(cfg, 1) for cfg in (plain, longer)]
+    for sim in sims:
+        sim.reset(seeds=[1000])
+    assert sims[0].frames.window_start[0] == sims[1].frames.window_start[0]  # the same draw of the case
+    present = [sim.frames.present[0].sum(axis=1) for sim in sims]  # people in the arena at each step
+    assert (present[1] >= present[0]).all() and (present[1] > present[0]).any()
+
 @needs_data
 def test_eth_timing_pitfall_of_the_data_readme():
     """eth.txt at the benchmark's 0.4 s per 10 frames runs 10/6 too fast; eth_original.txt (6
@@ -365,6 +417,12 @@ def test_evaluate_cli_names_a_missing_recording(tmp_path, capsys):
     assert "none.txt" in err and len(err.strip().splitlines()) == 1
     assert main(["evaluate", "--method", "orca", "--scale", "2", "--episodes", "1"]) == 2
     assert "--real-crowd" in capsys.readouterr().err
+    assert main(["evaluate", "--method", "orca", "--extend-tracks", "2", "--episodes", "1"]) == 2
+    assert "--real-crowd" in capsys.readouterr().err
+    assert main(["evaluate", "--method", "orca", "--real-crowd", str(tmp_path / "none.txt"), "--extend-tracks", "-1",
+                 "--episodes", "1"]) == 2
+    err = capsys.readouterr().err
+    assert "extend_tracks must be >= 0" in err and len(err.strip().splitlines()) == 1
 
 
 # -- every shipped method among the recorded crowds (crowdnav real-crowds) ---------------------------
@@ -406,6 +464,39 @@ def test_real_crowds_writes_one_summary_per_scene_and_method_and_skips_up_to_dat
     assert f"{orca['success_rate']:.2f} / {orca['collision_rate']:.2f} / {orca['timeout_rate']:.2f}" in row
     assert any(line.startswith("| DS-RNN (fov360) |") for line in table.splitlines())
     assert real_crowds_markdown(tmp_path / "empty") == ""
+
+
+def test_real_crowds_with_extended_tracks_is_its_own_evaluation(street, tmp_path, monkeypatch, capsys):
+    from crowdnav_dsrnn.sim.recordings import DATA_DIR_ENV
+
+    data = tmp_path / "data"
+    data.mkdir()
+    (data / SCENES["hotel"]).write_text(street.read_text())
+    monkeypatch.setenv(DATA_DIR_ENV, str(data))
+    args = ["real-crowds", "--scenes", "hotel", "--methods", "orca", "--episodes", "2", "--results",
+            str(tmp_path / "results"), "--quiet"]
+    out = tmp_path / "results" / "real" / "hotel" / "orca.json"
+    assert main(args) == 0
+    assert json.loads(out.read_text())["sim_config"]["replay"]["extend_tracks"] == 0.0
+    capsys.readouterr()
+    assert main(args + ["--extend-tracks", "1.2"]) == 0  # another setting: evaluated again
+    assert "wrote 1 files" in capsys.readouterr().out
+    summary = json.loads(out.read_text())
+    assert summary["sim_config"]["replay"]["extend_tracks"] == 1.2 and summary["sim_config"]["humans"]["num_humans"] == 4
+    assert main(args + ["--extend-tracks", "1.2"]) == 0
+    assert "wrote 0 files" in capsys.readouterr().out
+    # Beside the annotated results in the report.
+    from crowdnav_dsrnn.eval.real_crowds import real_crowds_markdown
+
+    results = tmp_path / "results"
+    assert main(args + ["--extend-tracks", "1.2", "--results", str(results / "levers" / "extend_tracks_1.2s")]) == 0
+    assert main(args + ["--force"]) == 0  # the annotated tracks again in results/real
+    plain = json.loads(out.read_text())
+    table = real_crowds_markdown(results)
+    assert "tracks extended by 1.2 s" in table
+    row = next(line for line in table.splitlines() if line.startswith("| ORCA |") and "->" in line)
+    assert (f"{plain['success_rate']:.2f} / {plain['collision_rate']:.2f} -> "
+            f"{summary['success_rate']:.2f} / {summary['collision_rate']:.2f}") in row
 
 
 def test_walking_speeds_of_the_simulated_and_the_recorded_crowds(tmp_path, monkeypatch, capsys):

@@ -228,8 +228,8 @@ def main_evaluate(args) -> int:
         method, extra = args.method, {}
     if args.real_crowd is not None:
         resolved, experiment, extra = _among_real_crowd(args, resolved, experiment, extra)
-    elif (args.frame_step, args.frame_id_step, args.scale) != (None, None, None):
-        raise SystemExit("error: --frame-step, --frame-id-step and --scale describe a --real-crowd file")
+    elif (args.frame_step, args.frame_id_step, args.scale, args.extend_tracks) != (None,) * 4:
+        raise SystemExit("error: --frame-step, --frame-id-step, --scale and --extend-tracks describe a --real-crowd file")
     summary = evaluate(resolved.policy, resolved.sim_config, method=method, experiment=experiment, episodes=args.episodes,
                        first_case=args.first_case, num_envs=args.num_envs, progress=not args.quiet, extra=extra)
     print(format_summary(summary))
@@ -244,7 +244,8 @@ def _among_real_crowd(args, resolved, experiment: str, extra: dict[str, Any]):
     from crowdnav_dsrnn.methods import among_real_crowd
     from crowdnav_dsrnn.sim.recordings import ReplayConfig, resolve_source
 
-    given = {"frame_step": args.frame_step, "frame_id_step": args.frame_id_step, "scale": args.scale}
+    given = {"frame_step": args.frame_step, "frame_id_step": args.frame_id_step, "scale": args.scale,
+             "extend_tracks": args.extend_tracks}
     replay = ReplayConfig(source=str(args.real_crowd), **{k: v for k, v in given.items() if v is not None})
     replayed = among_real_crowd(args.model or args.method, resolved, replay)
     notes = {**extra, "robot_experiment": Path(experiment).stem, "real_crowd": str(resolve_source(replay))}
@@ -284,3 +285,6 @@ def add_evaluate_arguments(parser) -> None:
     parser.add_argument("--frame-id-step", type=float,
                         help="--real-crowd: frame-id difference of one step (default: the most common one)")
     parser.add_argument("--scale", type=float, help="--real-crowd: metres per file unit (default 1)")
+    parser.add_argument("--extend-tracks", type=float, metavar="S",
+                        help="--real-crowd: people also walk S seconds before and after their annotated track, "
+                        "straight on (default 0: they appear and vanish where the annotation does)")

@@ -155,9 +155,10 @@ def result_file(results_dir: Path, scene: str, method: str) -> Path:
 
 
 def evaluate_real_crowds(scenes: list[str], methods: list[tuple[str, str]], results_dir: Path, episodes: int,
-                         force: bool = False, progress: bool = True) -> list[Path]:
-    """Evaluate each (scene, method) whose result file is missing or stale (another checkpoint step
-    or number of episodes); returns the files written."""
+                         force: bool = False, progress: bool = True, extend_tracks: float = 0.0) -> list[Path]:
+    """Evaluate each (scene, method) whose result file is missing or stale (another checkpoint step,
+    number of episodes or ``extend_tracks``, :class:`~crowdnav_dsrnn.sim.recordings.ReplayConfig`);
+    returns the files written."""
     from crowdnav_dsrnn.eval.evaluate import evaluate, format_summary, write_summary
     from crowdnav_dsrnn.methods import among_real_crowd
     from crowdnav_dsrnn.rl.checkpoint import training_scenes
@@ -165,7 +166,7 @@ def evaluate_real_crowds(scenes: list[str], methods: list[tuple[str, str]], resu
 
     written = []
     for scene in scenes:
-        replay = ReplayConfig(source=scene)
+        replay = ReplayConfig(source=scene, extend_tracks=extend_tracks)
         for name, spec in methods:
             out = result_file(results_dir, scene, name)
             robot = on_own_robot(name, spec)
@@ -173,7 +174,8 @@ def evaluate_real_crowds(scenes: list[str], methods: list[tuple[str, str]], resu
             step = int(method.meta["global_step"]) if method.meta is not None else None
             if out.is_file() and not force:
                 old = json.loads(out.read_text(encoding="utf-8"))
-                if old.get("episodes") == episodes and old.get("model_global_step") == step:
+                old_extend = old.get("sim_config", {}).get("replay", {}).get("extend_tracks", 0.0)
+                if (old.get("episodes"), old.get("model_global_step"), old_extend) == (episodes, step, extend_tracks):
                     continue
             extra: dict[str, Any] = {**method.extra, "robot_experiment": robot.experiment, "real_crowd": str(resolve_source(replay))}
             if trained_among := training_scenes(method.meta):
@@ -236,6 +238,7 @@ def real_crowds_markdown(results_dir: Path, figure: Path | None = None) -> str:
                          + (" *seen*" if s in (r.get("trained_among") or ()) else ""))
         lines.append(f"| {method_label(m)} | " + " | ".join(cells) + " |")
     lines += _held_out_lines(results)
+    lines += _extended_lines(results_dir, results)
     lines += _walking_speed_lines(results_dir)
     lines += _failures_lines(results_dir)
     if figure is not None:
@@ -290,6 +293,47 @@ def _held_out_lines(results: dict[tuple[str, str], dict[str, Any]]) -> list[str]
                       f"| held-out scene | {method_label(m)}: success / collision | "
                       + " | ".join(method_label(b) for b in bases) + " | goal met |",
                       "|---" * (len(bases) + 3) + "|", *rows]
+    return lines
+
+
+EXTENDED_DIR = "levers/extend_tracks_*"
+"""Evaluations among extended tracks (``crowdnav real-crowds --extend-tracks S --results
+results/levers/extend_tracks_<S>s``), beside the committed ones in the report."""
+
+
+def _extended_lines(results_dir: Path, results: dict[tuple[str, str], dict[str, Any]]) -> list[str]:
+    """Each method of ``results/levers/extend_tracks_*/real/`` in each scene, the annotated tracks
+    against the extended ones (success / collision)."""
+    from crowdnav_dsrnn.sim.recordings import SCENES
+
+    lines = []
+    for folder in sorted(results_dir.glob(EXTENDED_DIR)):
+        extended = load_real_results(folder)
+        if not extended:
+            continue
+        seconds = {r["sim_config"]["replay"]["extend_tracks"] for r in extended.values()}
+        scenes = [s for s in SCENES if any(k[0] == s for k in extended)]
+        rows = []
+        for m in sorted({m for _, m in extended}, key=_table_order):
+            cells = []
+            for scene in scenes:
+                new, old = extended.get((scene, m)), results.get((scene, m))
+                cells.append("not yet" if new is None else
+                             ("? -> " if old is None else f"{old['success_rate']:.2f} / {old['collision_rate']:.2f} -> ")
+                             + f"{new['success_rate']:.2f} / {new['collision_rate']:.2f}")
+            rows.append(f"| {method_label(m)} | " + " | ".join(cells) + " |")
+        some = next(iter(extended.values()))
+        rel = folder.relative_to(results_dir)
+        lines += ["", f"### People walking in: tracks extended by {', '.join(f'{x:g}' for x in sorted(seconds))} s", "",
+                  "Recorded people appear where their annotation starts (at the edge of the recorded area, or "
+                  "inside it where tracking began late) and vanish where it ends, sometimes right beside the robot. "
+                  f"`crowdnav real-crowds --extend-tracks {min(seconds):g} --results results/{rel} --episodes "
+                  f"{some['episodes']}` lets each person also walk that long, straight on, before their first and "
+                  "after their last annotated sample (`replay.extend_tracks`, our option; the table above uses the "
+                  "annotated tracks only). The cases are drawn by the same rule, so they differ where the "
+                  f"extended people change the acceptance of a start or goal (results/{rel}/real/).", "",
+                  "Success / collision, annotated tracks -> extended tracks:", "",
+                  "| method, tracks annotated -> extended | " + " | ".join(scenes) + " |", "|---|" + "---|" * len(scenes), *rows]
     return lines
 
 
@@ -372,7 +416,7 @@ def main_real_crowds(args) -> int:
         methods = [(name, spec) for name, spec in methods if name in wanted]
     try:
         written = evaluate_real_crowds(scenes, methods, Path(args.results), args.episodes, force=args.force,
-                                       progress=not args.quiet)
+                                       progress=not args.quiet, extend_tracks=args.extend_tracks)
     except FileNotFoundError as exc:
         raise SystemExit(f"error: {exc}") from None
     print(f"wrote {len(written)} files under {Path(args.results) / REAL_DIR}")
@@ -390,5 +434,8 @@ def add_real_crowds_arguments(parser) -> None:
     parser.add_argument("--models", help="directory of shipped models (default: the package's models/)")
     parser.add_argument("--force", action="store_true", help="evaluate again even where the file is up to date")
     parser.add_argument("--quiet", action="store_true", help="no progress bars")
+    parser.add_argument("--extend-tracks", type=float, default=0.0, metavar="S",
+                        help="people also walk S seconds before and after their annotated track, straight on "
+                        "(replay.extend_tracks; default 0, the committed results; give another --results)")
     parser.add_argument("--walking-speeds", action="store_true",
                         help=f"only measure how fast the simulated and the recorded people walk (<results>/real/{WALKING_SPEEDS})")

@@ -88,13 +88,19 @@ class ReplayConfig:
     window in all."""
     max_tries: int = 100
     """Draws per case before the last one is kept."""
+    extend_tracks: float = 0.0
+    """Seconds (our option; 0 = the annotated tracks only, which every committed result uses): each
+    person also walks this long before their first annotated sample and after their last, straight
+    on at the velocity of their first (last) annotation step, so that people walk into the arena
+    instead of appearing where their annotation starts (the edge of the recorded area, or where
+    tracking began late), sometimes right beside the robot. See :func:`extend_tracks`."""
 
     def __post_init__(self) -> None:
         for name in ("frame_step", "scale", "crossing_length", "max_tries"):
             if not getattr(self, name) > 0:
                 raise ValueError(f"replay.{name} must be > 0, got {getattr(self, name)}")
         for name in ("frame_id_step", "crossing_jitter_deg", "crossing_offset", "start_clear_time",
-                     "goal_linger_time"):
+                     "goal_linger_time", "extend_tracks"):
             if not getattr(self, name) >= 0:
                 raise ValueError(f"replay.{name} must be >= 0, got {getattr(self, name)}")
 
@@ -175,7 +181,8 @@ class Recording:
 
 
 def read_recording(path: str | os.PathLike, frame_step: float = 0.4, frame_id_step: float = 0.0,
-                   scale: float = 1.0, slot_gap: float = 0.25, name: str | None = None) -> Recording:
+                   scale: float = 1.0, slot_gap: float = 0.25, name: str | None = None,
+                   extend: float = 0.0) -> Recording:
     """Read a 4-column file (frame, ped_id, x, y) into tracks and give each track a human slot.
 
     Parameters
@@ -188,6 +195,8 @@ def read_recording(path: str | os.PathLike, frame_step: float = 0.4, frame_id_st
     slot_gap : a slot takes its next occupant only more than this many seconds (the simulator's
         dt) after the last one left, so each occupant change leaves the slot empty for a step.
     name : the recording's name (default: the file's stem).
+    extend : seconds each track is extended at both ends (:func:`extend_tracks`; the mean-speed
+        check looks at the annotated samples only).
 
     Raises
     ------
@@ -216,15 +225,60 @@ def read_recording(path: str | os.PathLike, frame_step: float = 0.4, frame_id_st
     new_track = np.ones(len(rows), bool)
     new_track[1:] = ~same_ped | (np.diff(frame) > 1.5 * frame_id_step)
     offsets = np.append(np.flatnonzero(new_track), len(rows))
-    start, end = time[offsets[:-1]], time[offsets[1:] - 1]
-    slot, num_slots = assign_slots(start, end, slot_gap)
-    recording = Recording(name or path.stem, time, rows[:, 2:4] * scale, offsets, ped[offsets[:-1]], slot, num_slots)
+    recording = _with_slots(name or path.stem, time, rows[:, 2:4] * scale, offsets, ped[offsets[:-1]], slot_gap)
     speed = recording.mean_speed()
     if speed > FAST_MEAN_SPEED:
         warnings.warn(f"{path.name}: mean walking speed {speed:.2f} m/s at {frame_step} s per {frame_id_step:g} "
                       "frames; is the frame step right? (eth.txt needs 0.667 s per step, see the ETH timing "
                       "note of the data README)", stacklevel=2)
-    return recording
+    return extend_tracks(recording, extend, frame_step, slot_gap) if extend > 0 else recording
+
+
+def _with_slots(name: str, time: np.ndarray, position: np.ndarray, offsets: np.ndarray, ped_id: np.ndarray,
+                slot_gap: float) -> Recording:
+    slot, num_slots = assign_slots(time[offsets[:-1]], time[offsets[1:] - 1], slot_gap)
+    return Recording(name, time, position, offsets, ped_id, slot, num_slots)
+
+
+def extend_tracks(recording: Recording, seconds: float, frame_step: float, slot_gap: float = 0.25) -> Recording:
+    """``recording`` with each track extended by up to ``floor(seconds / frame_step)`` samples one
+    annotation step apart before its first sample and after its last, straight on at the velocity
+    of its first (last) step: the person walks into and out of the recorded area instead of
+    appearing and vanishing there. A one-sample track (no velocity) is not extended. Extensions
+    stay within the recording's first and last annotated time, and where a pedestrian skipped
+    frames (two tracks) the tail of the first and the lead of the second stop short of the gap's
+    midpoint, so nobody is in two places at once. Slots are assigned anew (``slot_gap`` as in
+    :func:`read_recording`).
+    """
+    steps = int(math.floor(seconds / frame_step + 1e-9))
+    num_tracks = len(recording.offsets) - 1
+    if steps == 0 or num_tracks == 0:
+        return recording
+    time, position, ped = recording.time, recording.position, recording.ped_id
+    first, last = recording.offsets[:-1], recording.offsets[1:] - 1
+    t_min, t_max = float(time.min()), float(time.max())
+    k = np.arange(1, steps + 1)
+    times, positions, offsets = [], [], [0]
+    for p in range(num_tracks):
+        t, x = time[first[p]:last[p] + 1], position[first[p]:last[p] + 1]
+        pieces_t, pieces_x = [t], [x]
+        if len(t) > 1:
+            low, high = t_min, t_max
+            if p > 0 and ped[p - 1] == ped[p]:
+                low = 0.5 * (time[last[p - 1]] + t[0]) + _EPS
+            if p + 1 < num_tracks and ped[p + 1] == ped[p]:
+                high = 0.5 * (t[-1] + time[first[p + 1]]) - _EPS
+            lead = k[::-1][t[0] - k[::-1] * frame_step >= low - _EPS]
+            pieces_t.insert(0, t[0] - lead * frame_step)
+            pieces_x.insert(0, x[0] - (lead * frame_step)[:, None] * ((x[1] - x[0]) / (t[1] - t[0])))
+            tail = k[t[-1] + k * frame_step <= high + _EPS]
+            pieces_t.append(t[-1] + tail * frame_step)
+            pieces_x.append(x[-1] + (tail * frame_step)[:, None] * ((x[-1] - x[-2]) / (t[-1] - t[-2])))
+        times.append(np.concatenate(pieces_t))
+        positions.append(np.concatenate(pieces_x))
+        offsets.append(offsets[-1] + len(times[-1]))
+    return _with_slots(recording.name, np.concatenate(times), np.concatenate(positions),
+                       np.asarray(offsets, np.int64), ped, slot_gap)
 
 
 def assign_slots(start: np.ndarray, end: np.ndarray, gap: float) -> tuple[np.ndarray, int]:
@@ -258,8 +312,8 @@ def assign_slots(start: np.ndarray, end: np.ndarray, gap: float) -> tuple[np.nda
 
 @functools.lru_cache(maxsize=16)
 def _cached_recording(path: str, mtime: float, frame_step: float, frame_id_step: float, scale: float,
-                      slot_gap: float, name: str) -> Recording:
-    return read_recording(path, frame_step, frame_id_step, scale, slot_gap, name)
+                      slot_gap: float, name: str, extend: float) -> Recording:
+    return read_recording(path, frame_step, frame_id_step, scale, slot_gap, name, extend)
 
 
 def load_recording(config: ReplayConfig, dt: float) -> Recording:
@@ -267,8 +321,8 @@ def load_recording(config: ReplayConfig, dt: float) -> Recording:
     simulator step ``dt`` (s)."""
     path = resolve_source(config)
     return _cached_recording(str(path.resolve()), path.stat().st_mtime, config.frame_step, config.frame_id_step,
-                             config.scale, float(dt), config.name)
+                             config.scale, float(dt), config.name, config.extend_tracks)
 
 
 __all__ = ["ReplayConfig", "Recording", "SCENES", "DATA_DIR_ENV", "resolve_source", "read_recording",
-           "assign_slots", "load_recording"]
+           "assign_slots", "extend_tracks", "load_recording"]
