@@ -340,6 +340,8 @@ def test_registered_replay_ids_make_envs():
     assert env.unwrapped.config.scenario == "replay" and env.unwrapped.config.humans.max_humans == 18
     obs, reward, terminated, truncated, info = env.step(np.zeros(2, np.float32))
     assert env.observation_space.contains(obs) and isinstance(reward, float)
+    longer = gym.make("CrowdNav-Hotel-v0", extend_tracks=2.0).unwrapped.config
+    assert longer.replay.extend_tracks == 2.0 and longer.humans.max_humans == 24  # people walk in: more at once
 
 
 def test_a_replay_state_resumes_exactly(street):

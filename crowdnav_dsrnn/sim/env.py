@@ -349,13 +349,17 @@ def make_env(experiment: str = "fov360", **kwargs) -> CrowdSimEnv:
     return CrowdSimEnv(experiment=experiment, **kwargs)
 
 
-def make_replay_env(scene: str, experiment: str = "fov360", data_dir: str = "", **kwargs) -> CrowdSimEnv:
+def make_replay_env(scene: str, experiment: str = "fov360", data_dir: str = "", extend_tracks: float = 0.0,
+                    **kwargs) -> CrowdSimEnv:
     """Factory of the replay ids (``CrowdNav-ETH-v0``...): ``experiment``'s robot among the
-    recorded crowd ``scene`` (a scene name or a 4-column file, :mod:`crowdnav_dsrnn.sim.replay`)."""
+    recorded crowd ``scene`` (a scene name or a 4-column file, :mod:`crowdnav_dsrnn.sim.replay`);
+    ``extend_tracks`` as :class:`~crowdnav_dsrnn.sim.recordings.ReplayConfig`'s (e.g.
+    ``gym.make("CrowdNav-Hotel-v0", extend_tracks=2.0)``)."""
     from crowdnav_dsrnn.sim.recordings import ReplayConfig
     from crowdnav_dsrnn.sim.replay import replay_sim_config
 
-    config = replay_sim_config(load_sim_config(experiment), ReplayConfig(source=scene, data_dir=data_dir))
+    config = replay_sim_config(load_sim_config(experiment),
+                               ReplayConfig(source=scene, data_dir=data_dir, extend_tracks=extend_tracks))
     return CrowdSimEnv(config, **kwargs)
 
 
