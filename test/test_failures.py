@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from crowdnav_dsrnn.eval.failures import classify_collision, classify_timeout, failure_counts
+from crowdnav_dsrnn.eval.failures import classify_collision, classify_timeout, failure_counts, reclassify
 
 DT = 0.25
 
@@ -64,6 +64,52 @@ def test_recorded_people_who_come_and_go_are_followed_by_their_slot():
     frames[-3]["human_visible"][:] = False
     frames[-2]["human_visible"][:] = False
     assert classify_collision(frames)["class"] == "came into view late"
+
+
+def recorded_entry(enter_step, steps=12):
+    """Frames of a replayed crowd (``human_slots``) where the person hit (slot 3) is listed from
+    ``enter_step`` on, in view whenever listed, and slot 0 stands far away throughout."""
+    path = approach(np.pi / 2, steps)
+    frames = []
+    for k in range(steps):
+        slots = [0, 3] if k >= enter_step else [0]
+        pos = {0: [9.0, 9.0], 3: path[k]}
+        frames.append({"time": k * DT, "robot_pos": np.zeros(2), "robot_theta": 0.0, "robot_radius": 0.2,
+                       "goal": np.array([0.0, 5.0]), "human_pos": np.array([pos[s] for s in slots]),
+                       "human_radius": np.full(len(slots), 0.3), "human_slots": np.array(slots),
+                       "human_visible": np.array([s == 3 for s in slots])})
+    return frames
+
+
+def test_a_person_who_pops_up_in_a_recording_appeared_late_whatever_the_robot_saw():
+    """In view from the moment it is listed, 0.75 s before impact: the recording, not the view,
+    kept it from the robot."""
+    c = classify_collision(recorded_entry(enter_step=8))
+    assert c["class"] == "appeared late" and c["present_for_s"] == pytest.approx(3 * DT)
+    assert c["seen_for_s"] == pytest.approx(3 * DT)
+    assert classify_collision(recorded_entry(enter_step=7))["class"] == "in view"  # listed 1 s: seen in time
+
+
+def test_a_collision_in_the_first_second_is_not_a_late_appearance():
+    """Simulated humans (and recorded ones listed from the first step) are there from the start."""
+    frames = frames_of(approach(np.pi / 2, steps=3), [True] * 3)
+    c = classify_collision(frames)
+    assert c["present_for_s"] == pytest.approx(2 * DT) and c["class"] == "came into view late"
+    assert classify_collision(recorded_entry(enter_step=0, steps=3))["class"] == "came into view late"
+
+
+def test_reclassify_brings_a_stored_file_up_to_the_classes():
+    """A failures file written before "appeared late" existed: the times it keeps decide."""
+    popped = {"outcome": "collision", "class": "came into view late", "time": 4.0, "last_seen_s": 0.25,
+              "seen_for_s": 0.5, "present_for_s": 0.5, "closed_by": "human"}
+    from_start = {**popped, "time": 0.5}  # present the whole (short) episode
+    old = {**popped, "class": "in view", "seen_for_s": 2.0}
+    del old["present_for_s"]
+    timeout = {"outcome": "timeout", "class": "stopped"}
+    data = {"cases": [popped, from_start, old, timeout], "counts": {}}
+    assert reclassify(data) == 1
+    assert [c["class"] for c in data["cases"]] == ["appeared late", "came into view late", "in view", "stopped"]
+    assert data["counts"]["collision"]["appeared late"] == 1 and data["counts"]["timeout"] == {"stopped": 1}
 
 
 def test_a_robot_driving_into_a_standing_person_closed_the_gap_itself():

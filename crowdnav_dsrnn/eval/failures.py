@@ -8,6 +8,9 @@ Collisions, by what the robot could know of the human it hit (the nearest human 
 
 - ``never seen``: the human was never in the robot's view before the impact;
 - ``left the view``: seen earlier, but out of view for the last :data:`RECENT_S` seconds;
+- ``appeared late``: the human had been in the scene for less than :data:`RECENT_S` seconds (a
+  replayed recording lists a person only while annotated, so people can pop up beside the robot;
+  simulated humans are there from the start), whatever the robot saw of it;
 - ``came into view late``: in view within the last :data:`RECENT_S` seconds, but its last stretch
   in view began less than :data:`RECENT_S` seconds before the impact;
 - ``in view``: in view for at least :data:`RECENT_S` seconds, until less than :data:`RECENT_S`
@@ -43,8 +46,41 @@ RECENT_S = 1.0
 """A human counts as seen "recently" if it was in view within this many seconds before impact."""
 STOPPED_M = 0.5
 """A timed-out robot that moved less than this in its last 10 s counts as stopped."""
-COLLISION_CLASSES = ("never seen", "left the view", "came into view late", "in view")
+COLLISION_CLASSES = ("appeared late", "never seen", "left the view", "came into view late", "in view")
 TIMEOUT_CLASSES = ("stopped", "near goal", "wandering")
+
+
+def collision_class(last_seen_s: float | None, seen_for_s: float | None, present_for_s: float | None) -> str:
+    """The class (:data:`COLLISION_CLASSES`) of a collision from the times :func:`classify_collision`
+    measures: seconds before impact the person was last in view, the length of that last stretch in
+    view (None: never seen), and how long the person had been in the scene (None: there since the
+    episode began, or unknown, as in a failures file written before it was kept)."""
+    if present_for_s is not None and present_for_s < RECENT_S - 1e-9:
+        return "appeared late"
+    if last_seen_s is None:
+        return "never seen"
+    if last_seen_s > RECENT_S + 1e-9:
+        return "left the view"
+    if seen_for_s < RECENT_S - 1e-9:
+        return "came into view late"
+    return "in view"
+
+
+def reclassify(data: dict[str, Any]) -> int:
+    """Bring the collision classes and counts of a failures JSON (``crowdnav failures --out``) up to
+    :func:`collision_class` from the times each case keeps; returns how many cases changed class."""
+    changed = 0
+    for case in data["cases"]:
+        if case["outcome"] != "collision" or case["class"] == "replay differs":
+            continue
+        present = case.get("present_for_s")
+        if present is not None and abs(present - case["time"]) < 1e-6:
+            present = None  # in the scene from the episode's first step
+        klass = collision_class(case["last_seen_s"], case["seen_for_s"], present)
+        changed += klass != case["class"]
+        case["class"] = klass
+    data["counts"] = failure_counts(data["cases"])
+    return changed
 
 
 def classify_collision(frames: list[dict], camera_yaw: float = 0.0) -> dict[str, Any]:
@@ -56,7 +92,8 @@ def classify_collision(frames: list[dict], camera_yaw: float = 0.0) -> dict[str,
     ``class``, ``closed_by`` (robot / human), ``bearing_deg`` (signed, from the camera axis),
     ``robot_speed`` and ``human_speed`` (m/s, last step), ``human`` (slot index among the
     episode's humans), ``last_seen_s`` (seconds before impact it was last in view; None if never),
-    ``seen_for_s`` (length of that last stretch in view, counting its steps; None if never).
+    ``seen_for_s`` (length of that last stretch in view, counting its steps; None if never),
+    ``present_for_s`` (how long it had been in the scene; the episode's time if there from the start).
     """
     last = frames[-1]
     gap = np.linalg.norm(last["human_pos"] - last["robot_pos"], axis=1) - last["human_radius"] - last["robot_radius"]
@@ -92,14 +129,7 @@ def classify_collision(frames: list[dict], camera_yaw: float = 0.0) -> dict[str,
             start -= 1
         last_seen = last["time"] - frames[end]["time"]
         seen_for = frames[end]["time"] - frames[start]["time"] + dt
-    if last_seen is None:
-        klass = "never seen"
-    elif last_seen > RECENT_S + 1e-9:
-        klass = "left the view"
-    elif seen_for < RECENT_S - 1e-9:
-        klass = "came into view late"
-    else:
-        klass = "in view"
+    klass = collision_class(last_seen, seen_for, present_for if present > 0 else None)
     # From the FoV's centre line, which the reference's heading rule points along the velocity.
     view = prev.get("view_theta", prev["robot_theta"])
     bearing = wrap_angle(math.atan2(offset[1], offset[0]) - view - camera_yaw)

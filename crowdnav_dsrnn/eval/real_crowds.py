@@ -348,8 +348,8 @@ def _failures_lines(results_dir: Path) -> list[str]:
     lines = ["", "### What the failures were", "",
              "`crowdnav failures results/real/<scene>/<method>.json --limit 60 --out "
              "results/real/failures/<scene>_<method>.json [--gifs results/real/failures/gifs]` re-plays the first "
-             "60 failed cases and classifies each by what the robot knew of the person it hit (with a 360° view, "
-             "'came into view late' means the person had entered the recording less than a second before)."]
+             "60 failed cases and classifies each by what the robot knew of the person it hit ('appeared late': the "
+             "person had been in the recording for less than a second, whatever the robot saw of them)."]
     lines += failure_files_markdown(files, results_dir)
     return lines
 
