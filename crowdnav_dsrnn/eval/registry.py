@@ -52,6 +52,7 @@ MODEL_FILES = {
     **{("cadrl", g): "cadrl_group10_20.pt" for g in GROUP_EXPERIMENTS},
     ("om_sarl", "fov90"): "om_sarl_fov90.pt", ("om_sarl", "fov180"): "om_sarl_fov180.pt", ("om_sarl", "fov360"): "om_sarl_fov360.pt",
     ("rgl", "fov90"): "rgl_fov90.pt", ("rgl", "fov180"): "rgl_fov180.pt", ("rgl", "fov360"): "rgl_fov360.pt",
+    **{("rgl", g): "rgl_group10_20.pt" for g in GROUP_EXPERIMENTS},
 }
 """The model under ``models/`` that plays each (method, experiment); the Group experiments share
 one model trained with 10-20 humans per episode. A ``_anneal`` model is its experiment's paper-protocol
