@@ -51,6 +51,7 @@ MODEL_FILES = {
     ("cadrl", "fov90"): "cadrl_fov90.pt", ("cadrl", "fov180"): "cadrl_fov180.pt", ("cadrl", "fov360"): "cadrl_fov360.pt",
     **{("cadrl", g): "cadrl_group10_20.pt" for g in GROUP_EXPERIMENTS},
     ("om_sarl", "fov90"): "om_sarl_fov90.pt", ("om_sarl", "fov180"): "om_sarl_fov180.pt", ("om_sarl", "fov360"): "om_sarl_fov360.pt",
+    **{("om_sarl", g): "om_sarl_group10_20.pt" for g in GROUP_EXPERIMENTS},
     ("rgl", "fov90"): "rgl_fov90.pt", ("rgl", "fov180"): "rgl_fov180.pt", ("rgl", "fov360"): "rgl_fov360.pt",
     **{("rgl", g): "rgl_group10_20.pt" for g in GROUP_EXPERIMENTS},
 }

@@ -97,6 +97,7 @@ replay:
   start_clear_time: 1.0
   goal_linger_time: 2.0
   max_tries: 100
+  extend_tracks: 0.0
 fidelity:
   heading: false
   group_layout: false
