@@ -8,7 +8,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from crowdnav_dsrnn.eval.failures import classify_collision, classify_timeout, failure_counts, reclassify
+from crowdnav_dsrnn.eval.failures import (classify_collision, classify_timeout, collision_class, failure_counts,
+                                          reclassify)
 
 DT = 0.25
 
@@ -96,6 +97,15 @@ def test_a_collision_in_the_first_second_is_not_a_late_appearance():
     c = classify_collision(frames)
     assert c["present_for_s"] == pytest.approx(2 * DT) and c["class"] == "came into view late"
     assert classify_collision(recorded_entry(enter_step=0, steps=3))["class"] == "came into view late"
+
+
+def test_one_rule_decides_a_late_appearance_for_fresh_and_stored_cases():
+    """Listed for less than 1 s of a longer episode: a pop-up; listed the whole episode, however
+    short: there from the start; not kept (an old file): the view decides."""
+    assert collision_class(0.0, 2.0, 0.5, 4.0) == "appeared late"
+    assert collision_class(0.0, 0.5, 0.5, 0.5) == "came into view late"
+    assert collision_class(0.0, 0.25, 0.25, 0.5) == "appeared late"
+    assert collision_class(0.0, 2.0, None, 4.0) == "in view"
 
 
 def test_reclassify_brings_a_stored_file_up_to_the_classes():

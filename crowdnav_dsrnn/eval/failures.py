@@ -50,12 +50,14 @@ COLLISION_CLASSES = ("appeared late", "never seen", "left the view", "came into 
 TIMEOUT_CLASSES = ("stopped", "near goal", "wandering")
 
 
-def collision_class(last_seen_s: float | None, seen_for_s: float | None, present_for_s: float | None) -> str:
+def collision_class(last_seen_s: float | None, seen_for_s: float | None, present_for_s: float | None,
+                    episode_s: float) -> str:
     """The class (:data:`COLLISION_CLASSES`) of a collision from the times :func:`classify_collision`
     measures: seconds before impact the person was last in view, the length of that last stretch in
-    view (None: never seen), and how long the person had been in the scene (None: there since the
-    episode began, or unknown, as in a failures file written before it was kept)."""
-    if present_for_s is not None and present_for_s < RECENT_S - 1e-9:
+    view (None: never seen), and how long the person had been in the scene (None: unknown, as in a
+    failures file written before it was kept), of an episode ``episode_s`` long. A person in the
+    scene for the whole episode never "appeared late", however short the episode."""
+    if present_for_s is not None and present_for_s < min(RECENT_S, episode_s) - 1e-6:
         return "appeared late"
     if last_seen_s is None:
         return "never seen"
@@ -73,10 +75,7 @@ def reclassify(data: dict[str, Any]) -> int:
     for case in data["cases"]:
         if case["outcome"] != "collision" or case["class"] == "replay differs":
             continue
-        present = case.get("present_for_s")
-        if present is not None and abs(present - case["time"]) < 1e-6:
-            present = None  # in the scene from the episode's first step
-        klass = collision_class(case["last_seen_s"], case["seen_for_s"], present)
+        klass = collision_class(case["last_seen_s"], case["seen_for_s"], case.get("present_for_s"), case["time"])
         changed += klass != case["class"]
         case["class"] = klass
     data["counts"] = failure_counts(data["cases"])
@@ -129,7 +128,7 @@ def classify_collision(frames: list[dict], camera_yaw: float = 0.0) -> dict[str,
             start -= 1
         last_seen = last["time"] - frames[end]["time"]
         seen_for = frames[end]["time"] - frames[start]["time"] + dt
-    klass = collision_class(last_seen, seen_for, present_for if present > 0 else None)
+    klass = collision_class(last_seen, seen_for, present_for, last["time"] - frames[0]["time"])
     # From the FoV's centre line, which the reference's heading rule points along the velocity.
     view = prev.get("view_theta", prev["robot_theta"])
     bearing = wrap_angle(math.atan2(offset[1], offset[0]) - view - camera_yaw)
