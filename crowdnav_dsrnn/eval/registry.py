@@ -43,9 +43,9 @@ PAPER_NAV_TIME = {
 (from shared/REFERENCE.md)."""
 
 MODEL_FILES = {
-    ("dsrnn", "fov90"): "dsrnn_fov90_anneal.pt", ("dsrnn", "fov180"): "dsrnn_fov180.pt",
+    ("dsrnn", "fov90"): "dsrnn_fov90_anneal.pt", ("dsrnn", "fov180"): "dsrnn_fov180_lr4e-5.pt",
     ("dsrnn", "fov360"): "dsrnn_fov360_anneal.pt", ("rnn_attn", "fov90"): "rnn_attn_fov90_anneal.pt",
-    ("rnn_attn", "fov180"): "rnn_attn_fov180.pt", ("rnn_attn", "fov360"): "rnn_attn_fov360_anneal.pt",
+    ("rnn_attn", "fov180"): "rnn_attn_fov180_lr4e-5.pt", ("rnn_attn", "fov360"): "rnn_attn_fov360_anneal.pt",
     **{("dsrnn", g): "dsrnn_group10_20_anneal.pt" for g in GROUP_EXPERIMENTS},
     **{("rnn_attn", g): "rnn_attn_group10_20_anneal.pt" for g in GROUP_EXPERIMENTS},
     ("cadrl", "fov90"): "cadrl_fov90.pt", ("cadrl", "fov180"): "cadrl_fov180.pt", ("cadrl", "fov360"): "cadrl_fov360.pt",
@@ -57,14 +57,14 @@ MODEL_FILES = {
 }
 """The model under ``models/`` that plays each (method, experiment); the Group experiments share
 one model trained with 10-20 humans per episode. A ``_anneal`` model is its experiment's paper-protocol
-model fine-tuned with a decaying learning rate (issue 16, part B; :data:`BASE_MODEL_FILES`)."""
+model fine-tuned with a decaying learning rate, an ``_lr4e-5`` model the same fine-tuned at the
+paper's constant 4e-5 (issue 16, part B; :data:`BASE_MODEL_FILES`)."""
 
-BASE_MODEL_FILES = ("dsrnn_fov90.pt", "rnn_attn_fov90.pt", "dsrnn_fov360.pt", "rnn_attn_fov360.pt",
-                    "dsrnn_group10_20.pt", "rnn_attn_group10_20.pt")
-"""Paper-protocol models (constant lr 4e-4) replaced in the grid by their fine-tuned ``_anneal``
-models, and kept: they are the fine-tunes' starting point (``init_from``), the warm start of the
-TurtleBot and real-crowd models, and the holonomic models of the deployment and perception-loop
-tables."""
+BASE_MODEL_FILES = ("dsrnn_fov90.pt", "rnn_attn_fov90.pt", "dsrnn_fov180.pt", "rnn_attn_fov180.pt",
+                    "dsrnn_fov360.pt", "rnn_attn_fov360.pt", "dsrnn_group10_20.pt", "rnn_attn_group10_20.pt")
+"""Paper-protocol models (constant lr 4e-4) replaced in the grid by their fine-tunes, and kept: they
+are the fine-tunes' starting point (``init_from``), the warm start of the TurtleBot and real-crowd
+models, and the holonomic models of the deployment and perception-loop tables."""
 
 DEPLOYMENT_MODEL_FILES = ("dsrnn_turtlebot.pt", "dsrnn_turtlebot_perfect.pt", "dsrnn_turtlebot_360.pt")
 """Shipped models of the deployment experiment (not a paper experiment: their results are the
