@@ -9,34 +9,42 @@ its parameter gradients (``loss.backward()``):
 
 - baseline: a Python loop of T single-step :meth:`Policy.forward` calls, the rollout's math,
   autograd through ``nn.GRUCell``;
-- new: :meth:`Policy.evaluate_actions`, which is what ``ppo_update`` runs
-  (``forward_sequence``: only the GRUs loop over time, in ``gru_sequence`` with a hand-written
-  backward that skips padded human slots).
+- dense (DS-RNN only): ``forward_sequence(packed=False)``, the sequence path before packing:
+  the GRUs loop over time in ``gru_sequence`` with a hand-written backward that skips padded
+  human slots, every other per-human layer runs on dense (T, B, N, ...) tensors;
+- new: :meth:`Policy.evaluate_actions`, which is what ``ppo_update`` runs (DS-RNN: the
+  per-human layers on the valid slots only, ``_forward_sequence_packed``).
 
-In fov360 all 5 slots hold a human; in group10_20 an episode has 10..20 humans in 20 slots, so
-about a quarter of the spatial edgeRNN's rows are padding, which only the new path skips.
+In fov360 all 5 slots hold a human (dense and new are one computation); in group10_20 an
+episode has 10..20 humans in 20 slots, so about a quarter of the slots are padding. An entry that
+is a training YAML with ``replay_scenes`` (``config/train/real_mix_fast.yaml``) measures its mixed
+batch of simulated and recorded crowds, scaled to 32 envs in the config's proportions: every env's
+slots are padded to the largest scene's (52 for univ), about a quarter of them valid.
 
 First both paths are checked to give the same loss and gradients in float32, relative error
 <= 1e-5 (gradients: max over parameters of ||g_new - g_base|| / ||g_base||; a parameter whose
 gradient is zero up to rounding, such as the attention query's bias, is measured against the
 norm of all gradients); the script exits 1 otherwise, so the timings are of one computation.
-Then ``--rounds`` rounds, each timing baseline and new once per experiment, alternating which
+Then ``--rounds`` rounds, each timing every path once per experiment, alternating which
 goes first, so that load changes hit both alike; reported are medians of wall time
 (``time.perf_counter``) and CPU time of the process (``time.process_time``; with one torch
 thread on a shared machine, CPU time is the less noisy figure; the load average is recorded). ``ratio`` = baseline / new
-(> 1: the new path is faster). Writes ``bench/results/update_speed.json``::
+(> 1: the new path is faster), ``dense_ratio`` = dense / new. Writes
+``bench/results/update_speed.json``::
 
-    {"fov360": {"baseline_ms": ..., "new_ms": ..., "ratio": ..., "baseline_cpu_ms": ...,
-                "new_cpu_ms": ..., "cpu_ratio": ..., "check": {...}, "minibatch": {...}}, ...,
+    {"fov360": {"baseline_ms": ..., "dense_ms": ..., "new_ms": ..., "ratio": ...,
+                "dense_ratio": ..., "baseline_cpu_ms": ..., "dense_cpu_ms": ..., "new_cpu_ms": ...,
+                "cpu_ratio": ..., "dense_cpu_ratio": ..., "check": {...}, "minibatch": {...}}, ...,
      "settings": {...}}
 
-Usage: ``python bench/update_speed.py [--experiments fov360,group10_20] [--rounds 7]
-[--threads 1] [--kind dsrnn] [--out FILE]``
+Usage: ``python bench/update_speed.py [--experiments fov360,group10_20,config/train/real_mix_fast.yaml]
+[--rounds 7] [--threads 1] [--kind dsrnn] [--out FILE]``
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import os
 import statistics
 import sys
@@ -50,7 +58,8 @@ from torch.distributions import Normal  # noqa: E402
 
 from crowdnav_dsrnn.rl.networks import NetworkConfig, Policy, build_network, count_parameters  # noqa: E402
 from crowdnav_dsrnn.rl.ppo import (  # noqa: E402
-    RolloutBuffer, Timer, TrainConfig, collect_rollout, compute_gae, make_env, obs_to_torch, sim_config_of,
+    RolloutBuffer, Timer, TrainConfig, collect_rollout, compute_gae, load_train_config, make_env, obs_to_torch,
+    sim_config_of,
 )
 from crowdnav_dsrnn.strict_json import write_json  # noqa: E402
 
@@ -69,11 +78,18 @@ def collect_minibatch(experiment: str, kind: str, seed: int = 0) -> tuple[Policy
     """An untrained paper-size policy and one rollout of NUM_ENVS x NUM_STEPS from the simulator
     (the first after the warm-up with at least one episode end), with its PPO targets."""
     torch.manual_seed(seed)
-    cfg = TrainConfig(experiment=experiment, network=NetworkConfig(kind=kind), num_envs=NUM_ENVS,
-                      num_steps=NUM_STEPS)
+    if experiment.endswith((".yaml", ".yml")):  # a training config, e.g. a mix with recorded crowds
+        cfg = load_train_config(experiment)
+        share = cfg.replay_num_envs / cfg.num_envs
+        per_scene = max(1, round(share * NUM_ENVS / max(1, len(cfg.replay_scenes))))
+        cfg = dataclasses.replace(cfg, network=NetworkConfig(kind=kind), num_envs=NUM_ENVS, num_steps=NUM_STEPS,
+                                  replay_num_envs=per_scene * len(cfg.replay_scenes) if cfg.replay_scenes else 0)
+    else:
+        cfg = TrainConfig(experiment=experiment, network=NetworkConfig(kind=kind), num_envs=NUM_ENVS,
+                          num_steps=NUM_STEPS)
     policy = build_network(cfg.network)
     vec = make_env(cfg, sim_config_of(cfg))
-    obs = vec.sim.observation
+    obs = vec.observation if hasattr(vec, "parts") else vec.sim.observation
     buf = RolloutBuffer.allocate(policy, obs, NUM_STEPS, torch.device("cpu"))
     done, hidden = torch.ones(NUM_ENVS), policy.initial_hidden(NUM_ENVS, obs["spatial_edges"].shape[1])
     for k in range(MAX_ROLLOUTS):
@@ -131,6 +147,14 @@ def baseline_path(policy: Policy, batch: dict) -> torch.Tensor:
     return loss_of(torch.stack(log_probs), torch.stack(entropies), torch.stack(values), batch)
 
 
+def dense_path(policy: Policy, batch: dict) -> torch.Tensor:
+    """The sequence path with dense (T, B, N) per-human tensors (DS-RNN's ``packed=False``)."""
+    features, _ = policy.encoder.forward_sequence(batch["obs"], batch["hidden0"], batch["dones"], packed=False)
+    values, means = policy.critic(features).squeeze(-1), policy.actor_mean(features)
+    dist = Normal(means, policy.log_std.exp().expand_as(means))
+    return loss_of(dist.log_prob(batch["actions"]).sum(-1), dist.entropy().sum(-1), values, batch)
+
+
 def forward_backward(policy: Policy, batch: dict, path) -> tuple[float, list[torch.Tensor]]:
     """Loss and parameter gradients of ``path``, as ``ppo_update`` gets them (zero_grad, backward)."""
     policy.zero_grad(set_to_none=True)
@@ -139,11 +163,11 @@ def forward_backward(policy: Policy, batch: dict, path) -> tuple[float, list[tor
     return float(loss.detach()), [p.grad for p in policy.parameters()]
 
 
-def check(policy: Policy, batch: dict) -> dict:
-    """Relative differences of loss and gradients between the two paths."""
+def check(policy: Policy, batch: dict, path=new_path) -> dict:
+    """Relative differences of loss and gradients between ``path`` and the baseline."""
     loss_b, grads_b = forward_backward(policy, batch, baseline_path)
     grads_b = [g.clone() for g in grads_b]
-    loss_n, grads_n = forward_backward(policy, batch, new_path)
+    loss_n, grads_n = forward_backward(policy, batch, path)
     flat_b, flat_n = torch.cat([g.flatten() for g in grads_b]), torch.cat([g.flatten() for g in grads_n])
     # A gradient that is zero in exact arithmetic (the attention query's bias: softmax ignores a
     # shift common to all humans) is rounding noise on both paths; measure it against the whole.
@@ -198,31 +222,38 @@ def main(argv=None) -> int:
     print(f"{args.kind}, {count_parameters(policy0):,} parameters, torch {torch.__version__}, "
           f"{args.threads} thread(s); minibatch {NUM_ENVS} envs x {NUM_STEPS} steps")
 
+    paths = {"baseline": baseline_path, "new": new_path}
+    if args.kind == "dsrnn":
+        paths = {"baseline": baseline_path, "dense": dense_path, "new": new_path}
     results: dict = {}
     print("check (float32; relative differences, baseline = step loop):")
     for name, (policy, batch) in cases.items():
-        c = check(policy, batch)
         info = batch["info"]
-        ok = c["loss_rel_diff"] <= TOLERANCE and c["grad_rel_diff_max"] <= TOLERANCE
-        print(f"  {name}: {info['human_slots']} slots, valid fraction {info['valid_slot_fraction']}, "
-              f"{info['episode_starts_inside']} episode starts at t > 0; "
-              f"loss {c['loss_baseline']:.6f} vs {c['loss_new']:.6f} (rel {c['loss_rel_diff']:.1e}), "
-              f"gradients rel {c['grad_rel_diff_all']:.1e} overall, max {c['grad_rel_diff_max']:.1e} "
-              f"({c['grad_rel_diff_max_param']}): {'ok' if ok else 'MISMATCH'}", flush=True)
-        if not ok:
-            print(f"error: the two paths differ by more than {TOLERANCE:g}; the timings would compare "
-                  "different computations", file=sys.stderr)
-            return 1
-        results[name] = {"check": c, "minibatch": info}
+        results[name] = {"minibatch": info}
+        for p in paths:
+            if p == "baseline":
+                continue
+            c = check(policy, batch, paths[p])
+            ok = c["loss_rel_diff"] <= TOLERANCE and c["grad_rel_diff_max"] <= TOLERANCE
+            print(f"  {name} ({p}): {info['human_slots']} slots, valid fraction {info['valid_slot_fraction']}, "
+                  f"{info['episode_starts_inside']} episode starts at t > 0; "
+                  f"loss {c['loss_baseline']:.6f} vs {c['loss_new']:.6f} (rel {c['loss_rel_diff']:.1e}), "
+                  f"gradients rel {c['grad_rel_diff_all']:.1e} overall, max {c['grad_rel_diff_max']:.1e} "
+                  f"({c['grad_rel_diff_max_param']}): {'ok' if ok else 'MISMATCH'}", flush=True)
+            if not ok:
+                print(f"error: the paths differ by more than {TOLERANCE:g}; the timings would compare "
+                      "different computations", file=sys.stderr)
+                return 1
+            results[name]["check" if p == "new" else f"check_{p}"] = c
 
-    paths = {"baseline": baseline_path, "new": new_path}
     times = {name: {p: ([], []) for p in paths} for name in cases}
     for name, (policy, batch) in cases.items():  # warm-up: allocator, first-call costs
         for path in paths.values():
             forward_backward(policy, batch, path)
     load_before = _load_average()
+    names = list(paths)
     for r in range(args.rounds):
-        order = ("baseline", "new") if r % 2 == 0 else ("new", "baseline")
+        order = names[r % len(names):] + names[:r % len(names)]  # rotate which path goes first
         for name, (policy, batch) in cases.items():
             for p in order:
                 wall, cpu = timed(policy, batch, paths[p])
@@ -230,20 +261,22 @@ def main(argv=None) -> int:
                 times[name][p][1].append(cpu)
 
     print(f"median of {args.rounds} interleaved rounds, forward + backward of one minibatch "
-          "(ratio = baseline / new):")
-    print(f"{'experiment':12s} {'baseline ms':>12s} {'new ms':>9s} {'ratio':>7s}   "
-          f"{'CPU: baseline ms':>16s} {'new ms':>9s} {'ratio':>7s}")
+          "(ratio = other path / new):")
+    print(f"{'experiment':40s} " + " ".join(f"{p + ' ms':>12s}" for p in names) + "   "
+          + " ".join(f"{'CPU ' + p + ' ms':>16s}" for p in names) + "   ratios (CPU)")
     for name in cases:
-        (bw, bc), (nw, nc) = times[name]["baseline"], times[name]["new"]
-        row = {
-            "baseline_ms": 1e3 * statistics.median(bw), "new_ms": 1e3 * statistics.median(nw),
-            "baseline_cpu_ms": 1e3 * statistics.median(bc), "new_cpu_ms": 1e3 * statistics.median(nc),
-        }
-        row["ratio"] = row["baseline_ms"] / row["new_ms"]
-        row["cpu_ratio"] = row["baseline_cpu_ms"] / row["new_cpu_ms"]
+        row = {}
+        for p in names:
+            row[f"{p}_ms"] = 1e3 * statistics.median(times[name][p][0])
+            row[f"{p}_cpu_ms"] = 1e3 * statistics.median(times[name][p][1])
+        for p in names[:-1]:
+            prefix = "" if p == "baseline" else f"{p}_"
+            row[f"{prefix}ratio"] = row[f"{p}_ms"] / row["new_ms"]
+            row[f"{prefix}cpu_ratio"] = row[f"{p}_cpu_ms"] / row["new_cpu_ms"]
         row = {k: round(v, 3) for k, v in row.items()}
-        print(f"{name:12s} {row['baseline_ms']:12.1f} {row['new_ms']:9.1f} {row['ratio']:6.2f}x   "
-              f"{row['baseline_cpu_ms']:16.1f} {row['new_cpu_ms']:9.1f} {row['cpu_ratio']:6.2f}x")
+        ratios = ", ".join(f"{p} {row[('' if p == 'baseline' else p + '_') + 'cpu_ratio']:.2f}x" for p in names[:-1])
+        print(f"{name:40s} " + " ".join(f"{row[p + '_ms']:12.1f}" for p in names) + "   "
+              + " ".join(f"{row[p + '_cpu_ms']:16.1f}" for p in names) + f"   {ratios}")
         results[name] = {**row, "wall_s": {p: [round(v, 4) for v in times[name][p][0]] for p in paths},
                          "cpu_s": {p: [round(v, 4) for v in times[name][p][1]] for p in paths}, **results[name]}
     results["settings"] = {

@@ -14,6 +14,7 @@ from crowdnav_dsrnn.rl.networks import (
     build_network,
     count_parameters,
     masked_softmax,
+    segment_softmax,
 )
 
 torch.set_num_threads(1)
@@ -385,6 +386,62 @@ def test_evaluate_actions_equals_single_steps_with_gradients(kind, human_mask):
         assert (g_new is None) == (g_ref is None), name
         if g_ref is not None:
             torch.testing.assert_close(g_new, g_ref, rtol=1e-8, atol=1e-10, msg=lambda m: f"{name}: {m}")
+
+
+@pytest.mark.parametrize("kind", KINDS)
+def test_people_leaving_and_slots_reused_equal_single_steps(kind):
+    """Recorded crowds: a slot empties and is refilled by someone else, one env is empty for a
+    step, another has one person. PPO's update path (packed valid slots for DS-RNN) gives the
+    rollout's values, log-probabilities, last hidden state and gradients (double precision)."""
+    steps, batch, num_humans = 6, 4, 5
+    policy = net(kind).double()
+    seq = make_masked_seq(steps, batch, num_humans, seed=4)
+    g = torch.Generator().manual_seed(5)
+    mask = (torch.rand(steps, batch, num_humans, generator=g) > 0.4).double()
+    mask[2, 1] = 0.0  # nobody in env 1 at step 2
+    mask[:, 3] = 0.0
+    mask[:, 3, 2] = 1.0  # env 3: one person throughout
+    seq["spatial_mask"] = mask
+    seq["spatial_edges"] = torch.where(mask.unsqueeze(-1) > 0, seq["spatial_edges"].clamp(-9, 9),
+                                       torch.full_like(seq["spatial_edges"], FAR))
+    dones = torch.zeros(steps, batch, dtype=torch.double)
+    dones[4, 0] = 1.0
+    actions = torch.randn(steps, batch, 2, generator=g, dtype=torch.double)
+    hidden0 = {k: torch.randn(v.shape, generator=g, dtype=torch.double)
+               for k, v in policy.initial_hidden(batch, num_humans).items()}
+    w = torch.randn(steps, batch, generator=g, dtype=torch.double)
+
+    def grads_of(log_probs, values):
+        return torch.autograd.grad(((log_probs + values) * w).sum(), list(policy.parameters()), allow_unused=True)
+
+    values, _, _, last = policy.forward_sequence(seq, hidden0, dones)
+    log_probs, _, _ = policy.evaluate_actions(seq, hidden0, dones, actions)
+    grads = grads_of(log_probs, values)
+    hidden, ref_lp, ref_v = hidden0, [], []
+    for t in range(steps):
+        value, mean, log_std, hidden = policy({k: v[t] for k, v in seq.items()}, hidden, dones[t])
+        ref_lp.append(Normal(mean, log_std.exp().expand_as(mean)).log_prob(actions[t]).sum(-1))
+        ref_v.append(value)
+    ref_lp, ref_v = torch.stack(ref_lp), torch.stack(ref_v)
+    torch.testing.assert_close(values, ref_v, rtol=1e-10, atol=1e-10)
+    torch.testing.assert_close(log_probs, ref_lp, rtol=1e-10, atol=1e-10)
+    for key in last:
+        torch.testing.assert_close(last[key], hidden[key], rtol=1e-10, atol=1e-10)
+    for (name, _), g_new, g_ref in zip(policy.named_parameters(), grads, grads_of(ref_lp, ref_v)):
+        assert (g_new is None) == (g_ref is None), name
+        if g_ref is not None:
+            torch.testing.assert_close(g_new, g_ref, rtol=1e-8, atol=1e-10, msg=lambda m: f"{name}: {m}")
+
+
+def test_segment_softmax_is_masked_softmax_on_valid_entries():
+    scores = torch.tensor([[1.0, -2.0, 3.0], [0.5, 0.5, 0.5], [4.0, 1.0, 2.0]])
+    mask = torch.tensor([[True, False, True], [False, False, False], [True, True, True]])
+    dense = masked_softmax(scores, mask)
+    flat = mask.reshape(-1).nonzero().squeeze(1)
+    packed = segment_softmax(scores.reshape(-1)[flat], flat // 3, 3)
+    torch.testing.assert_close(packed, dense.reshape(-1)[flat])
+    # Large logits stay finite (the per-group maximum is subtracted).
+    assert torch.isfinite(segment_softmax(torch.tensor([1e4, 1e4 - 1.0]), torch.tensor([0, 0]), 1)).all()
 
 
 @pytest.mark.parametrize("kind", KINDS)

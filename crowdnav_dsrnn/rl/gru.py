@@ -153,12 +153,33 @@ def gru_sequence(
     slots).
     """
     steps, num_rows = keep.shape
-    flat_x, flat_keep = x.reshape(steps * num_rows, -1), keep.reshape(steps * num_rows, 1)
-    params = (cell.weight_ih, cell.weight_hh, cell.bias_ih, cell.bias_hh)
     if mask is None or bool(mask.all()):
         rows: tuple[torch.Tensor | None, ...] = (None,) * steps
-        return _GRUSequence.apply(flat_x, h0, *params, flat_keep, rows).view(steps, num_rows, -1)
-    flat = mask.reshape(-1).nonzero().squeeze(1)  # valid (t, r), step-major
-    rows = tuple(flat.remainder(num_rows).split(mask.sum(dim=1).tolist()))
-    h = _GRUSequence.apply(flat_x.index_select(0, flat), h0, *params, flat_keep.index_select(0, flat), rows)
+        params = (cell.weight_ih, cell.weight_hh, cell.bias_ih, cell.bias_hh)
+        return _GRUSequence.apply(x.reshape(steps * num_rows, -1), h0, *params, keep.reshape(-1, 1),
+                                  rows).view(steps, num_rows, -1)
+    flat = valid_entries(mask)
+    h = gru_sequence_packed(cell, x.reshape(steps * num_rows, -1).index_select(0, flat), h0, keep, mask)
     return h.new_zeros(steps * num_rows, h.shape[1]).index_copy(0, flat, h).view(steps, num_rows, -1)
+
+
+def valid_entries(mask: torch.Tensor) -> torch.Tensor:
+    """The flat indices t * R + r of the True entries of ``mask`` (T, R), step-major: the row
+    order of :func:`gru_sequence_packed`'s inputs and outputs."""
+    return mask.reshape(-1).nonzero().squeeze(1)
+
+
+def gru_sequence_packed(
+    cell: nn.GRUCell, x: torch.Tensor, h0: torch.Tensor, keep: torch.Tensor, mask: torch.Tensor
+) -> torch.Tensor:
+    """:func:`gru_sequence` with ``mask`` on packed rows: inputs and outputs only of the valid
+    (t, r), in :func:`valid_entries` order, with no (T, R, H) tensor of zeros for the padding.
+
+    x : (M, I) inputs of the M valid entries; h0 : (R, H); keep : (T, R) float; mask : (T, R)
+    bool. Returns h (M, H), h[j] the state of valid entry j.
+    """
+    steps, num_rows = mask.shape
+    flat = valid_entries(mask)
+    rows = tuple(flat.remainder(num_rows).split(mask.sum(dim=1).tolist()))
+    params = (cell.weight_ih, cell.weight_hh, cell.bias_ih, cell.bias_hh)
+    return _GRUSequence.apply(x, h0, *params, keep.reshape(-1, 1).index_select(0, flat), rows)

@@ -46,7 +46,7 @@ import torch
 import torch.nn as nn
 from torch.distributions import Normal
 
-from crowdnav_dsrnn.rl.gru import gru_sequence
+from crowdnav_dsrnn.rl.gru import gru_sequence, gru_sequence_packed, valid_entries
 
 Hidden = dict[str, torch.Tensor]
 """Recurrent state: a dict of tensors whose first dimension is the batch (see module docstring)."""
@@ -156,6 +156,16 @@ def masked_softmax(scores: torch.Tensor, mask: torch.Tensor | None) -> torch.Ten
     return torch.where(mask, alpha, torch.zeros_like(alpha))
 
 
+def segment_softmax(scores: torch.Tensor, group: torch.Tensor, num_groups: int) -> torch.Tensor:
+    """Softmax of ``scores`` (M,) within each group: entries with the same ``group`` id (M,) in
+    ``0..num_groups - 1`` share one normaliser. :func:`masked_softmax` on packed entries (the
+    valid ones only); a group without entries simply has none."""
+    with torch.no_grad():  # any per-group constant gives the same softmax; the max keeps exp finite
+        top = scores.new_full((num_groups,), float("-inf")).scatter_reduce(0, group, scores, "amax")
+    e = (scores - top.index_select(0, group)).exp()
+    return e / e.new_zeros(num_groups).index_add(0, group, e).index_select(0, group)
+
+
 def _human_mask(obs: dict[str, torch.Tensor], use_mask: bool) -> torch.Tensor | None:
     return obs["spatial_mask"] > 0.5 if use_mask else None
 
@@ -261,20 +271,25 @@ class DSRNNEncoder(nn.Module):
         return (hs * key_in_hidden.unsqueeze(-2)).sum(-1) + torch.matmul(k, self.query.bias).unsqueeze(-1)
 
     def forward_sequence(
-        self, obs_seq: dict[str, torch.Tensor], hidden0: Hidden, dones: torch.Tensor
+        self, obs_seq: dict[str, torch.Tensor], hidden0: Hidden, dones: torch.Tensor, packed: bool = True
     ) -> tuple[torch.Tensor, Hidden]:
         """The same math as ``T`` calls of :meth:`forward` (with the ``done`` resets), faster.
 
         Only the three GRU recurrences loop over time (``gru_sequence``: hand-written backward,
         padded human slots skipped); every layer that does not feed a recurrence (embeddings,
         attention, f_edge, the output layer) runs once over all T x B rows, which cuts the number
-        of small ops of PPO's update several-fold. Returns features (T, B, 256) and the hidden
+        of small ops of PPO's update several-fold. With padded slots (mask not all True) and
+        ``packed`` (the default), the per-human layers run on the valid slots only
+        (:meth:`_forward_sequence_packed`); ``packed=False`` keeps the dense (T, B, N) tensors,
+        the same math, for ``bench/update_speed.py``. Returns features (T, B, 256) and the hidden
         state after the last step.
         """
         spatial_edges = obs_seq["spatial_edges"]
         steps, batch, num_humans = spatial_edges.shape[:3]
         mask = _human_mask(obs_seq, self.cfg.human_mask)  # (T, B, N) or None
         keep = 1.0 - dones.to(spatial_edges.dtype)  # (T, B)
+        if packed and mask is not None and not bool(mask.all()):
+            return self._forward_sequence_packed(obs_seq, hidden0, keep, mask)
         # All B * N spatial edges share one GRU: rows b * N + i, as in ``forward``.
         rows = batch * num_humans
         hs = gru_sequence(
@@ -298,6 +313,46 @@ class DSRNNEncoder(nn.Module):
         h_node = gru_sequence(self.node_rnn, node_in, hidden0["node"], keep)  # (T, B, 128)
         features = self.output(h_node)
         return features, {"spatial": hs[-1], "temporal": ht[-1], "node": h_node[-1]}
+
+    def _forward_sequence_packed(
+        self, obs_seq: dict[str, torch.Tensor], hidden0: Hidden, keep: torch.Tensor, mask: torch.Tensor
+    ) -> tuple[torch.Tensor, Hidden]:
+        """``forward_sequence`` with padded human slots: the same math on the valid (t, b, i) only.
+
+        A padded slot has a zero spatial state and zero attention weight (``forward``), so it adds
+        nothing to any output; here it is not computed at all. The per-human layers (f_spatial,
+        the spatial edgeRNN, the attention scores and the weighted sum) run over the M valid
+        entries (``valid_entries`` order) instead of T x B x N rows, and the attention's softmax
+        and sum run per (t, b) group (:func:`segment_softmax`, ``index_add``). With recorded
+        crowds a batch holds envs of 5 and of 50 people in N = 52 slots, a quarter of them
+        valid; the dense path spends most of PPO's update on the padding (``bench/update_speed.py``).
+        """
+        steps, batch, num_humans = mask.shape
+        rows = batch * num_humans
+        mask_rows = mask.reshape(steps, rows)
+        flat = valid_entries(mask_rows)  # t * B * N + b * N + i
+        edges = obs_seq["spatial_edges"].reshape(steps * rows, -1).index_select(0, flat)
+        hs = gru_sequence_packed(self.spatial_rnn, self.spatial_embed(edges), hidden0["spatial"].reshape(rows, -1),
+                                 keep.unsqueeze(-1).expand(steps, batch, num_humans).reshape(steps, rows),
+                                 mask_rows)  # (M, 256)
+        ht = gru_sequence(self.temporal_rnn, self.temporal_embed(obs_seq["temporal_edges"]),
+                          hidden0["temporal"], keep)  # (T, B, 256)
+        group = flat.div(num_humans, rounding_mode="floor")  # t * B + b
+        k = self.key(ht).reshape(steps * batch, -1)
+        n = mask.sum(dim=-1).reshape(-1).clamp(min=1).to(hs.dtype)
+        scale = (n / math.sqrt(self.cfg.attention_size)).index_select(0, group)
+        # Q(hs) . k regrouped as in _scores_of_sequence: hs . (W_q^T k) + b_q . k.
+        scores = ((hs * torch.matmul(k, self.query.weight).index_select(0, group)).sum(-1)
+                  + torch.matmul(k, self.query.bias).index_select(0, group)) * scale
+        alpha = segment_softmax(scores, group, steps * batch)
+        v_att = hs.new_zeros(steps * batch, hs.shape[1]).index_add(0, group, alpha.unsqueeze(-1) * hs)
+        node_in = torch.cat([self.edge_embed(torch.cat([v_att.view(steps, batch, -1), ht], dim=-1)),
+                             self.robot_embed(obs_seq["robot_node"])], dim=-1)  # (T, B, 128)
+        h_node = gru_sequence(self.node_rnn, node_in, hidden0["node"], keep)  # (T, B, 128)
+        last = flat >= (steps - 1) * rows
+        hs_last = hs.new_zeros(rows, hs.shape[1]).index_copy(0, flat[last] - (steps - 1) * rows, hs[last])
+        return self.output(h_node), {"spatial": hs_last.view(batch, num_humans, -1), "temporal": ht[-1],
+                                     "node": h_node[-1]}
 
 
 class RNNAttnEncoder(nn.Module):
