@@ -56,7 +56,9 @@ os.environ.setdefault("NUMBA_NUM_THREADS", "1")
 import torch  # noqa: E402
 from torch.distributions import Normal  # noqa: E402
 
-from crowdnav_dsrnn.rl.networks import NetworkConfig, Policy, build_network, count_parameters  # noqa: E402
+from crowdnav_dsrnn.rl.networks import (  # noqa: E402
+    NetworkConfig, Policy, build_network, count_parameters, reset_hidden,
+)
 from crowdnav_dsrnn.rl.ppo import (  # noqa: E402
     RolloutBuffer, Timer, TrainConfig, collect_rollout, compute_gae, load_train_config, make_env, obs_to_torch,
     sim_config_of,
@@ -153,6 +155,18 @@ def dense_path(policy: Policy, batch: dict) -> torch.Tensor:
     values, means = policy.critic(features).squeeze(-1), policy.actor_mean(features)
     dist = Normal(means, policy.log_std.exp().expand_as(means))
     return loss_of(dist.log_prob(batch["actions"]).sum(-1), dist.entropy().sum(-1), values, batch)
+
+
+@torch.no_grad()
+def rollout_steps(policy: Policy, batch: dict, packed: bool) -> torch.Tensor:
+    """The rollout's network work on the minibatch: T single steps of the encoder (DS-RNN's
+    ``forward(packed=)``) and the heads, no gradients. Returns the last step's values."""
+    hidden = batch["hidden0"]
+    for t in range(batch["dones"].shape[0]):
+        obs_t = {k: v[t] for k, v in batch["obs"].items()}
+        features, hidden, _ = policy.encoder(obs_t, reset_hidden(hidden, batch["dones"][t]), packed=packed)
+        values, _ = policy.critic(features).squeeze(-1), policy.actor_mean(features)
+    return values
 
 
 def forward_backward(policy: Policy, batch: dict, path) -> tuple[float, list[torch.Tensor]]:
@@ -279,6 +293,24 @@ def main(argv=None) -> int:
               + " ".join(f"{row[p + '_cpu_ms']:16.1f}" for p in names) + f"   {ratios}")
         results[name] = {**row, "wall_s": {p: [round(v, 4) for v in times[name][p][0]] for p in paths},
                          "cpu_s": {p: [round(v, 4) for v in times[name][p][1]] for p in paths}, **results[name]}
+    if args.kind == "dsrnn":
+        print(f"rollout: {NUM_STEPS} single steps of the minibatch without gradients, every slot through the "
+              "spatial edgeRNN (dense) or the valid ones only (new), CPU ms, median of the rounds:")
+        for name, (policy, batch) in cases.items():
+            diff = float((rollout_steps(policy, batch, False) - rollout_steps(policy, batch, True)).abs().max())
+            if diff > TOLERANCE:
+                print(f"error: the rollout paths differ by {diff:g}", file=sys.stderr)
+                return 1
+            cpu = {False: [], True: []}
+            for r in range(args.rounds):
+                for packed in ((False, True) if r % 2 == 0 else (True, False)):
+                    c0 = time.process_time()
+                    rollout_steps(policy, batch, packed)
+                    cpu[packed].append(time.process_time() - c0)
+            dense_ms, new_ms = 1e3 * statistics.median(cpu[False]), 1e3 * statistics.median(cpu[True])
+            results[name]["rollout"] = {"dense_cpu_ms": round(dense_ms, 3), "new_cpu_ms": round(new_ms, 3),
+                                        "cpu_ratio": round(dense_ms / new_ms, 3), "max_abs_diff": diff}
+            print(f"  {name:40s} dense {dense_ms:8.1f}  new {new_ms:8.1f}  {dense_ms / new_ms:5.2f}x")
     results["settings"] = {
         "kind": args.kind, "envs": NUM_ENVS, "steps": NUM_STEPS, "rounds": args.rounds,
         "torch_threads": args.threads, "torch": torch.__version__, "dtype": "float32",

@@ -226,24 +226,35 @@ class DSRNNEncoder(nn.Module):
         }
 
     def forward(
-        self, obs: dict[str, torch.Tensor], hidden: Hidden
+        self, obs: dict[str, torch.Tensor], hidden: Hidden, packed: bool = True
     ) -> tuple[torch.Tensor, Hidden, torch.Tensor]:
-        """One step (hidden already reset). Returns features (B, 256), new hidden, alpha (B, N)."""
+        """One step (hidden already reset). Returns features (B, 256), new hidden, alpha (B, N).
+
+        With padded slots and ``packed`` (the default) only the valid slots go through the
+        spatial edgeRNN; ``packed=False`` runs every slot and zeroes the padded ones (the same
+        result, for ``bench/update_speed.py``)."""
         robot_node = obs["robot_node"]
         spatial_edges = obs["spatial_edges"]
         batch, num_humans = spatial_edges.shape[:2]
         mask = _human_mask(obs, self.cfg.human_mask)
 
         # All B * N spatial edges share one GRU: a single GRUCell call over the flattened rows.
-        h_spatial = self.spatial_rnn(
-            self.spatial_embed(spatial_edges.reshape(batch * num_humans, -1)),
-            hidden["spatial"].reshape(batch * num_humans, -1),
-        ).view(batch, num_humans, -1)
+        rows = spatial_edges.reshape(batch * num_humans, -1)
+        h_prev = hidden["spatial"].reshape(batch * num_humans, -1)
+        if mask is None or bool(mask.all()) or not packed:
+            h_spatial = self.spatial_rnn(self.spatial_embed(rows), h_prev).view(batch, num_humans, -1)
+            if mask is not None:
+                h_spatial = torch.where(mask.unsqueeze(-1), h_spatial, torch.zeros_like(h_spatial))
+        else:
+            # A padded slot's state is held at zero, so it carries nothing into later steps or
+            # outputs; only the valid rows go through the GRU (recorded crowds: a quarter).
+            idx = mask.reshape(-1).nonzero().squeeze(1)
+            h_valid = self.spatial_rnn(self.spatial_embed(rows.index_select(0, idx)), h_prev.index_select(0, idx))
+            h_spatial = h_valid.new_zeros(batch * num_humans, h_valid.shape[1]).index_copy(
+                0, idx, h_valid).view(batch, num_humans, -1)
         if mask is None:
             n = torch.full((batch, 1), float(num_humans), device=robot_node.device)
         else:
-            # Held at zero so a padded slot carries nothing into later steps or outputs.
-            h_spatial = torch.where(mask.unsqueeze(-1), h_spatial, torch.zeros_like(h_spatial))
             n = mask.sum(dim=-1, keepdim=True).clamp(min=1).to(robot_node.dtype)
         h_temporal = self.temporal_rnn(
             self.temporal_embed(obs["temporal_edges"]), hidden["temporal"]
