@@ -698,6 +698,11 @@ def test_training_among_a_recorded_crowd_validates_on_both_and_resumes(street, t
     ranked = revalidate(revalidation_candidates(full, "best")[:1], episodes=2, num_envs=2, progress=False)
     assert played == [("fov", [100, 101]), ("replay", [100, 101])]
     assert set(ranked[0]["revalidation"]) >= {"success_rate", "collision_rate"}
+    # Per crowd too, so runs whose simulated crowds differ compare on the scenes they share.
+    by_crowd = ranked[0]["revalidation_by_crowd"]
+    assert list(by_crowd) == ["simulated", str(street)]
+    pooled = (by_crowd["simulated"]["success_rate"] + by_crowd[str(street)]["success_rate"]) / 2
+    assert ranked[0]["revalidation"]["success_rate"] == pytest.approx(pooled)
 
 
 def test_replay_training_settings_are_checked():

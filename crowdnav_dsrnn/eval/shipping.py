@@ -90,7 +90,9 @@ def revalidate(candidates: list[dict[str, Any]], episodes: int, num_envs: int = 
                progress: bool = True) -> list[dict[str, Any]]:
     """Play ``episodes`` deterministic episodes (seeds 100..) with every candidate, in each crowd
     the run trained among (its experiment, and the recorded scenes of ``replay_scenes``, pooled);
-    adds "revalidation" (success / collision / timeout rates, nav time) to each and returns them
+    adds "revalidation" (success / collision / timeout rates, nav time) to each, and with
+    recorded scenes "revalidation_by_crowd" (the same per crowd: "simulated", then each scene, so
+    that runs whose simulated crowds differ compare on the scenes they share), and returns them
     best first (:func:`revalidation_rank`)."""
     from tqdm import tqdm
 
@@ -106,10 +108,15 @@ def revalidate(candidates: list[dict[str, Any]], episodes: int, num_envs: int = 
     for cand in tqdm(candidates, desc=f"re-validating on {episodes} episodes", unit="checkpoint", disable=not progress):
         # The one resolver, so that a value network plays with its planner as in the evaluation.
         method = load_method(cand["path"])
-        episodes_played = []
-        for config in with_recorded_crowds(method.sim_config, training_scenes(method.meta)):
-            episodes_played += run_episodes(method.policy, config, seeds, num_envs=num_envs, deterministic=True)
+        episodes_played, by_crowd = [], {}
+        scenes = training_scenes(method.meta)
+        for name, config in zip(("simulated",) + scenes, with_recorded_crowds(method.sim_config, scenes)):
+            played = run_episodes(method.policy, config, seeds, num_envs=num_envs, deterministic=True)
+            by_crowd[name] = summarize_episodes(played)
+            episodes_played += played
         cand["revalidation"] = summarize_episodes(episodes_played)
+        if scenes:
+            cand["revalidation_by_crowd"] = by_crowd
     return sorted(candidates, key=revalidation_rank)
 
 
@@ -174,6 +181,9 @@ def export_run(run_dir: str | Path, out: str | Path, checkpoint: str = "best", r
             "candidates": [{"global_step": c["global_step"], "checkpoint": str(c["path"]),
                             "validation": {k: _json_number(v) for k, v in val_rows.get(c["global_step"], {}).items()},
                             "revalidation": {k: _json_number(v) for k, v in c["revalidation"].items()}}
+                           | ({"revalidation_by_crowd": {crowd: {k: _json_number(v) for k, v in r.items()}
+                                                         for crowd, r in c["revalidation_by_crowd"].items()}}
+                              if "revalidation_by_crowd" in c else {})
                            for c in ranked],
         }
         sel_path = out.with_name(f"{out.stem}_selection.json")
