@@ -348,6 +348,33 @@ def make_masked_seq(steps, batch, num_humans, seed=0):
     }
 
 
+def assert_update_path_equals_steps(policy, seq, hidden0, dones, actions, w_lp, w_v):
+    """``evaluate_actions`` / ``forward_sequence`` (PPO's update path) give the rollout's
+    log-probabilities, values, last hidden state and the gradients of sum(w_lp * lp + w_v * v):
+    ``forward`` step by step (double precision, so only rounding may differ)."""
+    def loss_and_grads(log_probs, values):
+        loss = (log_probs * w_lp).sum() + (values * w_v).sum()
+        return torch.autograd.grad(loss, list(policy.parameters()), allow_unused=True)
+
+    _, _, _, last = policy.forward_sequence(seq, hidden0, dones)
+    log_probs, _, values = policy.evaluate_actions(seq, hidden0, dones, actions)
+    grads = loss_and_grads(log_probs, values)
+    hidden, ref_lp, ref_v = hidden0, [], []
+    for t in range(dones.shape[0]):
+        value, mean, log_std, hidden = policy({k: v[t] for k, v in seq.items()}, hidden, dones[t])
+        ref_lp.append(Normal(mean, log_std.exp().expand_as(mean)).log_prob(actions[t]).sum(-1))
+        ref_v.append(value)
+    ref_lp, ref_v = torch.stack(ref_lp), torch.stack(ref_v)
+    torch.testing.assert_close(log_probs, ref_lp, rtol=1e-10, atol=1e-10)
+    torch.testing.assert_close(values, ref_v, rtol=1e-10, atol=1e-10)
+    for key in last:
+        torch.testing.assert_close(last[key], hidden[key], rtol=1e-10, atol=1e-10)
+    for (name, _), g_new, g_ref in zip(policy.named_parameters(), grads, loss_and_grads(ref_lp, ref_v)):
+        assert (g_new is None) == (g_ref is None), name
+        if g_ref is not None:
+            torch.testing.assert_close(g_new, g_ref, rtol=1e-8, atol=1e-10, msg=lambda m: f"{name}: {m}")
+
+
 @pytest.mark.parametrize("kind", KINDS)
 @pytest.mark.parametrize("human_mask", [True, False])
 def test_evaluate_actions_equals_single_steps_with_gradients(kind, human_mask):
@@ -366,26 +393,7 @@ def test_evaluate_actions_equals_single_steps_with_gradients(kind, human_mask):
     if kind == "dsrnn" and human_mask:
         hidden0["spatial"] = hidden0["spatial"] * seq["spatial_mask"][0].unsqueeze(-1)
     w_lp, w_v = torch.randn(steps, batch, generator=g), torch.randn(steps, batch, generator=g)
-
-    def loss_and_grads(log_probs, values):
-        loss = (log_probs * w_lp).sum() + (values * w_v).sum()
-        return torch.autograd.grad(loss, list(policy.parameters()), allow_unused=True)
-
-    log_probs, _, values = policy.evaluate_actions(seq, hidden0, dones, actions)
-    grads = loss_and_grads(log_probs, values)
-    hidden, ref_lp, ref_v = hidden0, [], []
-    for t in range(steps):
-        value, mean, log_std, hidden = policy({k: v[t] for k, v in seq.items()}, hidden, dones[t])
-        ref_lp.append(Normal(mean, log_std.exp().expand_as(mean)).log_prob(actions[t]).sum(-1))
-        ref_v.append(value)
-    ref_lp, ref_v = torch.stack(ref_lp), torch.stack(ref_v)
-    ref_grads = loss_and_grads(ref_lp, ref_v)
-    torch.testing.assert_close(log_probs, ref_lp, rtol=1e-10, atol=1e-10)
-    torch.testing.assert_close(values, ref_v, rtol=1e-10, atol=1e-10)
-    for (name, _), g_new, g_ref in zip(policy.named_parameters(), grads, ref_grads):
-        assert (g_new is None) == (g_ref is None), name
-        if g_ref is not None:
-            torch.testing.assert_close(g_new, g_ref, rtol=1e-8, atol=1e-10, msg=lambda m: f"{name}: {m}")
+    assert_update_path_equals_steps(policy, seq, hidden0, dones, actions, w_lp, w_v)
 
 
 @pytest.mark.parametrize("kind", KINDS)
@@ -410,27 +418,7 @@ def test_people_leaving_and_slots_reused_equal_single_steps(kind):
     hidden0 = {k: torch.randn(v.shape, generator=g, dtype=torch.double)
                for k, v in policy.initial_hidden(batch, num_humans).items()}
     w = torch.randn(steps, batch, generator=g, dtype=torch.double)
-
-    def grads_of(log_probs, values):
-        return torch.autograd.grad(((log_probs + values) * w).sum(), list(policy.parameters()), allow_unused=True)
-
-    values, _, _, last = policy.forward_sequence(seq, hidden0, dones)
-    log_probs, _, _ = policy.evaluate_actions(seq, hidden0, dones, actions)
-    grads = grads_of(log_probs, values)
-    hidden, ref_lp, ref_v = hidden0, [], []
-    for t in range(steps):
-        value, mean, log_std, hidden = policy({k: v[t] for k, v in seq.items()}, hidden, dones[t])
-        ref_lp.append(Normal(mean, log_std.exp().expand_as(mean)).log_prob(actions[t]).sum(-1))
-        ref_v.append(value)
-    ref_lp, ref_v = torch.stack(ref_lp), torch.stack(ref_v)
-    torch.testing.assert_close(values, ref_v, rtol=1e-10, atol=1e-10)
-    torch.testing.assert_close(log_probs, ref_lp, rtol=1e-10, atol=1e-10)
-    for key in last:
-        torch.testing.assert_close(last[key], hidden[key], rtol=1e-10, atol=1e-10)
-    for (name, _), g_new, g_ref in zip(policy.named_parameters(), grads, grads_of(ref_lp, ref_v)):
-        assert (g_new is None) == (g_ref is None), name
-        if g_ref is not None:
-            torch.testing.assert_close(g_new, g_ref, rtol=1e-8, atol=1e-10, msg=lambda m: f"{name}: {m}")
+    assert_update_path_equals_steps(policy, seq, hidden0, dones, actions, w, w)
 
 
 def test_segment_softmax_is_masked_softmax_on_valid_entries():
