@@ -260,9 +260,10 @@ def test_state_dict_roundtrip(kind):
 
 
 @pytest.mark.parametrize("kind", KINDS)
-def test_forward_sequence_matches_single_steps(kind):
+@pytest.mark.parametrize("human_velocity", [False, True])
+def test_forward_sequence_matches_single_steps(kind, human_velocity):
     steps, batch, num_humans = 5, 3, 4
-    policy = net(kind)
+    policy = net(kind, human_velocity=human_velocity)
     seq = make_seq(steps, batch, num_humans)
     dones = torch.zeros(steps, batch)
     dones[2, 1] = 1.0
@@ -345,6 +346,7 @@ def make_masked_seq(steps, batch, num_humans, seed=0):
         "temporal_edges": torch.randn(steps, batch, 2, generator=g, dtype=torch.double),
         "spatial_edges": spatial,
         "spatial_mask": mask,
+        "human_velocities": torch.randn(steps, batch, num_humans, 2, generator=g, dtype=torch.double),
     }
 
 
@@ -397,12 +399,13 @@ def test_evaluate_actions_equals_single_steps_with_gradients(kind, human_mask):
 
 
 @pytest.mark.parametrize("kind", KINDS)
-def test_people_leaving_and_slots_reused_equal_single_steps(kind):
+@pytest.mark.parametrize("human_velocity", [False, True])
+def test_people_leaving_and_slots_reused_equal_single_steps(kind, human_velocity):
     """Recorded crowds: a slot empties and is refilled by someone else, one env is empty for a
     step, another has one person. PPO's update path (packed valid slots for DS-RNN) gives the
     rollout's values, log-probabilities, last hidden state and gradients (double precision)."""
     steps, batch, num_humans = 6, 4, 5
-    policy = net(kind).double()
+    policy = net(kind, human_velocity=human_velocity).double()
     seq = make_masked_seq(steps, batch, num_humans, seed=4)
     g = torch.Generator().manual_seed(5)
     mask = (torch.rand(steps, batch, num_humans, generator=g) > 0.4).double()
@@ -419,6 +422,20 @@ def test_people_leaving_and_slots_reused_equal_single_steps(kind):
                for k, v in policy.initial_hidden(batch, num_humans).items()}
     w = torch.randn(steps, batch, generator=g, dtype=torch.double)
     assert_update_path_equals_steps(policy, seq, hidden0, dones, actions, w, w)
+
+
+@pytest.mark.parametrize("kind", KINDS)
+def test_velocity_option_reads_the_velocities(kind):
+    """human_velocity: the network reads ``human_velocities`` (the outputs change with them); the
+    paper's network ignores them."""
+    batch, num_humans = 2, 3
+    obs = make_obs(batch, num_humans, generator=torch.Generator().manual_seed(2))
+    moved = dict(obs, human_velocities=obs["human_velocities"] + 1.0)
+    for velocity in (False, True):
+        policy = net(kind, human_velocity=velocity)
+        h = policy.initial_hidden(batch, num_humans)
+        a, b = policy(obs, h, zeros(batch))[1], policy(moved, h, zeros(batch))[1]
+        assert torch.equal(a, b) != velocity
 
 
 def test_segment_softmax_is_masked_softmax_on_valid_entries():

@@ -319,3 +319,39 @@ def test_sigterm_saves_the_last_completed_update(tmp_path):
     train(cfg, resume=run_dir, progress=False)
     steps = [int(r["global_step"]) for r in read_csv(run_dir)]
     assert steps == [32 * (i + 1) for i in range(saved_update + 1)]
+
+
+@pytest.mark.parametrize("kind", ["dsrnn", "rnn_attn"])
+def test_a_velocity_network_warm_starts_from_one_without_and_computes_the_same(tmp_path, kind):
+    """``human_velocity`` widens the first per-human layer; a warm start from a model without it
+    gives the velocity zero weight, so the new network computes exactly what the old one did,
+    whatever the velocities, and the velocity columns then get gradients of their own."""
+    from crowdnav_dsrnn.rl.ppo import warm_start
+
+    torch.manual_seed(0)
+    old = build_network(NetworkConfig(kind=kind, **TINY))
+    save_checkpoint(tmp_path / "old.pt", old, load_sim_config("fov360"), config={"network": dataclasses.asdict(old.cfg)})
+    new = build_network(NetworkConfig(kind=kind, human_velocity=True, **TINY))
+    assert "human_velocities" in new.obs_keys and "human_velocities" not in old.obs_keys
+    copied = warm_start(new, tmp_path / "old.pt", skip=(), device=torch.device("cpu"))
+    assert set(copied) == set(new.state_dict())
+    g = torch.Generator().manual_seed(1)
+    batch, humans = 3, 4
+    obs = {"robot_node": torch.randn(batch, 7, generator=g), "temporal_edges": torch.randn(batch, 2, generator=g),
+           "spatial_edges": torch.randn(batch, humans, 2, generator=g) * 3,
+           "spatial_mask": torch.tensor([[1.0, 1, 0, 0], [1, 1, 1, 1], [0, 0, 0, 0]]),
+           "human_velocities": torch.randn(batch, humans, 2, generator=g)}
+    h_old, h_new = old.initial_hidden(batch, humans), new.initial_hidden(batch, humans)
+    for _ in range(3):
+        v_old, m_old, _, h_old = old(obs, h_old, torch.zeros(batch))
+        v_new, m_new, _, h_new = new(obs, h_new, torch.zeros(batch))
+        torch.testing.assert_close(v_new, v_old, rtol=0, atol=1e-6)
+        torch.testing.assert_close(m_new, m_old, rtol=0, atol=1e-6)
+        obs["human_velocities"] = torch.randn(batch, humans, 2, generator=g) * 2
+    v_new.sum().backward()
+    first = next(p for n, p in new.named_parameters() if n in ("encoder.spatial_embed.0.weight", "encoder.mlp1.0.weight"))
+    assert first.grad[:, 2:4].abs().sum() > 0  # the velocity columns learn from here
+    # A network of another shape is still refused.
+    with pytest.raises(ValueError, match="not the same network"):
+        warm_start(build_network(NetworkConfig(kind=kind, human_velocity=True, **dict(TINY, node_rnn_size=8))),
+                   tmp_path / "old.pt", skip=(), device=torch.device("cpu"))

@@ -30,6 +30,7 @@ key                 shape      meaning
 "temporal_edges"    (B, 2)     robot velocity [vx, vy]
 "spatial_edges"     (B, N, 2)  human position - robot position (padding: far dummy value)
 "spatial_mask"      (B, N)     1.0 = real human seen at least once; read only if human_mask
+"human_velocities"  (B, N, 2)  last observed human velocity; read only if human_velocity
 ==================  =========  ==========================================================
 
 Actions are the raw Gaussian samples; clipping the holonomic action to ``|a| <= v_pref`` is the
@@ -63,6 +64,13 @@ class NetworkConfig:
     zero, attention scale n = number of valid humans). False = the paper's behaviour: a fixed N
     slots, no mask, never-seen humans sit at a far dummy position and are attended like any other,
     n = N. Deliberate difference from the paper when True (the default)."""
+    human_velocity: bool = False
+    """Also give each human's last observed velocity (``human_velocities``, world frame) to the
+    per-human input: DS-RNN's spatial edge becomes [p_i - p_r, v_i] (4) and RNN+Attn's joint state
+    gains v_i. Our option (CrowdNav++ feeds velocities too); False = the paper's spatial edge, the
+    relative position alone, whose velocity the spatial edgeRNN must infer from the positions.
+    A warm start from a model without it copies every weight and gives the velocity columns of
+    the first per-human layer zero weight, so training starts from that model's exact outputs."""
     robot_node_dim: int = 7
     """Robot node feature size: [px, py, radius, gx, gy, v_pref, theta]."""
     temporal_edge_dim: int = 2
@@ -170,6 +178,41 @@ def _human_mask(obs: dict[str, torch.Tensor], use_mask: bool) -> torch.Tensor | 
     return obs["spatial_mask"] > 0.5 if use_mask else None
 
 
+def _obs_keys(cfg: NetworkConfig) -> tuple[str, ...]:
+    """The observation keys an encoder of ``cfg`` reads."""
+    return (("robot_node", "temporal_edges", "spatial_edges") + (("spatial_mask",) if cfg.human_mask else ())
+            + (("human_velocities",) if cfg.human_velocity else ()))
+
+
+def _per_human_input(obs: dict[str, torch.Tensor], cfg: NetworkConfig) -> torch.Tensor:
+    """(..., N, 2) relative positions, or (..., N, 4) [relative position, velocity] with
+    ``cfg.human_velocity``."""
+    if not cfg.human_velocity:
+        return obs["spatial_edges"]
+    return torch.cat([obs["spatial_edges"], obs["human_velocities"].to(obs["spatial_edges"].dtype)], dim=-1)
+
+
+def velocity_input_size(cfg: NetworkConfig) -> int:
+    """Input columns the velocity option adds to the first per-human layer (0 or 2)."""
+    return 2 if cfg.human_velocity else 0
+
+
+FIRST_PER_HUMAN_WEIGHTS = ("encoder.spatial_embed.0.weight", "encoder.mlp1.0.weight")
+"""The weight of the first per-human layer (DS-RNN, RNN+Attn), whose input the velocity option widens."""
+
+
+def with_velocity_columns(name: str, weight: torch.Tensor, cfg: NetworkConfig) -> torch.Tensor | None:
+    """``weight`` of a network without ``human_velocity`` as the same layer of one with it (``cfg``):
+    zero columns for v_i inserted after the relative position's, so the widened layer computes
+    what the old one did. None if ``name`` is not the first per-human layer or ``cfg`` has no
+    velocity input."""
+    if name not in FIRST_PER_HUMAN_WEIGHTS or not cfg.human_velocity or weight.dim() != 2:
+        return None
+    d, extra = cfg.spatial_edge_dim, velocity_input_size(cfg)
+    zeros = weight.new_zeros(weight.shape[0], extra)
+    return torch.cat([weight[:, :d], zeros, weight[:, d:]], dim=1)
+
+
 def _robot_embedding(cfg: NetworkConfig) -> nn.Sequential:
     """f_node: Linear(7 -> 3) then Linear(3 -> 64) + ReLU."""
     return nn.Sequential(
@@ -192,12 +235,11 @@ class DSRNNEncoder(nn.Module):
     def __init__(self, cfg: NetworkConfig) -> None:
         super().__init__()
         self.cfg = cfg
-        self.obs_keys: tuple[str, ...] = ("robot_node", "temporal_edges", "spatial_edges") + (
-            ("spatial_mask",) if cfg.human_mask else ()
-        )
+        self.obs_keys: tuple[str, ...] = _obs_keys(cfg)
         self.robot_embed = _robot_embedding(cfg)
         self.spatial_embed = nn.Sequential(
-            layer_init(nn.Linear(cfg.spatial_edge_dim, cfg.edge_input_embedding_size)), nn.ReLU()
+            layer_init(nn.Linear(cfg.spatial_edge_dim + velocity_input_size(cfg), cfg.edge_input_embedding_size)),
+            nn.ReLU()
         )
         self.spatial_rnn = gru_init(nn.GRUCell(cfg.edge_input_embedding_size, cfg.edge_rnn_size))
         self.temporal_embed = nn.Sequential(
@@ -239,7 +281,7 @@ class DSRNNEncoder(nn.Module):
         mask = _human_mask(obs, self.cfg.human_mask)
 
         # All B * N spatial edges share one GRU: a single GRUCell call over the flattened rows.
-        rows = spatial_edges.reshape(batch * num_humans, -1)
+        rows = _per_human_input(obs, self.cfg).reshape(batch * num_humans, -1)
         h_prev = hidden["spatial"].reshape(batch * num_humans, -1)
         if mask is None or bool(mask.all()) or not packed:
             h_spatial = self.spatial_rnn(self.spatial_embed(rows), h_prev).view(batch, num_humans, -1)
@@ -305,7 +347,7 @@ class DSRNNEncoder(nn.Module):
         rows = batch * num_humans
         hs = gru_sequence(
             self.spatial_rnn,
-            self.spatial_embed(spatial_edges).reshape(steps, rows, -1),
+            self.spatial_embed(_per_human_input(obs_seq, self.cfg)).reshape(steps, rows, -1),
             hidden0["spatial"].reshape(rows, -1),
             keep.unsqueeze(-1).expand(steps, batch, num_humans).reshape(steps, rows),
             None if mask is None else mask.reshape(steps, rows),
@@ -342,7 +384,7 @@ class DSRNNEncoder(nn.Module):
         rows = batch * num_humans
         mask_rows = mask.reshape(steps, rows)
         flat = valid_entries(mask_rows)  # t * B * N + b * N + i
-        edges = obs_seq["spatial_edges"].reshape(steps * rows, -1).index_select(0, flat)
+        edges = _per_human_input(obs_seq, self.cfg).reshape(steps * rows, -1).index_select(0, flat)
         hs = gru_sequence_packed(self.spatial_rnn, self.spatial_embed(edges), hidden0["spatial"].reshape(rows, -1),
                                  keep.unsqueeze(-1).expand(steps, batch, num_humans).reshape(steps, rows),
                                  mask_rows)  # (M, 256)
@@ -386,10 +428,8 @@ class RNNAttnEncoder(nn.Module):
     def __init__(self, cfg: NetworkConfig) -> None:
         super().__init__()
         self.cfg = cfg
-        self.obs_keys: tuple[str, ...] = ("robot_node", "temporal_edges", "spatial_edges") + (
-            ("spatial_mask",) if cfg.human_mask else ()
-        )
-        joint_size = cfg.spatial_edge_dim + cfg.robot_node_dim + cfg.temporal_edge_dim
+        self.obs_keys: tuple[str, ...] = _obs_keys(cfg)
+        joint_size = cfg.spatial_edge_dim + velocity_input_size(cfg) + cfg.robot_node_dim + cfg.temporal_edge_dim
         self.mlp1 = mlp(joint_size, cfg.sarl_mlp1_sizes, last_relu=True)
         self.mlp2 = mlp(cfg.sarl_mlp1_sizes[-1], cfg.sarl_mlp2_sizes, last_relu=False)
         self.attention = nn.Sequential(
@@ -418,7 +458,7 @@ class RNNAttnEncoder(nn.Module):
 
         joint = torch.cat(
             [
-                spatial_edges,
+                _per_human_input(obs, self.cfg),
                 robot_node.unsqueeze(1).expand(-1, num_humans, -1),
                 temporal_edges.unsqueeze(1).expand(-1, num_humans, -1),
             ],

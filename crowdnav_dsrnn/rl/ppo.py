@@ -723,12 +723,20 @@ def open_run(cfg: TrainConfig, resume: str | os.PathLike | None, device: torch.d
 
 def warm_start(policy: Policy, source: str | os.PathLike, skip: Sequence[str], device: torch.device) -> list[str]:
     """Copy the weights of checkpoint or model ``source`` into ``policy``, except names starting
-    with a prefix in ``skip``; returns the names copied. Shapes must match (same network config)."""
+    with a prefix in ``skip``; returns the names copied. Shapes must match (same network config),
+    except that a ``human_velocity`` network starts from one without it with zero weight on the
+    velocity (:func:`~crowdnav_dsrnn.rl.networks.with_velocity_columns`)."""
     from crowdnav_dsrnn.paths import resolve_model
+    from crowdnav_dsrnn.rl.networks import with_velocity_columns
 
     path = resolve_model(str(source))
-    weights = load_checkpoint(path, device)["model"]
+    weights = dict(load_checkpoint(path, device)["model"])
     own = policy.state_dict()
+    for k in own:
+        if k in weights and own[k].shape != weights[k].shape:
+            widened = with_velocity_columns(k, weights[k], policy.cfg)
+            if widened is not None and widened.shape == own[k].shape:
+                weights[k] = widened
     missing = sorted(set(own) - set(weights))
     mismatched = sorted(k for k in own if k in weights and own[k].shape != weights[k].shape)
     if missing or mismatched:
