@@ -351,6 +351,16 @@ def test_a_velocity_network_warm_starts_from_one_without_and_computes_the_same(t
     v_new.sum().backward()
     first = next(p for n, p in new.named_parameters() if n in ("encoder.spatial_embed.0.weight", "encoder.mlp1.0.weight"))
     assert first.grad[:, 2:4].abs().sum() > 0  # the velocity columns learn from here
+    # The models table says which input a shipped model reads.
+    from crowdnav_dsrnn.eval.shipping import read_shipped_model
+
+    config = {"experiment": "fov360", "sim": {}, "lr": 1e-4, "num_envs": 4, "init_from": "old.pt"}
+    for policy, name in ((old, "plain.pt"), (new, "velocity.pt")):
+        save_checkpoint(tmp_path / name, policy, load_sim_config("fov360"),
+                        config=dict(config, network=dataclasses.asdict(policy.cfg)))
+        export_model(tmp_path / name, tmp_path / name)
+    assert "network.human_velocity" in read_shipped_model(tmp_path / "velocity.pt").training
+    assert "velocit" not in read_shipped_model(tmp_path / "plain.pt").training
     # A network of another shape is still refused.
     with pytest.raises(ValueError, match="not the same network"):
         warm_start(build_network(NetworkConfig(kind=kind, human_velocity=True, **dict(TINY, node_rnn_size=8))),

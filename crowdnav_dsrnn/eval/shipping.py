@@ -253,6 +253,8 @@ def read_shipped_model(path: Path) -> ShippedModel:
                          f"{', '.join(cfg['replay_scenes'])}")
     else:
         training = where
+    if getattr(meta["network_config"], "human_velocity", False):
+        training += ", spatial edges with the people's velocities (network.human_velocity)"
     if cfg.get("init_from"):
         training += f", warm start from {cfg['init_from']}"
     progress = path.with_name(f"{path.stem}_progress.csv")
