@@ -288,3 +288,6 @@ def test_a_table_that_gains_a_column_loses_no_cell():
     assert lost_cells(before, gained) == []
     emptied = "| switch | ORCA | SF | OM-SARL |\n|---|---|---|---|\n| `heading` | not yet | +0.002 | +0.000 |\n"
     assert lost_cells(before, emptied) == ["`heading` / ORCA"]
+    # A column of "not yet" cells that goes away held no measurement.
+    assert lost_cells("| scene | a | b |\n|---|---|---|\n| hotel | 0.5 | not yet |\n",
+                      "| scene | a | c |\n|---|---|---|\n| hotel | 0.5 | 0.6 |\n") == []

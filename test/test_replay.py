@@ -762,3 +762,15 @@ def test_a_model_trained_among_a_scene_is_marked_seen_there_and_listed_as_a_real
     row = next(line for line in real_crowds_markdown(results).splitlines() if line.startswith("| zara2 |"))
     met = mine["success_rate"] >= 0.90 and mine["collision_rate"] <= 0.05
     assert "0.500 / 0.500" in row and row.endswith("| yes |" if met else "| no |")
+
+
+def test_a_crowd_variant_compares_with_the_models_of_the_experiment_it_varies():
+    """A real-crowd model whose simulated crowd is a variant (fov360_fast_humans) is set beside the
+    ORCA-only DS-RNN models of the experiment it varies (the same FoV 360 robot)."""
+    from crowdnav_dsrnn.eval.real_crowds import _orca_only_models
+
+    results = {("hotel", "dsrnn_fov360"): {}, ("hotel", "dsrnn_fov360_anneal"): {}, ("hotel", "dsrnn_fov90"): {},
+               ("hotel", "dsrnn_real_mix"): {"trained_among": ["eth"]}, ("hotel", "orca"): {}}
+    assert _orca_only_models(results, "fov360_fast_humans") == ["dsrnn_fov360", "dsrnn_fov360_anneal"]
+    assert _orca_only_models(results, "fov360") == ["dsrnn_fov360", "dsrnn_fov360_anneal"]
+    assert _orca_only_models(results, "group10_20") == []

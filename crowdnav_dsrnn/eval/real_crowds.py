@@ -260,17 +260,31 @@ def _is_model_of(name: str, kind: str, experiment: str | None) -> bool:
     return got == kind and (rest == experiment or rest.startswith(f"{experiment}_"))
 
 
+def _orca_only_models(results: dict[tuple[str, str], dict[str, Any]], experiment: str) -> list[str]:
+    """The DS-RNN models trained on ORCA crowds only of ``experiment`` and its fine-tunes; for a
+    variant of an experiment's crowd without models of its own (``fov360_fast_humans``), those of
+    the experiment it varies (``fov360``: the same robot)."""
+    parts = experiment.split("_")
+    for n in range(len(parts), 0, -1):
+        base = "_".join(parts[:n])
+        found = sorted({name for (_, name), r in results.items() if not r.get("trained_among")
+                        and _is_model_of(name, "dsrnn", base)})
+        if found:
+            return found
+    return []
+
+
 def _held_out_lines(results: dict[tuple[str, str], dict[str, Any]]) -> list[str]:
     """Each real-crowd model on the scenes it was not trained among, against the goal and beside the
     DS-RNN models of the same robot trained on ORCA crowds only (its experiment's model and that
-    model's fine-tunes, e.g. ``dsrnn_fov360`` and ``dsrnn_fov360_anneal``), on the same cases."""
+    model's fine-tunes, e.g. ``dsrnn_fov360`` and ``dsrnn_fov360_anneal``, :func:`_orca_only_models`),
+    on the same cases."""
     lines = []
     for m in sorted({m for (_, m), r in results.items() if r.get("trained_among")}):
         mine = {scene: r for (scene, name), r in results.items() if name == m}
         first = next(iter(mine.values()))
-        experiment = first.get("robot_experiment")
-        bases = sorted({name for (_, name), r in results.items() if not r.get("trained_among")
-                        and _is_model_of(name, "dsrnn", experiment)}) or [f"dsrnn_{experiment}"]
+        experiment = first.get("robot_experiment") or ""
+        bases = _orca_only_models(results, experiment) or [f"dsrnn_{experiment}"]
         rows = []
         for scene, r in mine.items():
             if scene in r["trained_among"]:

@@ -201,7 +201,7 @@ def lost_cells(old: str, new: str) -> list[str]:
     before, after = table_cells(old), table_cells(new)
     lost = []
     for key, cell in before.items():
-        if cell in ("", "–"):
+        if cell in ("", "–", "not yet", "not evaluated yet"):  # nothing measured there to lose
             continue
         if key not in after or _absent(after[key]) > _absent(cell):
             lost.append(f"{key[2]} / {key[3]}")
