@@ -159,7 +159,7 @@ def gru_sequence(
         return _GRUSequence.apply(x.reshape(steps * num_rows, -1), h0, *params, keep.reshape(-1, 1),
                                   rows).view(steps, num_rows, -1)
     flat = valid_entries(mask)
-    h = gru_sequence_packed(cell, x.reshape(steps * num_rows, -1).index_select(0, flat), h0, keep, mask)
+    h = gru_sequence_packed(cell, x.reshape(steps * num_rows, -1).index_select(0, flat), h0, keep, mask, flat)
     return h.new_zeros(steps * num_rows, h.shape[1]).index_copy(0, flat, h).view(steps, num_rows, -1)
 
 
@@ -170,16 +170,19 @@ def valid_entries(mask: torch.Tensor) -> torch.Tensor:
 
 
 def gru_sequence_packed(
-    cell: nn.GRUCell, x: torch.Tensor, h0: torch.Tensor, keep: torch.Tensor, mask: torch.Tensor
+    cell: nn.GRUCell, x: torch.Tensor, h0: torch.Tensor, keep: torch.Tensor, mask: torch.Tensor,
+    flat: torch.Tensor | None = None,
 ) -> torch.Tensor:
     """:func:`gru_sequence` with ``mask`` on packed rows: inputs and outputs only of the valid
     (t, r), in :func:`valid_entries` order, with no (T, R, H) tensor of zeros for the padding.
 
     x : (M, I) inputs of the M valid entries; h0 : (R, H); keep : (T, R) float; mask : (T, R)
-    bool. Returns h (M, H), h[j] the state of valid entry j.
+    bool; flat : ``valid_entries(mask)`` if the caller has it already. Returns h (M, H), h[j] the
+    state of valid entry j.
     """
     steps, num_rows = mask.shape
-    flat = valid_entries(mask)
+    if flat is None:
+        flat = valid_entries(mask)
     rows = tuple(flat.remainder(num_rows).split(mask.sum(dim=1).tolist()))
     params = (cell.weight_ih, cell.weight_hh, cell.bias_ih, cell.bias_hh)
     return _GRUSequence.apply(x, h0, *params, keep.reshape(-1, 1).index_select(0, flat), rows)

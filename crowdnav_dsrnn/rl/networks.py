@@ -387,7 +387,7 @@ class DSRNNEncoder(nn.Module):
         edges = _per_human_input(obs_seq, self.cfg).reshape(steps * rows, -1).index_select(0, flat)
         hs = gru_sequence_packed(self.spatial_rnn, self.spatial_embed(edges), hidden0["spatial"].reshape(rows, -1),
                                  keep.unsqueeze(-1).expand(steps, batch, num_humans).reshape(steps, rows),
-                                 mask_rows)  # (M, 256)
+                                 mask_rows, flat)  # (M, 256)
         ht = gru_sequence(self.temporal_rnn, self.temporal_embed(obs_seq["temporal_edges"]),
                           hidden0["temporal"], keep)  # (T, B, 256)
         group = flat.div(num_humans, rounding_mode="floor")  # t * B + b

@@ -57,7 +57,7 @@ from crowdnav_dsrnn.argtypes import positive_int
 from crowdnav_dsrnn.config import flatten, from_dict, load_config, replace_path, to_dict
 from crowdnav_dsrnn.rl.checkpoint import (atomic_torch_save, check_resume_config, checkpoint_payload, load_checkpoint,
                                           save_update_checkpoints, trim_top)
-from crowdnav_dsrnn.rl.networks import Hidden, NetworkConfig, Policy, build_network
+from crowdnav_dsrnn.rl.networks import Hidden, NetworkConfig, Policy, build_network, with_velocity_columns
 from crowdnav_dsrnn.rl.rollout import run_episodes, summarize_episodes
 from crowdnav_dsrnn.seeds import TRAIN_SEED_BASE
 from crowdnav_dsrnn.sim import kernels as K
@@ -727,7 +727,6 @@ def warm_start(policy: Policy, source: str | os.PathLike, skip: Sequence[str], d
     except that a ``human_velocity`` network starts from one without it with zero weight on the
     velocity (:func:`~crowdnav_dsrnn.rl.networks.with_velocity_columns`)."""
     from crowdnav_dsrnn.paths import resolve_model
-    from crowdnav_dsrnn.rl.networks import with_velocity_columns
 
     path = resolve_model(str(source))
     weights = dict(load_checkpoint(path, device)["model"])
