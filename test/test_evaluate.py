@@ -2,6 +2,7 @@
 
 import json
 import math
+from pathlib import Path
 
 import pytest
 
@@ -136,13 +137,22 @@ def test_the_report_grid_has_one_home():
 
     assert registry.FOV_EXPERIMENTS + registry.GROUP_EXPERIMENTS == EXPERIMENTS
     assert all(len(registry.PAPER_NAV_TIME[m]) == len(EXPERIMENTS) for m in registry.METHODS)
-    assert registry.served_experiments("dsrnn_group10_20_anneal.pt") == registry.GROUP_EXPERIMENTS
+    assert registry.served_experiments("dsrnn_group10_20_anneal.pt") == ("group15", "group20")
+    assert registry.served_experiments("dsrnn_group10_anneal.pt") == ("group10",)
     assert registry.served_experiments("dsrnn_fov90_anneal.pt") == ("fov90",)
     assert registry.served_experiments("dsrnn_fov90.pt") == ()
     assert registry.served_experiments("dsrnn_turtlebot.pt") == ()
     files = registry.SHIPPED_MODEL_FILES
     assert len(files) == len(set(files)) and set(registry.MODEL_FILES.values()) <= set(files)
     assert set(registry.DEPLOYMENT_MODEL_FILES) <= set(files) and set(registry.BASE_MODEL_FILES) <= set(files)
+    assert set(registry.STEP_MODEL_FILES) <= set(files)
+    # Where a fine-tune took a model's place, the model's own results keep a name of their own.
+    here = Path("results")
+    assert registry.replaced_result_path(here, "dsrnn_fov180.pt", "dsrnn", "fov180") == here / "levers/fov180_lr4e-4_dsrnn.json"
+    assert (registry.replaced_result_path(here, "dsrnn_fov180_lr4e-5.pt", "dsrnn", "fov180")
+            == here / "levers/fov180_lr4e-5_dsrnn.json")
+    assert (registry.replaced_result_path(here, "rnn_attn_group10_20_anneal.pt", "rnn_attn", "group10")
+            == here / "levers/group10_group10_20_anneal_rnn_attn.json")
 
 
 def test_report_never_turns_a_measured_cell_into_not_yet(tmp_path, capsys):
@@ -291,3 +301,18 @@ def test_a_table_that_gains_a_column_loses_no_cell():
     # A column of "not yet" cells that goes away held no measurement.
     assert lost_cells("| scene | a | b |\n|---|---|---|\n| hotel | 0.5 | not yet |\n",
                       "| scene | a | c |\n|---|---|---|\n| hotel | 0.5 | 0.6 |\n") == []
+
+
+def test_tables_added_under_another_caption_shift_no_cells_and_repeated_row_labels_all_count():
+    failures = ("**{name}** (real-hotel, 500 test cases from 0, success {s})\n\n"
+                "| failure | class | cases |\n|---|---|---|\n"
+                "| collision | in view (robot closed the gap in {k}) | 37 |\n| timeout | wandering | {w} |\n"
+                "| timeout | near goal | 3 |\n")
+    before = "### What the failures were\n\n" + failures.format(name="hotel_orca", s=0.8, k=1, w=18)
+    # A new method's table goes first; the old one's counts of robot-closed gaps and success move.
+    after = ("### What the failures were\n\n" + failures.format(name="hotel_dsrnn", s=0.7, k=0, w=2) + "\n"
+             + failures.format(name="hotel_orca", s=0.81, k=2, w=18))
+    assert lost_cells(before, after) == []
+    # Each of the two "timeout" rows is its own cell: losing the second is seen.
+    dropped = before.replace("| timeout | near goal | 3 |\n", "| timeout | near goal | not yet |\n")
+    assert lost_cells(before, dropped) == ["timeout / near goal / cases"]

@@ -503,3 +503,32 @@ def test_reference_command_writes_the_grid_per_flag_and_the_report_section(tmp_p
     assert (f"largest {change:+.3f} (FoV 90°)" in rows["heading"]) == (change != 0)
     assert "not yet" in rows["group_layout"]  # the Group env's layout cannot change a FoV case
     assert reference_markdown(tmp_path / "none") == ""
+
+
+def test_a_reference_cell_is_stale_when_another_model_took_its_place_at_the_same_step(tmp_path, monkeypatch):
+    import json
+    from types import SimpleNamespace
+
+    import crowdnav_dsrnn.eval.evaluate as evaluate_mod
+    import crowdnav_dsrnn.methods as methods_mod
+    from crowdnav_dsrnn.eval.reference import evaluate_reference
+
+    played = []
+    monkeypatch.setattr(methods_mod, "load_method", lambda spec, *a: SimpleNamespace(
+        meta={"global_step": 864000}, extra={}, policy=None, sim_config=None))
+
+    def fake_evaluate(policy, cfg, method, experiment, episodes, progress, extra):
+        played.append(extra["model"])
+        return {"method": method, "experiment": experiment, "episodes": episodes, "success_rate": 1.0,
+                "collision_rate": 0.0, "timeout_rate": 0.0, "nav_time_s": 10.0, **extra}
+
+    monkeypatch.setattr(evaluate_mod, "evaluate", fake_evaluate)
+    cell = [("dsrnn", "fov180", "models/dsrnn_fov180_lr4e-5.pt")]
+    evaluate_reference(cell, tmp_path, ["reference"], 500, progress=False)
+    evaluate_reference(cell, tmp_path, ["reference"], 500, progress=False)  # current: not played again
+    # The grid's new model stopped at the same step count as the one before it: played anew.
+    evaluate_reference([("dsrnn", "fov180", "models/dsrnn_fov180_lr4e-5_anneal.pt")], tmp_path, ["reference"], 500,
+                       progress=False)
+    assert played == ["models/dsrnn_fov180_lr4e-5.pt", "models/dsrnn_fov180_lr4e-5_anneal.pt"]
+    saved = json.loads((tmp_path / "reference" / "fov180" / "dsrnn.json").read_text())
+    assert saved["model"] == "models/dsrnn_fov180_lr4e-5_anneal.pt"

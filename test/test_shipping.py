@@ -149,6 +149,26 @@ def test_export_revalidates_the_candidates_on_fresh_seeds(run_dir, tmp_path):
     assert (tmp_path / "cli_selection.json").is_file()
 
 
+def test_export_can_revalidate_a_model_in_another_experiment(run_dir, tmp_path):
+    from crowdnav_dsrnn.rl.rollout import run_episodes, summarize_episodes
+    from crowdnav_dsrnn.methods import load_method
+
+    # A fov90 model measured on fov360's validation episodes, e.g. beside a fov360 run's candidates.
+    w = export_run(run_dir, tmp_path / "m.pt", checkpoint="last", revalidate_episodes=2, num_envs=2,
+                   experiment="fov360")
+    sel = json.loads((tmp_path / "m_selection.json").read_text())
+    assert sel["experiment"] == "fov360"
+    method = load_method(run_dir / "checkpoints" / "last.pt", "fov360")
+    assert method.sim_config.robot.fov_deg == 360
+    expected = summarize_episodes(run_episodes(method.policy, method.sim_config, range(REVALIDATION_SEED0,
+                                                                                      REVALIDATION_SEED0 + 2),
+                                               num_envs=2, deterministic=True))
+    assert w["revalidation"] == pytest.approx(expected, nan_ok=True)
+    own = export_run(run_dir, tmp_path / "own.pt", checkpoint="last", revalidate_episodes=2, num_envs=2)
+    assert "experiment" not in json.loads((tmp_path / "own_selection.json").read_text())
+    assert own["global_step"] == w["global_step"]
+
+
 def test_models_table_and_training_figure_come_from_the_files(run_dir, tmp_path):
     models, name = tmp_path / "models", MODEL_FILES[("dsrnn", "fov90")]
     export_run(run_dir, models / name)
@@ -190,6 +210,27 @@ def test_a_base_model_row_points_at_its_fine_tune_and_its_own_results(run_dir, t
     assert "deployment table" not in base_row   # not a model of the deployment tables
     # a model without a fine-tune and without experiments is a deployment model
     assert "deployment table" in next(r for r in rows if r.startswith("| `models/dsrnn_fov90.pt`"))
+
+
+
+def test_a_model_replaced_in_one_experiment_keeps_the_others_and_points_at_its_own_results(run_dir, tmp_path):
+    from dataclasses import replace
+
+    export_run(run_dir, tmp_path / "dsrnn_fov90_anneal.pt")
+    m = read_shipped_model(tmp_path / "dsrnn_fov90_anneal.pt")
+    group = replace(m, file="dsrnn_group10_20_anneal.pt", experiments=("group15", "group20"),
+                    init_from="dsrnn_group10_20.pt")
+    ten = replace(m, file="dsrnn_group10_anneal.pt", experiments=("group10",), init_from="dsrnn_group10_20_anneal.pt")
+    base = replace(m, file="dsrnn_group10_20.pt", experiments=(), init_from=None)
+    rows = models_markdown([group, ten, base], {}).splitlines()
+    # The base's own results stay linked for every experiment its line of fine-tunes plays.
+    base_row = next(r for r in rows if r.startswith("| `models/dsrnn_group10_20.pt`"))
+    assert all(f"(../results/levers/group{n}_lr4e-4_dsrnn.json)" in base_row for n in (10, 15, 20))
+    row = next(r for r in rows if r.startswith("| `models/dsrnn_group10_20_anneal.pt`"))
+    assert "15 humans: not evaluated yet" in row and "20 humans: not evaluated yet" in row
+    assert "10 humans: replaced in the grid by its fine-tune `models/dsrnn_group10_anneal.pt`" in row
+    assert "(../results/levers/group10_group10_20_anneal_dsrnn.json)" in row
+    assert "replaced" not in next(r for r in rows if r.startswith("| `models/dsrnn_group10_anneal.pt`"))
 
 
 def _r(success, collision, timeout, nav):

@@ -36,6 +36,8 @@ def plot_outcome_bars(results: Results, experiments: tuple[str, ...], out_png: P
         ax.set_xticks(list(x), [EXPERIMENT_LABELS[e].replace(" humans", "") for e in experiments], fontsize=8)
         ax.set_ylim(0, 100)
         have = [results.get((method, e)) for e in experiments]
+        if not all(have):  # the bars alone would not span the experiments' ticks and "not yet" marks
+            ax.set_xlim(-0.5, len(experiments) - 0.5)
         if not any(have):
             ax.text(0.5, 0.5, "not yet", ha="center", va="center", transform=ax.transAxes, color="0.5")
             continue

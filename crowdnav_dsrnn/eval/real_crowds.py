@@ -20,7 +20,8 @@ from typing import Any
 
 import numpy as np
 
-from crowdnav_dsrnn.eval.registry import BASE_MODEL_FILES, METHOD_LABELS, MODEL_FILES, REAL_CROWD_MODEL_FILES
+from crowdnav_dsrnn.eval.registry import (BASE_MODEL_FILES, METHOD_LABELS, MODEL_FILES, REAL_CROWD_MODEL_FILES,
+                                          STEP_MODEL_FILES)
 
 REAL_DIR = "real"
 """Under the results directory: ``real/<scene>/<method>.json``."""
@@ -104,11 +105,11 @@ def _walking_speed_lines(results_dir: Path) -> list[str]:
 
 def real_methods(models_dir: Path | None) -> list[tuple[str, str]]:
     """(method name, spec) of every method to evaluate: ORCA, SF, then each shipped model file of the
-    paper's grid, each base model it was fine-tuned from, and each real-crowd model found in
+    paper's grid, each base or step model it was fine-tuned from, and each real-crowd model found in
     ``models_dir`` (its stem names it), each once."""
     methods = [("orca", "orca"), ("sf", "sf")]
     if models_dir is not None:
-        for name in (*dict.fromkeys(MODEL_FILES.values()), *BASE_MODEL_FILES, *REAL_CROWD_MODEL_FILES):
+        for name in (*dict.fromkeys(MODEL_FILES.values()), *BASE_MODEL_FILES, *STEP_MODEL_FILES, *REAL_CROWD_MODEL_FILES):
             if (models_dir / name).is_file():
                 methods.append((Path(name).stem, str(models_dir / name)))
     return methods

@@ -58,8 +58,8 @@ def grid_methods(models_dir: Path | None) -> list[tuple[str, str, str]]:
 
 def evaluate_reference(cells: list[tuple[str, str, str]], results_dir: Path, fidelities: list[str], episodes: int,
                        force: bool = False, progress: bool = True) -> list[Path]:
-    """Evaluate each cell under each fidelity whose file is missing or stale (another checkpoint
-    step or number of episodes); returns the files written."""
+    """Evaluate each cell under each fidelity whose file is missing or stale (another model file,
+    checkpoint step or number of episodes); returns the files written."""
     from crowdnav_dsrnn.eval.evaluate import evaluate, format_summary, write_summary
     from crowdnav_dsrnn.eval.registry import result_path
     from crowdnav_dsrnn.methods import load_method
@@ -70,13 +70,15 @@ def evaluate_reference(cells: list[tuple[str, str, str]], results_dir: Path, fid
             out = result_path(fidelity_dir(results_dir, fidelity), method, experiment)
             resolved = load_method(spec, experiment, None, fidelity)
             step = int(resolved.meta["global_step"]) if resolved.meta is not None else None
+            model = f"models/{Path(spec).name}" if step is not None else None
             if out.is_file() and not force:
                 old = json.loads(out.read_text(encoding="utf-8"))
-                if old.get("episodes") == episodes and old.get("model_global_step") == step:
+                # Two models can stop at the same step count, so the file's model counts too.
+                if (old.get("episodes"), old.get("model"), old.get("model_global_step")) == (episodes, model, step):
                     continue
             extra: dict[str, Any] = {**resolved.extra, "fidelity_preset": fidelity}
             if step is not None:
-                extra.update(model=f"models/{Path(spec).name}", model_global_step=step)
+                extra.update(model=model, model_global_step=step)
             summary = evaluate(resolved.policy, resolved.sim_config, method=method, experiment=experiment,
                                episodes=episodes, progress=progress, extra=extra)
             print(f"{fidelity:>18s}  {format_summary(summary)}", flush=True)

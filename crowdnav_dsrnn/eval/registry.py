@@ -43,11 +43,12 @@ PAPER_NAV_TIME = {
 (from shared/REFERENCE.md)."""
 
 MODEL_FILES = {
-    ("dsrnn", "fov90"): "dsrnn_fov90_anneal.pt", ("dsrnn", "fov180"): "dsrnn_fov180_lr4e-5.pt",
+    ("dsrnn", "fov90"): "dsrnn_fov90_anneal.pt", ("dsrnn", "fov180"): "dsrnn_fov180_lr4e-5_anneal.pt",
     ("dsrnn", "fov360"): "dsrnn_fov360_anneal.pt", ("rnn_attn", "fov90"): "rnn_attn_fov90_anneal.pt",
     ("rnn_attn", "fov180"): "rnn_attn_fov180_lr4e-5.pt", ("rnn_attn", "fov360"): "rnn_attn_fov360_anneal.pt",
     **{("dsrnn", g): "dsrnn_group10_20_anneal.pt" for g in GROUP_EXPERIMENTS},
     **{("rnn_attn", g): "rnn_attn_group10_20_anneal.pt" for g in GROUP_EXPERIMENTS},
+    ("dsrnn", "group10"): "dsrnn_group10_anneal.pt", ("rnn_attn", "group10"): "rnn_attn_group10_anneal.pt",
     ("cadrl", "fov90"): "cadrl_fov90.pt", ("cadrl", "fov180"): "cadrl_fov180.pt", ("cadrl", "fov360"): "cadrl_fov360.pt",
     **{("cadrl", g): "cadrl_group10_20.pt" for g in GROUP_EXPERIMENTS},
     ("om_sarl", "fov90"): "om_sarl_fov90.pt", ("om_sarl", "fov180"): "om_sarl_fov180.pt", ("om_sarl", "fov360"): "om_sarl_fov360.pt",
@@ -55,16 +56,22 @@ MODEL_FILES = {
     ("rgl", "fov90"): "rgl_fov90.pt", ("rgl", "fov180"): "rgl_fov180.pt", ("rgl", "fov360"): "rgl_fov360.pt",
     **{("rgl", g): "rgl_group10_20.pt" for g in GROUP_EXPERIMENTS},
 }
-"""The model under ``models/`` that plays each (method, experiment); the Group experiments share
-one model trained with 10-20 humans per episode. A ``_anneal`` model is its experiment's paper-protocol
-model fine-tuned with a decaying learning rate, an ``_lr4e-5`` model the same fine-tuned at the
-paper's constant 4e-5 (issue 16, part B; :data:`BASE_MODEL_FILES`)."""
+"""The model under ``models/`` that plays each (method, experiment); one model trained with 10-20
+humans per episode plays the Group experiments, except DS-RNN's and RNN+Attn's 10 humans, which
+have their own (``_group10_anneal``: that model fine-tuned among 10 humans only). A ``_anneal``
+model is its starting model fine-tuned with a decaying learning rate, an ``_lr4e-5`` model the
+same fine-tuned at the paper's constant 4e-5 (issue 16, part B; :data:`BASE_MODEL_FILES`,
+:data:`STEP_MODEL_FILES`)."""
 
 BASE_MODEL_FILES = ("dsrnn_fov90.pt", "rnn_attn_fov90.pt", "dsrnn_fov180.pt", "rnn_attn_fov180.pt",
                     "dsrnn_fov360.pt", "rnn_attn_fov360.pt", "dsrnn_group10_20.pt", "rnn_attn_group10_20.pt")
 """Paper-protocol models (constant lr 4e-4) replaced in the grid by their fine-tunes, and kept: they
 are the fine-tunes' starting point (``init_from``), the warm start of the TurtleBot and real-crowd
 models, and the holonomic models of the deployment and perception-loop tables."""
+
+STEP_MODEL_FILES = ("dsrnn_fov180_lr4e-5.pt",)
+"""Fine-tunes replaced in the grid by a further fine-tune of their own, and kept as its starting
+point (``init_from``)."""
 
 DEPLOYMENT_MODEL_FILES = ("dsrnn_turtlebot.pt", "dsrnn_turtlebot_perfect.pt", "dsrnn_turtlebot_360.pt")
 """Shipped models of the deployment experiment (not a paper experiment: their results are the
@@ -74,8 +81,8 @@ REAL_CROWD_MODEL_FILES = ("dsrnn_real_mix.pt", "dsrnn_real_mix_fast.pt", "dsrnn_
 """Shipped models trained among recorded crowds as well as ORCA ones (issue 17; their results are
 the "Real crowds" table's, :mod:`crowdnav_dsrnn.eval.real_crowds`)."""
 
-SHIPPED_MODEL_FILES = (*dict.fromkeys(MODEL_FILES.values()), *BASE_MODEL_FILES, *DEPLOYMENT_MODEL_FILES,
-                       *REAL_CROWD_MODEL_FILES)
+SHIPPED_MODEL_FILES = (*dict.fromkeys(MODEL_FILES.values()), *BASE_MODEL_FILES, *STEP_MODEL_FILES,
+                       *DEPLOYMENT_MODEL_FILES, *REAL_CROWD_MODEL_FILES)
 """Every shipped model file, each once, in the order of the models table."""
 
 Results = dict[tuple[str, str], dict[str, Any]]
@@ -92,10 +99,21 @@ def result_path(results_dir: Path, method: str, experiment: str) -> Path:
     return results_dir / experiment / f"{method}.json"
 
 
-def base_result_path(results_dir: Path, method: str, experiment: str) -> Path:
-    """The summary file of the base model (:data:`BASE_MODEL_FILES`) of ``method`` on ``experiment``,
-    kept when its fine-tune took its place in the grid: ``<results>/levers/<experiment>_lr4e-4_<method>.json``."""
-    return results_dir / "levers" / f"{experiment}_lr4e-4_{method}.json"
+def replaced_result_path(results_dir: Path, model_file: str, method: str, experiment: str) -> Path:
+    """The summary file of ``model_file`` on ``experiment``, kept when another model (its fine-tune)
+    took its place there in the grid: ``<results>/levers/<experiment>_<tag>_<method>.json``. The tag
+    is ``lr4e-4`` for a base model (:data:`BASE_MODEL_FILES`), otherwise the model's name without
+    the method and, where it names it, the experiment: ``fov180_lr4e-5`` for
+    ``dsrnn_fov180_lr4e-5.pt`` on fov180, ``group10_group10_20_anneal`` for
+    ``dsrnn_group10_20_anneal.pt`` on group10."""
+    if model_file in BASE_MODEL_FILES:
+        tag = "lr4e-4"
+    else:
+        tag = Path(model_file).stem.removeprefix(f"{method}_")
+        rest = tag.removeprefix(f"{experiment}_")
+        if rest != tag and not rest[:1].isdigit():  # group10_20_... is another experiment's name
+            tag = rest
+    return results_dir / "levers" / f"{experiment}_{tag}_{method}.json"
 
 
 def load_results(results_dir: Path) -> Results:

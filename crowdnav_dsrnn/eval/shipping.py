@@ -87,9 +87,10 @@ def revalidation_candidates(run_dir: Path, checkpoint: str) -> list[dict[str, An
 
 
 def revalidate(candidates: list[dict[str, Any]], episodes: int, num_envs: int = 50,
-               progress: bool = True) -> list[dict[str, Any]]:
+               progress: bool = True, experiment: str | None = None) -> list[dict[str, Any]]:
     """Play ``episodes`` deterministic episodes (seeds 100..) with every candidate, in each crowd
-    the run trained among (its experiment, and the recorded scenes of ``replay_scenes``, pooled);
+    the run trained among (its experiment, and the recorded scenes of ``replay_scenes``, pooled;
+    ``experiment`` given: in that experiment only, to put a model trained elsewhere beside a run);
     adds "revalidation" (success / collision / timeout rates, nav time) to each, and with
     recorded scenes "revalidation_by_crowd" (the same per crowd: "simulated", then each scene, so
     that runs whose simulated crowds differ compare on the scenes they share), and returns them
@@ -107,9 +108,9 @@ def revalidate(candidates: list[dict[str, Any]], episodes: int, num_envs: int = 
     seeds = range(REVALIDATION_SEED0, REVALIDATION_SEED0 + episodes)
     for cand in tqdm(candidates, desc=f"re-validating on {episodes} episodes", unit="checkpoint", disable=not progress):
         # The one resolver, so that a value network plays with its planner as in the evaluation.
-        method = load_method(cand["path"])
+        method = load_method(cand["path"], experiment)
         episodes_played, by_crowd = [], {}
-        scenes = training_scenes(method.meta)
+        scenes = training_scenes(method.meta) if experiment is None else ()
         for name, config in zip(("simulated",) + scenes, with_recorded_crowds(method.sim_config, scenes)):
             played = run_episodes(method.policy, config, seeds, num_envs=num_envs, deterministic=True)
             by_crowd[name] = summarize_episodes(played)
@@ -134,7 +135,7 @@ def _json_number(x: float) -> float | None:
 
 
 def export_run(run_dir: str | Path, out: str | Path, checkpoint: str = "best", revalidate_episodes: int = 0,
-               num_envs: int = 50, progress: bool = False) -> dict[str, Any]:
+               num_envs: int = 50, progress: bool = False, experiment: str | None = None) -> dict[str, Any]:
     """Write ``out`` (.pt) and its config / curve files from ``run_dir``; returns what was written.
 
     ``revalidate_episodes`` > 0 picks among the run's candidates on that many fresh validation
@@ -148,7 +149,8 @@ def export_run(run_dir: str | Path, out: str | Path, checkpoint: str = "best", r
     ckpt = selected_checkpoint(run_dir, checkpoint)
     ranked = None
     if revalidate_episodes:
-        ranked = revalidate(revalidation_candidates(run_dir, checkpoint), revalidate_episodes, num_envs, progress)
+        ranked = revalidate(revalidation_candidates(run_dir, checkpoint), revalidate_episodes, num_envs, progress,
+                            experiment)
         ckpt = ranked[0]["path"]
     out.parent.mkdir(parents=True, exist_ok=True)
     export_model(ckpt, out)
@@ -176,6 +178,7 @@ def export_run(run_dir: str | Path, out: str | Path, checkpoint: str = "best", r
             "episodes": revalidate_episodes,
             "seeds": [REVALIDATION_SEED0, REVALIDATION_SEED0 + revalidate_episodes - 1],
             "picked_global_step": int(meta["global_step"]),
+            **({"experiment": experiment} if experiment is not None else {}),
             "rule": "highest re-validation success, then lowest collision, then shortest navigation time, "
                     "then the earlier step",
             "candidates": [{"global_step": c["global_step"], "checkpoint": str(c["path"]),
@@ -307,7 +310,7 @@ def evaluate_shipped(models: list[ShippedModel], results_dir: Path, episodes: in
 def main_export(args) -> int:
     try:
         w = export_run(args.run, args.out, args.checkpoint, revalidate_episodes=args.revalidate,
-                       num_envs=args.num_envs, progress=not args.no_progress)
+                       num_envs=args.num_envs, progress=not args.no_progress, experiment=args.experiment)
     except (FileNotFoundError, ValueError) as exc:
         print(f"crowdnav export: {exc}")
         return 2
@@ -342,4 +345,7 @@ def add_export_arguments(parser) -> None:
                         "only measure it. Writes <name>_selection.json. 0 = off (default)")
     parser.add_argument("--num-envs", type=positive_int, default=50,
                         help="environments stepped together while re-validating")
+    parser.add_argument("--experiment", help="re-validate in this experiment (name or YAML) instead of the "
+                        "checkpoints' training crowds, e.g. to measure a model from another run on this run's "
+                        "validation episodes (with --checkpoint PATH)")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")

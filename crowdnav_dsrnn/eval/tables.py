@@ -16,7 +16,7 @@ from typing import TYPE_CHECKING
 from crowdnav_dsrnn.eval.deploy import HOLONOMIC_MODELS
 from crowdnav_dsrnn.eval.registry import (
     EXPERIMENT_LABELS, GROUP_EXPERIMENTS, METHOD_LABELS, METHODS, PAPER_NAV_TIME, VALUE_BASELINES, Results,
-    base_result_path,
+    replaced_result_path,
 )
 from crowdnav_dsrnn.paths import EXPERIMENTS
 
@@ -92,11 +92,12 @@ def models_markdown(models: list[ShippedModel], results: Results, link_prefix: s
             tests.append(f"{EXPERIMENT_LABELS[e]}: " + (
                 f"{r['success_rate']:.3f} / {r['collision_rate']:.3f} / {r['timeout_rate']:.3f}, "
                 f"{_fmt(r['nav_time_s'])} s" if r else "not evaluated yet"))
-        fine_tunes = [f for f in models if f.init_from == m.file and f.experiments] if not m.experiments else []
-        for f in fine_tunes:
-            tests.append(f"replaced in the grid by its fine-tune `models/{f.file}`; its own test results: " + ", ".join(
-                f"[{EXPERIMENT_LABELS[e]}]({link_prefix}{base_result_path(Path('results'), m.kind, e).as_posix()})"
-                for e in f.experiments))
+        fine_tunes = [(f, grid) for f in models if f.init_from == m.file and (grid := _grid_experiments(f, models))]
+        for f, grid in fine_tunes:
+            tests.append(("" if not m.experiments else f"{', '.join(EXPERIMENT_LABELS[e] for e in grid)}: ")
+                         + f"replaced in the grid by its fine-tune `models/{f.file}`; its own test results: " + ", ".join(
+                f"[{EXPERIMENT_LABELS[e]}]({link_prefix}{replaced_result_path(Path('results'), m.file, m.kind, e).as_posix()})"
+                for e in grid))
         if m.training_scenes:
             tests.append(f"[real crowds table]({link_prefix}results/README.md#real-crowds-ethucy)")
         elif not m.experiments and (not fine_tunes or m.stem in HOLONOMIC_MODELS):
@@ -105,6 +106,15 @@ def models_markdown(models: list[ShippedModel], results: Results, link_prefix: s
         lines.append(f"| `models/{m.file}` | {METHOD_LABELS[m.kind]} ({m.parameters:,} parameters) | "
                      f"{m.training} | {picked} | {'<br>'.join(tests)} |")
     return "\n".join(lines)
+
+
+def _grid_experiments(model: ShippedModel, models: list[ShippedModel]) -> tuple[str, ...]:
+    """The experiments that ``model`` or a fine-tune of it (at any remove) plays in the grid."""
+    found = set(model.experiments)
+    for f in models:
+        if f.init_from == model.file and f is not model:
+            found |= set(_grid_experiments(f, models))
+    return tuple(e for e in EXPERIMENTS if e in found)
 
 
 def findings_markdown(results: Results) -> str:
@@ -169,25 +179,58 @@ def _value_baseline_findings(results: Results) -> list[str]:
     return lines
 
 
-def table_cells(text: str) -> dict[tuple, str]:
-    """Every body cell of the markdown tables in ``text``, keyed by (the table header's first cell,
-    occurrence of tables with that first cell, row label, column label): a table that gains a
-    column (a new method) keeps the keys of its other cells."""
-    cells: dict[tuple, str] = {}
+def _caption(line: str) -> str | None:
+    """What names the tables after ``line``: a heading's text, or a paragraph's leading **bold**
+    span (the numbers that follow it change with the results, the name does not)."""
+    if line.startswith("#"):
+        return line.lstrip("#").strip()
+    if line.startswith("**") and "**" in line[2:]:
+        return line[2:line.index("**", 2)]
+    return None
+
+
+def _row_labels(rows: list[tuple]) -> list[str]:
+    """A label per body row: its first cell, with the second cell's name (before any " (") where
+    the first repeats in the table (a failure table's outcome / class rows), numbered where even
+    that repeats."""
+    firsts = [r[0] for r in rows]
+    names = [r[0] if firsts.count(r[0]) == 1 or len(r) < 2 else f"{r[0]} / {r[1].split(' (')[0]}" for r in rows]
     seen: dict[str, int] = {}
-    header: tuple | None = None
+    labels = []
+    for name in names:
+        seen[name] = seen.get(name, 0) + 1
+        labels.append(name if names.count(name) == 1 else f"{name} #{seen[name]}")
+    return labels
+
+
+def table_cells(text: str) -> dict[tuple, str]:
+    """Every body cell of the markdown tables in ``text``, keyed by (the table's caption: the last
+    heading or bold-led paragraph above it, the header's first cell, occurrence of such tables under
+    that caption, row label, column label). A table that gains a column (a new method) keeps the
+    keys of its other cells, and tables added under other captions shift no keys."""
+    cells: dict[tuple, str] = {}
+    seen: dict[tuple, int] = {}
+    caption = ""
+    tables: list[tuple[tuple, tuple, list[tuple]] | None] = []  # (table key, header, body rows)
     for line in text.splitlines():
         line = line.strip()
         if not line.startswith("|"):
-            header = None
+            caption = _caption(line) or caption
+            tables.append(None)  # the table before this line, if any, has ended
             continue
         row = tuple(c.strip() for c in line.strip("|").split("|"))
-        if header is None:
-            header = row
-            seen[header[0]] = seen.get(header[0], 0) + 1
+        if not tables or tables[-1] is None:
+            seen[(caption, row[0])] = seen.get((caption, row[0]), 0) + 1
+            tables.append(((caption, row[0], seen[(caption, row[0])]), row, []))
         elif not all(set(c) <= set("-: ") for c in row):
+            tables[-1][2].append(row)
+    for table in tables:
+        if table is None:
+            continue
+        key, header, rows = table
+        for label, row in zip(_row_labels(rows), rows):
             for col, cell in zip(header[1:], row[1:]):
-                cells[(header[0], seen[header[0]], row[0], col)] = cell
+                cells[key + (label, col)] = cell
     return cells
 
 
@@ -204,5 +247,5 @@ def lost_cells(old: str, new: str) -> list[str]:
         if cell in ("", "–", "not yet", "not evaluated yet"):  # nothing measured there to lose
             continue
         if key not in after or _absent(after[key]) > _absent(cell):
-            lost.append(f"{key[2]} / {key[3]}")
+            lost.append(f"{key[3]} / {key[4]}")
     return lost
