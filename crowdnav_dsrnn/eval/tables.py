@@ -211,23 +211,22 @@ def table_cells(text: str) -> dict[tuple, str]:
     cells: dict[tuple, str] = {}
     seen: dict[tuple, int] = {}
     caption = ""
-    tables: list[tuple[tuple, tuple, list[tuple]] | None] = []  # (table key, header, body rows)
+    tables: list[tuple[tuple, tuple, list[tuple]]] = []  # (table key, header, body rows)
+    in_table = False
     for line in text.splitlines():
         line = line.strip()
         if not line.startswith("|"):
             caption = _caption(line) or caption
-            tables.append(None)  # the table before this line, if any, has ended
+            in_table = False
             continue
         row = tuple(c.strip() for c in line.strip("|").split("|"))
-        if not tables or tables[-1] is None:
+        if not in_table:
+            in_table = True
             seen[(caption, row[0])] = seen.get((caption, row[0]), 0) + 1
             tables.append(((caption, row[0], seen[(caption, row[0])]), row, []))
         elif not all(set(c) <= set("-: ") for c in row):
             tables[-1][2].append(row)
-    for table in tables:
-        if table is None:
-            continue
-        key, header, rows = table
+    for key, header, rows in tables:
         for label, row in zip(_row_labels(rows), rows):
             for col, cell in zip(header[1:], row[1:]):
                 cells[key + (label, col)] = cell
