@@ -150,6 +150,26 @@ def test_progress_shaping_and_action_clipping():
     assert reward < 0
 
 
+def test_time_penalty_is_an_extra_term_on_every_step_and_off_by_default():
+    assert load_sim_config("group10").reward.time_penalty == 0.0  # the paper's reward
+    sim = hand_sim(reward={"time_penalty": 0.1})
+    # Progress: the paper's term, plus the option's -0.1.
+    place(sim, robot=(0.0, 0.0), goal=(5.0, 0.0))
+    reward, _, _, outcome, terms = step(sim, (1.0, 0.0))
+    assert outcome == "running"
+    assert nonzero(terms) == {"progress": pytest.approx(0.5), "time": pytest.approx(-0.1)}
+    assert reward == pytest.approx(0.4)
+    # Discomfort, standing still: the same extra term.
+    place(sim, robot=(0.0, 0.0), goal=(5.0, 0.0), human=(0.7, 0.0))
+    reward, *_, terms = step(sim, STILL)
+    assert nonzero(terms) == {"discomfort": pytest.approx(-0.375), "time": pytest.approx(-0.1)}
+    # The last step pays it too, beside the success reward.
+    place(sim, robot=(0.0, 0.0), goal=(0.4, 0.0))
+    reward, terminated, _, outcome, terms = step(sim, (1.0, 0.0))
+    assert (outcome, terminated) == ("success", True)
+    assert reward == pytest.approx(9.9)
+
+
 def test_timeout_truncates_at_the_time_limit():
     sim = hand_sim()
     place(sim, robot=(0.0, 0.0), goal=(5.0, 0.0))
@@ -383,6 +403,7 @@ def test_batch_of_16_equals_16_single_envs():
     ("humans.v_pref", -1.0, r"humans.v_pref must be in \(0, inf\)"),
     ("humans.radius_range", (0.5, 0.3), r"humans.radius_range\[1\] must be in \[0.5, inf\)"),
     ("humans.orca.time_horizon", 0.0, r"orca.time_horizon must be in \(0, inf\)"),
+    ("reward.time_penalty", -0.1, r"reward.time_penalty must be in \[0, inf\)"),
 ])
 def test_impossible_configs_are_rejected_naming_the_field_and_range(path, value, message):
     data = to_dict(load_sim_config("fov360"))

@@ -155,7 +155,7 @@ class BatchCrowdSim:
     def load_state_dict(self, saved: dict[str, Any]) -> None:
         """Inverse of :meth:`state_dict` (arrays, or anything ``np.array`` copies, e.g. CPU
         tensors). A state without ``sensing`` (saved before the sensing model existed) keeps the
-        current sensing state."""
+        current sensing state; one with fewer reward terms gets the new ones at 0."""
         for name, value in saved["state"].items():
             setattr(self.state, name, np.array(value, copy=True))
         for name, value in saved["memory"].items():
@@ -164,7 +164,10 @@ class BatchCrowdSim:
             setattr(self.sensing, name, np.array(value, copy=True))
         self.outcome = np.array(saved["outcome"], copy=True)
         self.min_dist = np.array(saved["min_dist"], copy=True)
-        self.reward_terms = np.array(saved["reward_terms"], copy=True)
+        terms = np.array(saved["reward_terms"], copy=True)
+        # A state saved before a reward term existed holds fewer columns; the new ones were 0.
+        self.reward_terms = np.zeros((terms.shape[0], len(K.REWARD_TERMS)))
+        self.reward_terms[:, :terms.shape[1]] = terms
         self._reward = np.array(saved["reward"], copy=True)
         self._obs = {k: np.array(v, copy=True) for k, v in saved["obs"].items()}
         frames = saved.get("frames", {})

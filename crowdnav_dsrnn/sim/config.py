@@ -195,6 +195,12 @@ class RewardConfig:
     """Unicycle and diff-drive: -factor * dtheta^2 every step (dtheta = rotation of the step)."""
     back_penalty_factor: float = 2.0
     """Unicycle and diff-drive: -factor * |v| when the speed is negative."""
+    time_penalty: float = 0.0
+    """Our option, not the paper's: -time_penalty on every step, on top of the terms above. 0 (the
+    default) is the paper's reward, which pays for time only through the discount."""
+
+    def __post_init__(self) -> None:
+        _require("reward.time_penalty", self.time_penalty, open_low=False)
 
 
 @dataclass(frozen=True)

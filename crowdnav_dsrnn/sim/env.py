@@ -67,7 +67,8 @@ class CrowdSimEnv(gym.Env):
 
     **Reward** (eq. 1): -20 on collision (d_min < 0); 2.5 (d_min - 0.25) when 0 < d_min < 0.25;
     +10 when the goal is within the robot radius; otherwise 2 (d_goal[t-1] - d_goal[t]).
-    Unicycle adds -2 dtheta^2 and -2 |v| when v < 0. ``info["reward_terms"]`` holds each term.
+    Unicycle adds -2 dtheta^2 and -2 |v| when v < 0; ``reward.time_penalty`` (our option, default 0)
+    subtracts a constant every step. ``info["reward_terms"]`` holds each term.
 
     **Start**: FoV env, robot start and goal uniform in [-6, 6]^2 at least 6 m apart, humans on
     the radius-6 circle (with noise) aiming at the opposite point; Group env, static circle

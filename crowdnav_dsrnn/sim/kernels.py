@@ -29,7 +29,7 @@ from crowdnav_dsrnn.sim.orca import compute_new_velocity
  P_ORCA_TH, P_ORCA_INFLATE, P_ORCA_RESP, P_RW_SUCCESS, P_RW_COLLISION, P_RW_TIMEOUT,
  P_RW_DISC_DIST, P_RW_DISC_FACTOR, P_RW_POT, P_RW_SPIN, P_RW_BACK, P_MIN_SPEED, P_MAX_OMEGA,
  P_ACC_V, P_ACC_OMEGA, P_GOAL_R, P_FID_GROUP, P_FID_FIRST_GOALS, P_FID_REDRAWS, P_FID_TIMEOUT,
- P_FID_SAMPLED, P_H_PREF_VPREF, NUM_PARAMS) = range(57)
+ P_FID_SAMPLED, P_H_PREF_VPREF, P_RW_TIME, NUM_PARAMS) = range(58)
 
 SCENARIO_FOV = 0
 SCENARIO_GROUP = 1
@@ -48,8 +48,8 @@ TIMEOUT = 3
 OUTCOME_NAMES = ("running", "success", "collision", "timeout")
 
 # Reward terms (columns of the per-step reward-term array); they sum to the reward.
-REWARD_TERMS = ("success", "collision", "timeout", "discomfort", "progress", "spin", "backward")
-T_SUCCESS, T_COLLISION, T_TIMEOUT, T_DISCOMFORT, T_PROGRESS, T_SPIN, T_BACK = range(7)
+REWARD_TERMS = ("success", "collision", "timeout", "discomfort", "progress", "spin", "backward", "time")
+T_SUCCESS, T_COLLISION, T_TIMEOUT, T_DISCOMFORT, T_PROGRESS, T_SPIN, T_BACK, T_TIME = range(8)
 
 _MAX_TRIES = 1000
 
@@ -102,6 +102,7 @@ def pack_params(cfg: SimConfig) -> np.ndarray:
     p[P_RW_POT] = rw.potential_factor
     p[P_RW_SPIN] = rw.spin_penalty_factor
     p[P_RW_BACK] = rw.back_penalty_factor
+    p[P_RW_TIME] = rw.time_penalty
     p[P_MIN_SPEED] = r.min_speed
     p[P_MAX_OMEGA] = r.max_angular_speed
     p[P_ACC_V] = r.max_linear_accel
@@ -857,6 +858,7 @@ def step_batch(p, active_env, actions, rng, r_pos, r_vel, r_theta, r_speed, r_om
             out_terms[i, T_SPIN] = -p[P_RW_SPIN] * dth * dth
             if new_speed < 0.0:
                 out_terms[i, T_BACK] = -p[P_RW_BACK] * abs(new_speed)
+        out_terms[i, T_TIME] = -p[P_RW_TIME]
         total = 0.0
         for k in range(n_terms):
             total += out_terms[i, k]
