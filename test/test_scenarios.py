@@ -316,3 +316,41 @@ def test_preferred_speed_of_a_lone_human(preferred_speed):
 def test_preferred_speed_is_checked():
     with pytest.raises(ValueError, match="preferred_speed"):
         from_dict(SimConfig, {"humans": {"preferred_speed": "fast"}})
+
+
+def test_overtakers_start_behind_the_robot_and_walk_past_its_goal():
+    # Our option humans.overtakers: human 0 starts 2-5 m behind the robot's start, within 0.5 m
+    # of its line, aims 0.5-2 m past its goal and walks at 1.3-2.0 m/s; the others cross the circle.
+    cfg = load_sim_config("fov360_overtakers")
+    assert cfg.humans.overtakers == 1
+    sim = reset_batch(cfg, SEEDS)
+    s = sim.state
+    line = s.robot_goal - s.robot_pos
+    u = line / np.linalg.norm(line, axis=1, keepdims=True)
+    n = np.stack([-u[:, 1], u[:, 0]], axis=1)
+
+    def along(point, origin):
+        rel = point - origin
+        return (rel * u).sum(axis=1), (rel * n).sum(axis=1)
+
+    behind, side = along(s.human_pos[:, 0], s.robot_pos)
+    assert np.all((behind >= -5.0) & (behind <= -2.0)) and np.all(np.abs(side) <= 0.5)
+    past, side = along(s.human_goal[:, 0], s.robot_goal)
+    assert np.all((past >= 0.5) & (past <= 2.0)) and np.all(np.abs(side) <= 0.5)
+    assert np.all((s.human_v_pref[:, 0] >= 1.3) & (s.human_v_pref[:, 0] <= 2.0))
+    np.testing.assert_array_equal(s.human_goal[:, 1:], -s.human_pos[:, 1:])  # crossers
+    # Alone, an overtaker walks at its own v_pref, faster than the robot.
+    alone = dataclasses.replace(cfg, humans=dataclasses.replace(cfg.humans, num_humans=1))
+    sim = reset_batch(alone, SEEDS[:50])
+    vpref = sim.state.human_v_pref[:, 0].copy()
+    sim.step(np.zeros((50, 2)))
+    np.testing.assert_allclose(np.linalg.norm(sim.state.human_vel[:, 0], axis=-1), vpref, rtol=1e-6)
+
+
+def test_overtakers_are_checked_and_off_by_default():
+    assert load_sim_config("fov360").humans.overtakers == 0
+    assert load_sim_config("fov360_fast_humans").humans.overtakers == 0
+    with pytest.raises(ValueError, match="needs humans.preferred_speed 'v_pref'"):
+        from_dict(SimConfig, {"humans": {"overtakers": 1}})
+    with pytest.raises(ValueError, match=r"humans.overtakers must be in \[0, 5\]"):
+        from_dict(SimConfig, {"humans": {"overtakers": 6, "preferred_speed": "v_pref"}})

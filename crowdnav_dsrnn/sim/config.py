@@ -136,6 +136,17 @@ class HumanConfig:
     in four of the five ETH/UCY scenes, results/real/walking_speeds.json)."""
     start_noise: float = 0.5
     """Start (and goal) noise: U(-start_noise, start_noise) * v_pref per axis (m)."""
+    overtakers: int = 0
+    """Our option (FoV env; the others ignore it): the first ``overtakers`` humans of an episode
+    start ``overtaker_gap_range`` behind the robot's start, within 0.5 m of its line to the goal,
+    and walk to 0.5-2 m past its goal at a speed drawn from ``overtaker_speed_range``; after that
+    they choose goals as every human. They ignore the robot as every human does: the recorded
+    walkers who catch the robot from behind (results/NOTES.md, issue 17). Needs
+    ``preferred_speed: v_pref``. 0 (the default) is the paper's crowd."""
+    overtaker_speed_range: tuple[float, float] = (1.3, 2.0)
+    """Uniform range of an overtaker's v_pref (m/s)."""
+    overtaker_gap_range: tuple[float, float] = (2.0, 5.0)
+    """Uniform range of how far behind the robot's start an overtaker starts (m)."""
     goal_change_interval: float = 5.0
     """Every this many seconds each moving human may change goal."""
     goal_change_chance: float = 0.25
@@ -164,7 +175,7 @@ class HumanConfig:
             raise ValueError("humans.num_humans and humans.slots must be >= 0")
         for name in ("radius", "v_pref", "goal_change_interval"):
             _require(f"humans.{name}", getattr(self, name))
-        for name in ("radius_range", "v_pref_range"):
+        for name in ("radius_range", "v_pref_range", "overtaker_speed_range", "overtaker_gap_range"):
             lo, hi = getattr(self, name)
             _require(f"humans.{name}[0]", lo)
             _require(f"humans.{name}[1]", hi, lo, open_low=False)
@@ -173,6 +184,11 @@ class HumanConfig:
             raise ValueError(f"humans.preferred_speed must be 'unit' or 'v_pref', got {self.preferred_speed!r}")
         for name in ("goal_change_chance", "end_goal_change_chance"):
             _require(f"humans.{name}", getattr(self, name), 0.0, 1.0, open_low=False)
+        fewest = self.num_humans_range[0] if self.num_humans_range is not None else self.num_humans
+        _require("humans.overtakers", self.overtakers, 0, fewest, open_low=False)
+        if self.overtakers and self.preferred_speed != "v_pref":
+            raise ValueError("humans.overtakers needs humans.preferred_speed 'v_pref' (with 'unit' every human "
+                             "walks at about 1 m/s, the robot's speed, and none overtakes)")
 
 
 @dataclass(frozen=True)

@@ -29,7 +29,8 @@ from crowdnav_dsrnn.sim.orca import compute_new_velocity
  P_ORCA_TH, P_ORCA_INFLATE, P_ORCA_RESP, P_RW_SUCCESS, P_RW_COLLISION, P_RW_TIMEOUT,
  P_RW_DISC_DIST, P_RW_DISC_FACTOR, P_RW_POT, P_RW_SPIN, P_RW_BACK, P_MIN_SPEED, P_MAX_OMEGA,
  P_ACC_V, P_ACC_OMEGA, P_GOAL_R, P_FID_GROUP, P_FID_FIRST_GOALS, P_FID_REDRAWS, P_FID_TIMEOUT,
- P_FID_SAMPLED, P_H_PREF_VPREF, P_RW_TIME, NUM_PARAMS) = range(58)
+ P_FID_SAMPLED, P_H_PREF_VPREF, P_RW_TIME, P_OVERTAKERS, P_OT_V_LO, P_OT_V_HI, P_OT_GAP_LO, P_OT_GAP_HI,
+ NUM_PARAMS) = range(63)
 
 SCENARIO_FOV = 0
 SCENARIO_GROUP = 1
@@ -115,6 +116,9 @@ def pack_params(cfg: SimConfig) -> np.ndarray:
     p[P_FID_TIMEOUT] = 1.0 if f.timeout else 0.0
     p[P_FID_SAMPLED] = 1.0 if f.sampled_collisions else 0.0
     p[P_H_PREF_VPREF] = 1.0 if h.preferred_speed == "v_pref" else 0.0
+    p[P_OVERTAKERS] = h.overtakers
+    p[P_OT_V_LO], p[P_OT_V_HI] = h.overtaker_speed_range
+    p[P_OT_GAP_LO], p[P_OT_GAP_HI] = h.overtaker_gap_range
     return p
 
 
@@ -256,6 +260,34 @@ def _spawn_circle_crosser(p, rng, i, j, r_pos, r_goal, h_pos, h_vel, h_goal, h_r
 
 
 @njit(cache=True)
+def _spawn_overtaker(p, rng, i, j, r_pos, r_goal, h_pos, h_vel, h_goal, h_radius, h_vpref, h_present, h_static):
+    """Human j (``humans.overtakers``) starts behind the robot's start, within 0.5 m of its line to
+    the goal, and aims 0.5-2 m past the robot's goal at its own fast v_pref; the start keeps the
+    discomfort distance to the robot and humans 0..j-1."""
+    _sample_attributes(p, rng, i, j, h_radius, h_vpref)
+    h_vpref[i, j] = rng_range(rng, i, p[P_OT_V_LO], p[P_OT_V_HI])
+    dx = r_goal[i, 0] - r_pos[i, 0]
+    dy = r_goal[i, 1] - r_pos[i, 1]
+    norm = max(math.hypot(dx, dy), 1e-9)
+    ux = dx / norm
+    uy = dy / norm
+    px = r_pos[i, 0]
+    py = r_pos[i, 1]
+    for _ in range(_MAX_TRIES):
+        back = rng_range(rng, i, p[P_OT_GAP_LO], p[P_OT_GAP_HI])
+        side = rng_range(rng, i, -0.5, 0.5)
+        px = r_pos[i, 0] - ux * back - uy * side
+        py = r_pos[i, 1] - uy * back + ux * side
+        if _clear_of_agents(p, i, j, px, py, r_pos, r_goal, h_pos, h_goal, h_radius, h_present):
+            break
+    past = rng_range(rng, i, 0.5, 2.0)
+    side = rng_range(rng, i, -0.5, 0.5)
+    _start_crosser(i, j, px, py, h_pos, h_vel, h_goal, h_present, h_static)
+    h_goal[i, j, 0] = r_goal[i, 0] + ux * past - uy * side
+    h_goal[i, j, 1] = r_goal[i, 1] + uy * past + ux * side
+
+
+@njit(cache=True)
 def _largest_human_radius(p):
     """The largest radius a human can have: the reference's margins around rings are multiples of it."""
     return p[P_R_HI] if p[P_RANDOMIZE] > 0.5 else p[P_H_RADIUS]
@@ -339,8 +371,12 @@ def _reset_fov(p, rng, i, n_h, r_pos, r_goal, h_pos, h_vel, h_goal, h_radius, h_
         if math.hypot(r_goal[i, 0] - r_pos[i, 0], r_goal[i, 1] - r_pos[i, 1]) >= p[P_ROBOT_GOAL_MIN]:
             break
     for j in range(n_h):
-        _spawn_circle_crosser(p, rng, i, j, r_pos, r_goal, h_pos, h_vel, h_goal, h_radius, h_vpref,
-                              h_present, h_static)
+        if j < p[P_OVERTAKERS]:
+            _spawn_overtaker(p, rng, i, j, r_pos, r_goal, h_pos, h_vel, h_goal, h_radius, h_vpref, h_present,
+                             h_static)
+        else:
+            _spawn_circle_crosser(p, rng, i, j, r_pos, r_goal, h_pos, h_vel, h_goal, h_radius, h_vpref,
+                                  h_present, h_static)
 
 
 @njit(cache=True)
