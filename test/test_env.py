@@ -414,3 +414,20 @@ def test_impossible_configs_are_rejected_naming_the_field_and_range(path, value,
     node[key] = list(value) if isinstance(value, tuple) else value
     with pytest.raises(ValueError, match=message):
         from_dict(SimConfig, data)
+
+
+def test_a_state_saved_with_fewer_reward_terms_resumes():
+    # Resume state written before the "time" term existed holds 7 columns; the new one starts at 0.
+    a = BatchCrowdSim(load_sim_config("fov90"), 4)
+    a.reset(seeds=[0, 1, 2, 3])
+    a.step(np.full((4, 2), 0.5))
+    saved = a.state_dict()
+    saved["reward_terms"] = saved["reward_terms"][:, :K.T_TIME]
+    b = BatchCrowdSim(load_sim_config("fov90"), 4)
+    b.load_state_dict(saved)
+    assert b.reward_terms.shape == (4, len(K.REWARD_TERMS))
+    np.testing.assert_array_equal(b.reward_terms[:, K.T_TIME], 0.0)
+    for _ in range(5):
+        ra = a.step(np.full((4, 2), 0.5))[1]
+        rb = b.step(np.full((4, 2), 0.5))[1]
+        np.testing.assert_array_equal(ra, rb)
