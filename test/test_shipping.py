@@ -2,6 +2,7 @@
 
 import json
 import math
+import shutil
 
 import pytest
 import torch
@@ -291,3 +292,34 @@ def test_evaluate_shipped_runs_missing_or_stale_results_only(run_dir, tmp_path):
     data["model_global_step"] = -1                                                        # another checkpoint
     written.write_text(json.dumps(data))
     assert len(evaluate_shipped(shipped, results, episodes=4, progress=False)) == 1
+
+
+def test_export_can_revalidate_a_model_in_the_runs_own_crowds(run_dir, tmp_path):
+    from crowdnav_dsrnn.methods import load_method
+    from crowdnav_dsrnn.rl.rollout import run_episodes, summarize_episodes
+    from crowdnav_dsrnn.sim.config import load_sim_config
+
+    # A run whose simulator config differs from its experiment's (a sim.* override, here the view):
+    # --run-crowds plays the run's sim_config.yaml, --experiment only the named experiment.
+    other = tmp_path / "other_run"
+    other.mkdir()
+    sim = yaml.safe_load((run_dir / "sim_config.yaml").read_text())
+    sim["robot"]["fov_deg"] = 180.0
+    (other / "sim_config.yaml").write_text(yaml.safe_dump(sim))
+    (other / "config.yaml").write_text((run_dir / "config.yaml").read_text())
+    (other / "checkpoints").mkdir()
+    shutil.copyfile(run_dir / "checkpoints" / "last.pt", other / "checkpoints" / "last.pt")
+    w = export_run(other, tmp_path / "m.pt", checkpoint="last", revalidate_episodes=2, num_envs=2,
+                   on_run_crowds=True)
+    assert "run's" in json.loads((tmp_path / "m_selection.json").read_text())["crowds"]
+    method = load_method(other / "checkpoints" / "last.pt", load_sim_config(other / "sim_config.yaml"))
+    assert method.sim_config.robot.fov_deg == 180
+    seeds = range(REVALIDATION_SEED0, REVALIDATION_SEED0 + 2)
+    expected = summarize_episodes(run_episodes(method.policy, method.sim_config, seeds, num_envs=2, deterministic=True))
+    assert w["revalidation"] == pytest.approx(expected, nan_ok=True)
+    with pytest.raises(ValueError, match="give one"):
+        export_run(other, tmp_path / "n.pt", checkpoint="last", revalidate_episodes=2, experiment="fov360",
+                   on_run_crowds=True)
+    with pytest.raises(FileNotFoundError, match="--run-crowds needs a run directory"):
+        (other / "sim_config.yaml").unlink()
+        export_run(other, tmp_path / "n.pt", checkpoint="last", revalidate_episodes=2, on_run_crowds=True)

@@ -86,11 +86,31 @@ def revalidation_candidates(run_dir: Path, checkpoint: str) -> list[dict[str, An
     return sorted(candidates, key=lambda c: c["global_step"])
 
 
+def run_crowds(run_dir: str | Path) -> tuple[tuple[str, ...], list[Any]]:
+    """The crowds a training run validates among, as (names, simulator configs): the run's own
+    simulator config (``sim_config.yaml``, every ``sim.*`` override applied) as "simulated", then
+    each recorded scene of its config's ``replay_scenes``.
+
+    Raises FileNotFoundError for a directory without ``sim_config.yaml``."""
+    from crowdnav_dsrnn.sim.config import load_sim_config
+    from crowdnav_dsrnn.sim.replay import with_recorded_crowds
+
+    run_dir = Path(run_dir)
+    sim_path, cfg_path = run_dir / "sim_config.yaml", run_dir / "config.yaml"
+    if not sim_path.is_file():
+        raise FileNotFoundError(f"{sim_path} not found: --run-crowds needs a run directory written by crowdnav train")
+    cfg = (yaml.safe_load(cfg_path.read_text()) or {}) if cfg_path.is_file() else {}
+    scenes = tuple(cfg.get("replay_scenes") or ())
+    return ("simulated",) + scenes, with_recorded_crowds(load_sim_config(sim_path), scenes)
+
+
 def revalidate(candidates: list[dict[str, Any]], episodes: int, num_envs: int = 50,
-               progress: bool = True, experiment: str | None = None) -> list[dict[str, Any]]:
+               progress: bool = True, experiment: str | None = None,
+               crowds: tuple[tuple[str, ...], list[Any]] | None = None) -> list[dict[str, Any]]:
     """Play ``episodes`` deterministic episodes (seeds 100..) with every candidate, in each crowd
     the run trained among (its experiment, and the recorded scenes of ``replay_scenes``, pooled;
-    ``experiment`` given: in that experiment only, to put a model trained elsewhere beside a run);
+    ``experiment`` given: in that experiment only; ``crowds`` given (:func:`run_crowds`): in
+    those, the same for every candidate; the last two put a model trained elsewhere beside a run);
     adds "revalidation" (success / collision / timeout rates, nav time) to each, and with
     recorded scenes "revalidation_by_crowd" (the same per crowd: "simulated", then each scene, so
     that runs whose simulated crowds differ compare on the scenes they share), and returns them
@@ -108,15 +128,24 @@ def revalidate(candidates: list[dict[str, Any]], episodes: int, num_envs: int = 
     seeds = range(REVALIDATION_SEED0, REVALIDATION_SEED0 + episodes)
     for cand in tqdm(candidates, desc=f"re-validating on {episodes} episodes", unit="checkpoint", disable=not progress):
         # The one resolver, so that a value network plays with its planner as in the evaluation.
-        method = load_method(cand["path"], experiment)
         episodes_played, by_crowd = [], {}
-        scenes = training_scenes(method.meta) if experiment is None else ()
-        for name, config in zip(("simulated",) + scenes, with_recorded_crowds(method.sim_config, scenes)):
-            played = run_episodes(method.policy, config, seeds, num_envs=num_envs, deterministic=True)
+        if crowds is None:
+            method = load_method(cand["path"], experiment)
+            scenes = training_scenes(method.meta) if experiment is None else ()
+            names, configs = ("simulated",) + scenes, with_recorded_crowds(method.sim_config, scenes)
+            plays = [(method.policy, config) for config in configs]
+        else:
+            names, plays = crowds[0], []
+            for config in crowds[1]:
+                # Through the resolver, so the model keeps its own observation convention in each crowd.
+                method = load_method(cand["path"], config)
+                plays.append((method.policy, method.sim_config))
+        for name, (policy, config) in zip(names, plays):
+            played = run_episodes(policy, config, seeds, num_envs=num_envs, deterministic=True)
             by_crowd[name] = summarize_episodes(played)
             episodes_played += played
         cand["revalidation"] = summarize_episodes(episodes_played)
-        if scenes:
+        if len(names) > 1:
             cand["revalidation_by_crowd"] = by_crowd
     return sorted(candidates, key=revalidation_rank)
 
@@ -135,22 +164,28 @@ def _json_number(x: float) -> float | None:
 
 
 def export_run(run_dir: str | Path, out: str | Path, checkpoint: str = "best", revalidate_episodes: int = 0,
-               num_envs: int = 50, progress: bool = False, experiment: str | None = None) -> dict[str, Any]:
+               num_envs: int = 50, progress: bool = False, experiment: str | None = None,
+               on_run_crowds: bool = False) -> dict[str, Any]:
     """Write ``out`` (.pt) and its config / curve files from ``run_dir``; returns what was written.
 
     ``revalidate_episodes`` > 0 picks among the run's candidates on that many fresh validation
-    episodes (see the module docstring) and writes ``<name>_selection.json``."""
+    episodes (see the module docstring) and writes ``<name>_selection.json``; ``experiment`` or
+    ``on_run_crowds`` (the run's own crowds, :func:`run_crowds`) play them elsewhere than in each
+    checkpoint's training crowds."""
     from crowdnav_dsrnn.eval.curves import plot_training_curve
     from crowdnav_dsrnn.rl.checkpoint import export_model, load_policy
 
     run_dir, out = Path(run_dir), Path(out)
     if out.suffix != ".pt":
         raise ValueError(f"{out}: the model file must end in .pt")
+    if experiment is not None and on_run_crowds:
+        raise ValueError("--experiment and --run-crowds each choose where to re-validate: give one")
     ckpt = selected_checkpoint(run_dir, checkpoint)
     ranked = None
     if revalidate_episodes:
+        crowds = run_crowds(run_dir) if on_run_crowds else None
         ranked = revalidate(revalidation_candidates(run_dir, checkpoint), revalidate_episodes, num_envs, progress,
-                            experiment)
+                            experiment, crowds)
         ckpt = ranked[0]["path"]
     out.parent.mkdir(parents=True, exist_ok=True)
     export_model(ckpt, out)
@@ -179,6 +214,7 @@ def export_run(run_dir: str | Path, out: str | Path, checkpoint: str = "best", r
             "seeds": [REVALIDATION_SEED0, REVALIDATION_SEED0 + revalidate_episodes - 1],
             "picked_global_step": int(meta["global_step"]),
             **({"experiment": experiment} if experiment is not None else {}),
+            **({"crowds": f"the run's ({run_dir})"} if on_run_crowds else {}),
             "rule": "highest re-validation success, then lowest collision, then shortest navigation time, "
                     "then the earlier step",
             "candidates": [{"global_step": c["global_step"], "checkpoint": str(c["path"]),
@@ -310,7 +346,8 @@ def evaluate_shipped(models: list[ShippedModel], results_dir: Path, episodes: in
 def main_export(args) -> int:
     try:
         w = export_run(args.run, args.out, args.checkpoint, revalidate_episodes=args.revalidate,
-                       num_envs=args.num_envs, progress=not args.no_progress, experiment=args.experiment)
+                       num_envs=args.num_envs, progress=not args.no_progress, experiment=args.experiment,
+                       on_run_crowds=args.run_crowds)
     except (FileNotFoundError, ValueError) as exc:
         print(f"crowdnav export: {exc}")
         return 2
@@ -348,4 +385,8 @@ def add_export_arguments(parser) -> None:
     parser.add_argument("--experiment", help="re-validate in this experiment (name or YAML) instead of the "
                         "checkpoints' training crowds, e.g. to measure a model from another run on this run's "
                         "validation episodes (with --checkpoint PATH)")
+    parser.add_argument("--run-crowds", action="store_true",
+                        help="re-validate in the run's own crowds (its sim_config.yaml and recorded scenes) "
+                        "instead of the checkpoints' training crowds: a model from another run beside this "
+                        "run's candidates on the same episodes (with --checkpoint PATH)")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
