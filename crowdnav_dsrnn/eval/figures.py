@@ -101,35 +101,47 @@ def plot_fig7(experiment: str, cases: list[int], out_png: Path, models_dir: Path
 
 def plot_training_curves(models: list[ShippedModel], out_png: Path) -> Path | None:
     """Validation success and collision rate vs env steps of every shipped model with a training
-    curve, the shipped step marked; None if none has one."""
+    curve, the shipped step marked, each named by its file in a legend below the panels; None if
+    none has one."""
     from crowdnav_dsrnn.eval.curves import read_progress
 
-    runs = [m for m in models if m.progress is not None]
-    if not runs:
-        return None
-    plt = pyplot()
-    fig, axes = plt.subplots(1, 2, figsize=(11, 4))
-    for m in runs:
+    curves = []
+    for m in models:
+        if m.progress is None:
+            continue
         c = read_progress(m.progress)
         pts = [(s / 1e6, v, col) for s, v, col in zip(c["global_step"], c["val_success_rate"], c["val_collision_rate"])
                if not math.isnan(v)]
-        if not pts:
-            continue
+        if pts:
+            curves.append((m, pts))
+    if not curves:
+        return None
+    plt = pyplot()
+    ncol = 4
+    rows = math.ceil(len(curves) / ncol)
+    legend_in = 0.16 * rows + 0.2
+    fig, axes = plt.subplots(1, 2, figsize=(12, 4.2 + legend_in))
+    colors = plt.get_cmap("tab20").colors
+    for k, (m, pts) in enumerate(curves):
         steps, succ, coll = zip(*pts)
-        style = "-" if m.kind == "dsrnn" else "--"
-        label = f"{METHOD_LABELS[m.kind]} {m.train_experiment}"
-        line, = axes[0].plot(steps, succ, style, lw=1.3, label=label)
-        axes[1].plot(steps, coll, style, lw=1.3, color=line.get_color(), label=label)
+        # 20 colours x 3 line styles tell up to 60 models apart (the legend names each by its file).
+        style = ("-", "--", ":")[(k // len(colors)) % 3]
+        color = colors[k % len(colors)]
+        label = Path(m.file).stem
+        axes[0].plot(steps, succ, style, lw=1.2, color=color, label=label)
+        axes[1].plot(steps, coll, style, lw=1.2, color=color)
         if m.validation:
-            axes[0].plot(m.global_step / 1e6, m.validation["success_rate"], "*", ms=11, color=line.get_color())
-            axes[1].plot(m.global_step / 1e6, m.validation["collision_rate"], "*", ms=11, color=line.get_color())
+            axes[0].plot(m.global_step / 1e6, m.validation["success_rate"], "*", ms=10, color=color)
+            axes[1].plot(m.global_step / 1e6, m.validation["collision_rate"], "*", ms=10, color=color)
     for ax, name in zip(axes, ("validation success rate", "validation collision rate")):
         ax.set_xlabel("environment steps (millions)")
         ax.set_ylabel(name)
         ax.set_ylim(0, 1)
         ax.grid(alpha=0.3)
-    axes[0].legend(fontsize=8, loc="lower right")
+    handles, labels = axes[0].get_legend_handles_labels()
+    fig.legend(handles, labels, loc="lower center", ncol=ncol, fontsize=7, frameon=False)
     fig.suptitle("Training: validation (100 episodes, seeds 0..99) of every shipped model; * = shipped checkpoint",
                  fontsize=10)
-    fig.tight_layout()
+    height = 4.2 + legend_in
+    fig.tight_layout(rect=(0, legend_in / height, 1, 0.96))
     return save_figure(fig, out_png, 110)
