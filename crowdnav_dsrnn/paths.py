@@ -63,7 +63,11 @@ DEFAULT_MODEL = "dsrnn_fov360_anneal.pt"
 
 
 class ModelNotFoundError(FileNotFoundError):
-    """A model (checkpoint) name that names no file."""
+    """A model (checkpoint) name that names no file; ``tried`` holds every path looked at."""
+
+    def __init__(self, message: str, tried: tuple[Path, ...] = ()) -> None:
+        super().__init__(message)
+        self.tried = tuple(tried)
 
 
 def resolve_model(model: str | os.PathLike) -> Path:
@@ -90,5 +94,6 @@ def resolve_model(model: str | os.PathLike) -> Path:
     raise ModelNotFoundError(
         f"model file not found: {' or '.join(str(p) for p in tried)}. Train a model (`crowdnav train`) "
         f"and export it to models/{DEFAULT_MODEL}, or set the policy node's `model` parameter to a "
-        f"checkpoint path or to a baseline name."
+        f"checkpoint path or to a baseline name.",
+        tuple(tried),
     )

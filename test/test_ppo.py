@@ -361,6 +361,11 @@ def test_a_velocity_network_warm_starts_from_one_without_and_computes_the_same(t
         export_model(tmp_path / name, tmp_path / name)
     assert "network.human_velocity" in read_shipped_model(tmp_path / "velocity.pt").training
     assert "velocit" not in read_shipped_model(tmp_path / "plain.pt").training
+    # A missing start names the field and where it looked, not the policy node's parameter.
+    from crowdnav_dsrnn.paths import ModelNotFoundError
+    with pytest.raises(ModelNotFoundError, match=r"init_from no_such_start.pt: no such checkpoint") as missing:
+        warm_start(new, "no_such_start.pt", skip=(), device=torch.device("cpu"))
+    assert "policy node" not in str(missing.value) and missing.value.tried
     # A network of another shape is still refused.
     with pytest.raises(ValueError, match="not the same network"):
         warm_start(build_network(NetworkConfig(kind=kind, human_velocity=True, **dict(TINY, node_rnn_size=8))),

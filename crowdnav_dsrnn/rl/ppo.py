@@ -726,9 +726,14 @@ def warm_start(policy: Policy, source: str | os.PathLike, skip: Sequence[str], d
     with a prefix in ``skip``; returns the names copied. Shapes must match (same network config),
     except that a ``human_velocity`` network starts from one without it with zero weight on the
     velocity (:func:`~crowdnav_dsrnn.rl.networks.with_velocity_columns`)."""
-    from crowdnav_dsrnn.paths import resolve_model
+    from crowdnav_dsrnn.paths import ModelNotFoundError, resolve_model
 
-    path = resolve_model(str(source))
+    try:
+        path = resolve_model(str(source))
+    except ModelNotFoundError as exc:
+        raise ModelNotFoundError(f"init_from {source}: no such checkpoint ({' or '.join(map(str, exc.tried))}); give "
+                                 "a checkpoint path or a file under models/ (`crowdnav export` writes one)",
+                                 exc.tried) from None
     weights = dict(load_checkpoint(path, device)["model"])
     own = policy.state_dict()
     for k in own:
