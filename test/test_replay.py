@@ -762,6 +762,11 @@ def test_a_model_trained_among_a_scene_is_marked_seen_there_and_listed_as_a_real
     row = next(line for line in real_crowds_markdown(results).splitlines() if line.startswith("| zara2 |"))
     met = mine["success_rate"] >= 0.90 and mine["collision_rate"] <= 0.05
     assert "0.500 / 0.500" in row and row.endswith("| yes |" if met else "| no |")
+    # An ORCA-only model beside it that meets the goal is named in the verdict.
+    (results / "real" / "zara2" / "dsrnn_fov360.json").write_text(json.dumps(dict(orca_only, success_rate=0.96,
+                                                                                   collision_rate=0.04)))
+    row = next(line for line in real_crowds_markdown(results).splitlines() if line.startswith("| zara2 |"))
+    assert row.endswith(("| yes; DS-RNN (fov360): yes |" if met else "| no; DS-RNN (fov360): yes |"))
 
 
 def test_a_crowd_variant_compares_with_the_models_of_the_experiment_it_varies():

@@ -290,14 +290,21 @@ def _held_out_lines(results: dict[tuple[str, str], dict[str, Any]]) -> list[str]
         for scene, r in mine.items():
             if scene in r["trained_among"]:
                 continue
-            cells = []
+            def meets(result):
+                return result["success_rate"] >= REAL_GOAL_SUCCESS and result["collision_rate"] <= REAL_GOAL_COLLISION
+
+            cells, met_by = [], []
             for base_name in bases:
                 base = results.get((scene, base_name))
-                cells.append(f"{base['success_rate']:.3f} / {base['collision_rate']:.3f}"
-                             if base is not None and base.get("episodes") == r["episodes"] else "not yet")
-            met = r["success_rate"] >= REAL_GOAL_SUCCESS and r["collision_rate"] <= REAL_GOAL_COLLISION
+                same_cases = base is not None and base.get("episodes") == r["episodes"]
+                cells.append(f"{base['success_rate']:.3f} / {base['collision_rate']:.3f}" if same_cases else "not yet")
+                if same_cases and meets(base):
+                    met_by.append(method_label(base_name))
+            verdict = "yes" if meets(r) else "no"
+            if met_by:
+                verdict += f"; {', '.join(met_by)}: yes"
             rows.append(f"| {scene} | {r['success_rate']:.3f} / {r['collision_rate']:.3f} | "
-                        + " | ".join(cells) + f" | {'yes' if met else 'no'} |")
+                        + " | ".join(cells) + f" | {verdict} |")
         if rows:
             labels = ", ".join(method_label(b) for b in bases)
             lines += ["", f"### {method_label(m)} on the scenes it never saw", "",

@@ -77,9 +77,11 @@ DEPLOYMENT_MODEL_FILES = ("dsrnn_turtlebot.pt", "dsrnn_turtlebot_perfect.pt", "d
 """Shipped models of the deployment experiment (not a paper experiment: their results are the
 deployment table's, :mod:`crowdnav_dsrnn.eval.deploy`)."""
 
-REAL_CROWD_MODEL_FILES = ("dsrnn_real_mix.pt", "dsrnn_real_mix_fast.pt", "dsrnn_real_mix_fast_anneal_lr1e-4.pt")
-"""Shipped models trained among recorded crowds as well as ORCA ones (issue 17; their results are
-the "Real crowds" table's, :mod:`crowdnav_dsrnn.eval.real_crowds`)."""
+REAL_CROWD_MODEL_FILES = ("dsrnn_real_mix.pt", "dsrnn_real_mix_fast.pt", "dsrnn_real_mix_fast_anneal_lr1e-4.pt",
+                          "dsrnn_fov360_overtakers_anneal.pt")
+"""Shipped models trained for recorded crowds (issue 17): among recorded crowds as well as ORCA
+ones, or (dsrnn_fov360_overtakers_anneal) among ORCA walkers who catch the robot from behind;
+their results are the "Real crowds" table's, :mod:`crowdnav_dsrnn.eval.real_crowds`."""
 
 SHIPPED_MODEL_FILES = (*dict.fromkeys(MODEL_FILES.values()), *BASE_MODEL_FILES, *STEP_MODEL_FILES,
                        *DEPLOYMENT_MODEL_FILES, *REAL_CROWD_MODEL_FILES)
