@@ -275,6 +275,11 @@ def _orca_only_models(results: dict[tuple[str, str], dict[str, Any]], experiment
     return []
 
 
+def _meets_real_goal(result: dict[str, Any]) -> bool:
+    """Whether an evaluation meets issue 17's goal (:data:`REAL_GOAL_SUCCESS`, :data:`REAL_GOAL_COLLISION`)."""
+    return result["success_rate"] >= REAL_GOAL_SUCCESS and result["collision_rate"] <= REAL_GOAL_COLLISION
+
+
 def _held_out_lines(results: dict[tuple[str, str], dict[str, Any]]) -> list[str]:
     """Each real-crowd model on the scenes it was not trained among, against the goal and beside the
     DS-RNN models of the same robot trained on ORCA crowds only (its experiment's model and that
@@ -290,17 +295,14 @@ def _held_out_lines(results: dict[tuple[str, str], dict[str, Any]]) -> list[str]
         for scene, r in mine.items():
             if scene in r["trained_among"]:
                 continue
-            def meets(result):
-                return result["success_rate"] >= REAL_GOAL_SUCCESS and result["collision_rate"] <= REAL_GOAL_COLLISION
-
             cells, met_by = [], []
             for base_name in bases:
                 base = results.get((scene, base_name))
                 same_cases = base is not None and base.get("episodes") == r["episodes"]
                 cells.append(f"{base['success_rate']:.3f} / {base['collision_rate']:.3f}" if same_cases else "not yet")
-                if same_cases and meets(base):
+                if same_cases and _meets_real_goal(base):
                     met_by.append(method_label(base_name))
-            verdict = "yes" if meets(r) else "no"
+            verdict = "yes" if _meets_real_goal(r) else "no"
             if met_by:
                 verdict += f"; {', '.join(met_by)}: yes"
             rows.append(f"| {scene} | {r['success_rate']:.3f} / {r['collision_rate']:.3f} | "

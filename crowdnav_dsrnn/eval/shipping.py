@@ -105,12 +105,12 @@ def run_crowds(run_dir: str | Path) -> tuple[tuple[str, ...], list[Any]]:
 
 
 def revalidate(candidates: list[dict[str, Any]], episodes: int, num_envs: int = 50,
-               progress: bool = True, experiment: str | None = None,
+               progress: bool = True,
                crowds: tuple[tuple[str, ...], list[Any]] | None = None) -> list[dict[str, Any]]:
     """Play ``episodes`` deterministic episodes (seeds 100..) with every candidate, in each crowd
     the run trained among (its experiment, and the recorded scenes of ``replay_scenes``, pooled;
-    ``experiment`` given: in that experiment only; ``crowds`` given (:func:`run_crowds`): in
-    those, the same for every candidate; the last two put a model trained elsewhere beside a run);
+    ``crowds`` given, as (names, simulator configs): in those, the same for every candidate, to
+    put a model trained elsewhere beside a run, :func:`run_crowds`);
     adds "revalidation" (success / collision / timeout rates, nav time) to each, and with
     recorded scenes "revalidation_by_crowd" (the same per crowd: "simulated", then each scene, so
     that runs whose simulated crowds differ compare on the scenes they share), and returns them
@@ -130,8 +130,8 @@ def revalidate(candidates: list[dict[str, Any]], episodes: int, num_envs: int = 
         # The one resolver, so that a value network plays with its planner as in the evaluation.
         episodes_played, by_crowd = [], {}
         if crowds is None:
-            method = load_method(cand["path"], experiment)
-            scenes = training_scenes(method.meta) if experiment is None else ()
+            method = load_method(cand["path"])
+            scenes = training_scenes(method.meta)
             names, configs = ("simulated",) + scenes, with_recorded_crowds(method.sim_config, scenes)
             plays = [(method.policy, config) for config in configs]
         else:
@@ -183,9 +183,12 @@ def export_run(run_dir: str | Path, out: str | Path, checkpoint: str = "best", r
     ckpt = selected_checkpoint(run_dir, checkpoint)
     ranked = None
     if revalidate_episodes:
-        crowds = run_crowds(run_dir) if on_run_crowds else None
+        from crowdnav_dsrnn.sim.config import load_sim_config
+
+        crowds = (run_crowds(run_dir) if on_run_crowds
+                  else (("simulated",), [load_sim_config(experiment)]) if experiment is not None else None)
         ranked = revalidate(revalidation_candidates(run_dir, checkpoint), revalidate_episodes, num_envs, progress,
-                            experiment, crowds)
+                            crowds)
         ckpt = ranked[0]["path"]
     out.parent.mkdir(parents=True, exist_ok=True)
     export_model(ckpt, out)
