@@ -45,7 +45,7 @@ from crowdnav_dsrnn.graph_monitor import monitor
 from crowdnav_dsrnn.graph_processes import (FASTDDS_PROFILES_ENV, GraphError, NodeProcesses, default_domain_id,
                                             write_fastdds_profile, write_params)
 from crowdnav_dsrnn.methods import load_method, method_source, with_model_convention
-from crowdnav_dsrnn.paths import DEFAULT_MODEL
+from crowdnav_dsrnn.paths import DEFAULT_MODEL, experiment_stem
 from crowdnav_dsrnn.sim.config import SimConfig, from_dict, load_sim_config, to_dict, with_fidelity
 
 DRAIN_S = 3.0
@@ -98,7 +98,7 @@ def run_graph(model: str = DEFAULT_MODEL, *, experiment: str | None = None, epis
     case_seeds(first_case, episodes)  # validates the range
     source = method_source(str(model))
     policy_param, trained = source.spec, source.sim_config
-    label = Path(experiment).stem if experiment else source.experiment
+    label = experiment_stem(experiment) if experiment else source.experiment
     if record is not None:
         # The simulator waits for the recorder (RECORD_START_TOPIC): a state published before the
         # recorder has matched its publisher would be missing from the bag, and the wait for the

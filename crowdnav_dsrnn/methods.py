@@ -18,10 +18,9 @@ from __future__ import annotations
 import dataclasses
 import os
 from dataclasses import dataclass, field
-from pathlib import Path
 from typing import Any
 
-from crowdnav_dsrnn.paths import resolve_model
+from crowdnav_dsrnn.paths import experiment_stem, resolve_model
 from crowdnav_dsrnn.policies import BASELINES, make_baseline
 from crowdnav_dsrnn.sim.config import SimConfig, from_dict, load_sim_config, to_dict, with_fidelity, with_sensing
 
@@ -50,16 +49,17 @@ class Method:
 
 
 def experiment_name(given: str | os.PathLike | SimConfig | None, checkpoint: dict[str, Any] | None) -> str:
-    """The name a method's experiment goes by in summaries: the stem of the ``given`` name or YAML
-    path; else (None) the stem of a checkpoint's training experiment (``model`` if its training
-    config names none), fov360 for a baseline (``checkpoint`` None); ``custom`` for a SimConfig."""
+    """The name a method's experiment goes by in summaries: the ``given`` name or YAML path
+    (:func:`~crowdnav_dsrnn.paths.experiment_stem`); else (None) a checkpoint's training experiment
+    (``model`` if its training config names none), fov360 for a baseline (``checkpoint`` None);
+    ``custom`` for a SimConfig."""
     if isinstance(given, SimConfig):
         return "custom"
     if given is not None:
-        return Path(str(given)).stem
+        return experiment_stem(given)
     if checkpoint is None:
         return "fov360"
-    return Path(str((checkpoint.get("config") or {}).get("experiment") or "model")).stem
+    return experiment_stem((checkpoint.get("config") or {}).get("experiment") or "model")
 
 
 def with_model_convention(trained: SimConfig, target: SimConfig) -> SimConfig:

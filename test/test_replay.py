@@ -7,6 +7,7 @@ scenes skip when ../shared/data/ethucy (or $CROWDNAV_ETHUCY_DIR) is missing.
 import csv
 import json
 import math
+import re
 import warnings
 
 import gymnasium as gym
@@ -412,6 +413,29 @@ def test_evaluate_cli_on_a_scene_with_orca(tmp_path, capsys):
     assert [r["seed"] for r in data["records"]] == [1000, 1001]
 
 
+def test_evaluate_cli_names_the_robots_experiment_and_the_models_training_scenes(street, tmp_path, capsys):
+    from crowdnav_dsrnn.paths import config_dir, experiment_stem, models_dir
+
+    # A name with a dot keeps it (was "fov360_robot_v1" for fov360_robot_v1.5).
+    assert experiment_stem("fov360_robot_v1.5") == "fov360_robot_v1.5"
+    assert experiment_stem("config/experiments/fov360_robot_v1.5.yaml") == "fov360_robot_v1.5"
+    assert experiment_stem("fov360") == "fov360"
+    out = tmp_path / "mix.json"
+    experiment = config_dir() / "experiments" / "fov360_robot_v1.5.yaml"
+    assert main(["evaluate", "--model", str(models_dir() / "dsrnn_real_mix_fast_anneal_lr1e-4.pt"), "--experiment",
+                 str(experiment), "--real-crowd", str(street), "--frame-step", "0.4", "--scale", "1",
+                 "--episodes", "2", "--num-envs", "2", "--out", str(out), "--quiet"]) == 0
+    data = json.loads(out.read_text())
+    assert data["robot_experiment"] == "fov360_robot_v1.5" and data["sim_config"]["robot"]["v_pref"] == 1.5
+    # As `crowdnav real-crowds` records it, so the report tells seen scenes from held-out ones.
+    assert data["trained_among"] == ["eth", "univ", "zara1"]
+    orca = tmp_path / "orca.json"
+    assert main(["evaluate", "--method", "orca", "--experiment", "fov360_robot_v1.5", "--real-crowd", str(street),
+                 "--frame-step", "0.4", "--scale", "1", "--episodes", "1", "--out", str(orca), "--quiet"]) == 0
+    data = json.loads(orca.read_text())
+    assert data["robot_experiment"] == "fov360_robot_v1.5" and "trained_among" not in data
+
+
 def test_evaluate_cli_names_a_missing_recording(tmp_path, capsys):
     code = main(["evaluate", "--method", "orca", "--real-crowd", str(tmp_path / "none.txt"), "--episodes", "1"])
     assert code == 2
@@ -499,6 +523,37 @@ def test_real_crowds_with_extended_tracks_is_its_own_evaluation(street, tmp_path
     row = next(line for line in table.splitlines() if line.startswith("| ORCA |") and "->" in line)
     assert (f"{plain['success_rate']:.2f} / {plain['collision_rate']:.2f} -> "
             f"{summary['success_rate']:.2f} / {summary['collision_rate']:.2f}") in row
+
+
+def test_speed_headroom_table_sets_each_faster_robot_beside_the_papers(street, tmp_path, monkeypatch, capsys):
+    from crowdnav_dsrnn.eval.real_crowds import real_crowds_markdown
+    from crowdnav_dsrnn.paths import config_dir
+    from crowdnav_dsrnn.sim.recordings import DATA_DIR_ENV
+
+    data = tmp_path / "data"
+    data.mkdir()
+    (data / SCENES["hotel"]).write_text(street.read_text())
+    monkeypatch.setenv(DATA_DIR_ENV, str(data))
+    results = tmp_path / "results"
+    assert main(["real-crowds", "--scenes", "hotel", "--methods", "orca", "--episodes", "3", "--results",
+                 str(results), "--quiet"]) == 0
+    fast = results / "levers" / "robot_v1.5" / "real" / "hotel" / "orca.json"
+    assert main(["evaluate", "--method", "orca", "--experiment", str(config_dir() / "experiments" / "fov360_robot_v1.5.yaml"),
+                 "--real-crowd", "hotel", "--episodes", "3", "--out", str(fast), "--quiet"]) == 0
+    paper = json.loads((results / "real" / "hotel" / "orca.json").read_text())
+    faster = json.loads(fast.read_text())
+    table = real_crowds_markdown(results)
+    assert "### Speed headroom" in table
+    rows = [line for line in table.splitlines() if re.match(r"\| ORCA \| \d\.\d \|", line)]
+    assert [row.split(" | ")[1] for row in rows] == ["1.0", "1.5"]
+    for row, r in zip(rows, (paper, faster)):
+        cell = f"{r['success_rate']:.3f} / {r['collision_rate']:.3f} / {r['timeout_rate']:.3f}"
+        assert cell in row
+        # Only hotel is measured here, and no model was trained among any scene: all are held out.
+        met = r["success_rate"] >= 0.90 and r["collision_rate"] <= 0.05
+        assert row.endswith("| yes |" if met else "| no (hotel) |")
+    fast.unlink()
+    assert "### Speed headroom" not in real_crowds_markdown(results)
 
 
 def test_walking_speeds_of_the_simulated_and_the_recorded_crowds(tmp_path, monkeypatch, capsys):

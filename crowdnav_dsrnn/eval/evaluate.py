@@ -242,13 +242,16 @@ def _among_real_crowd(args, resolved, experiment: str, extra: dict[str, Any]):
     """The method ``resolved`` re-resolved on its experiment's robot among the recorded crowd
     ``args.real_crowd``, the summary's experiment name, and its notes."""
     from crowdnav_dsrnn.methods import among_real_crowd
+    from crowdnav_dsrnn.rl.checkpoint import training_scenes
     from crowdnav_dsrnn.sim.recordings import ReplayConfig, resolve_source
 
     given = {"frame_step": args.frame_step, "frame_id_step": args.frame_id_step, "scale": args.scale,
              "extend_tracks": args.extend_tracks}
     replay = ReplayConfig(source=str(args.real_crowd), **{k: v for k, v in given.items() if v is not None})
     replayed = among_real_crowd(args.model or args.method, resolved, replay)
-    notes = {**extra, "robot_experiment": Path(experiment).stem, "real_crowd": str(resolve_source(replay))}
+    notes = {**extra, "robot_experiment": experiment, "real_crowd": str(resolve_source(replay))}
+    if trained_among := training_scenes(resolved.meta):
+        notes["trained_among"] = list(trained_among)
     return replayed, f"real-{replay.name}", notes
 
 

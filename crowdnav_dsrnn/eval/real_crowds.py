@@ -240,6 +240,7 @@ def real_crowds_markdown(results_dir: Path, figure: Path | None = None) -> str:
         lines.append(f"| {method_label(m)} | " + " | ".join(cells) + " |")
     lines += _held_out_lines(results)
     lines += _extended_lines(results_dir, results)
+    lines += _headroom_lines(results_dir, results)
     lines += _walking_speed_lines(results_dir)
     lines += _failures_lines(results_dir)
     if figure is not None:
@@ -359,6 +360,71 @@ def _extended_lines(results_dir: Path, results: dict[tuple[str, str], dict[str, 
                   "Success / collision, annotated tracks -> extended tracks:", "",
                   "| method, tracks annotated -> extended | " + " | ".join(scenes) + " |", "|---|" + "---|" * len(scenes), *rows]
     return lines
+
+
+HEADROOM_DIR = "levers/robot_v*"
+"""Evaluations on robots faster than the paper's (``crowdnav evaluate ... --experiment
+config/experiments/fov360_robot_v<V>.yaml --real-crowd <scene> --out
+results/levers/robot_v<V>/real/<scene>/<method>.json``), beside the 1.0 m/s ones in the report."""
+
+
+def _split_held_out(results: dict[tuple[str, str], dict[str, Any]]) -> list[str]:
+    """The scenes that no real-crowd model of ``results`` was trained among (the fixed split's
+    held-out scenes, config/train/real_mix.yaml); every scene without such a model."""
+    from crowdnav_dsrnn.sim.recordings import SCENES
+
+    seen = {s for r in results.values() for s in r.get("trained_among") or ()}
+    return [s for s in SCENES if s not in seen]
+
+
+def _headroom_lines(results_dir: Path, results: dict[tuple[str, str], dict[str, Any]]) -> list[str]:
+    """Each method of ``results/levers/robot_v*/real/`` at each top speed, beside itself on the
+    paper's 1.0 m/s robot (``results/real/``), against the goal on the split's held-out scenes."""
+    from crowdnav_dsrnn.sim.recordings import SCENES
+
+    by_speed: dict[float, dict[tuple[str, str], dict[str, Any]]] = {}
+    for folder in sorted(results_dir.glob(HEADROOM_DIR)):
+        for key, r in load_real_results(folder).items():
+            by_speed.setdefault(float(r["sim_config"]["robot"]["v_pref"]), {})[key] = r
+    if not by_speed:
+        return []
+    faster = {k for got in by_speed.values() for k in got}
+    scenes = [s for s in SCENES if any(k[0] == s for k in faster)]
+    held_out = [s for s in _split_held_out(results) if s in scenes]
+    paper = {k: r for k, r in results.items() if k[1] in {m for _, m in faster}
+             and float(r["sim_config"]["robot"]["v_pref"]) not in by_speed}
+    for key, r in paper.items():
+        by_speed.setdefault(float(r["sim_config"]["robot"]["v_pref"]), {})[key] = r
+    rows = []
+    for m in sorted({m for _, m in faster}, key=_table_order):
+        for speed in sorted(by_speed):
+            got = {scene: r for (scene, name), r in by_speed[speed].items() if name == m}
+            if not got:
+                continue
+            cells = []
+            for scene in scenes:
+                r = got.get(scene)
+                cells.append("not measured" if r is None else
+                             f"{r['success_rate']:.3f} / {r['collision_rate']:.3f} / {r['timeout_rate']:.3f}"
+                             + (" *seen*" if scene in (r.get("trained_among") or ()) else ""))
+            if any(s not in got for s in held_out):
+                verdict = "not measured"
+            else:
+                missed = [s for s in held_out if not _meets_real_goal(got[s])]
+                verdict = "yes" if not missed else f"no ({', '.join(missed)})"
+            rows.append(f"| {method_label(m)} | {speed:.1f} | " + " | ".join(cells) + f" | {verdict} |")
+    return ["", "### Speed headroom: the same cases on a faster robot", "",
+            "The paper's robot drives at up to 1.0 m/s, and the recorded people who walk into it from behind are "
+            "faster (results/NOTES.md). `crowdnav evaluate --method orca|--model M --experiment "
+            "config/experiments/fov360_robot_v<V>.yaml --real-crowd <scene> --episodes 500 --out "
+            "results/levers/robot_v<V>/real/<scene>/<method>.json` plays the same test cases on a robot capped at "
+            "V m/s (`robot.v_pref`, not the paper's robot); the models among them were trained on that robot "
+            "(config/train/*robot_v*.yaml) and are not shipped. Each row at 1.0 m/s is the method's entry "
+            f"above. Goal: success >= {REAL_GOAL_SUCCESS:.2f} and collision <= {REAL_GOAL_COLLISION:.2f} on the "
+            f"split's held-out scenes ({', '.join(held_out)}).", "",
+            "Success / collision / timeout:", "",
+            "| method | top speed (m/s) | " + " | ".join(scenes) + " | goal met on the held-out scenes |",
+            "|---|---|" + "---|" * len(scenes) + "---|", *rows]
 
 
 def _failures_lines(results_dir: Path) -> list[str]:
