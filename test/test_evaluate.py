@@ -145,7 +145,7 @@ def test_the_report_grid_has_one_home():
     files = registry.SHIPPED_MODEL_FILES
     assert len(files) == len(set(files)) and set(registry.MODEL_FILES.values()) <= set(files)
     assert set(registry.DEPLOYMENT_MODEL_FILES) <= set(files) and set(registry.BASE_MODEL_FILES) <= set(files)
-    assert set(registry.STEP_MODEL_FILES) <= set(files)
+    assert set(registry.STEP_MODEL_FILES) <= set(files) and set(registry.HEADROOM_MODEL_FILES) <= set(files)
     # Where a fine-tune took a model's place, the model's own results keep a name of their own.
     here = Path("results")
     assert registry.replaced_result_path(here, "dsrnn_fov180.pt", "dsrnn", "fov180") == here / "levers/fov180_lr4e-4_dsrnn.json"

@@ -418,9 +418,9 @@ def _headroom_lines(results_dir: Path, results: dict[tuple[str, str], dict[str, 
             "faster (results/NOTES.md). `crowdnav evaluate --method orca|--model M --experiment "
             "config/experiments/fov360_robot_v<V>.yaml --real-crowd <scene> --episodes 500 --out "
             "results/levers/robot_v<V>/real/<scene>/<method>.json` plays the same test cases on a robot capped at "
-            "V m/s (`robot.v_pref`, not the paper's robot); the models among them were trained on that robot "
-            "(config/train/*robot_v*.yaml) and are not shipped. Each row at 1.0 m/s is the method's entry "
-            f"above. Goal: success >= {REAL_GOAL_SUCCESS:.2f} and collision <= {REAL_GOAL_COLLISION:.2f} on the "
+            "V m/s (`robot.v_pref`, not the paper's robot). A model named robot_v<V> was trained on that robot "
+            "(config/train/*robot_v*.yaml); the others are played on it as they were trained. Each row at 1.0 m/s "
+            f"is the method's entry above. Goal: success >= {REAL_GOAL_SUCCESS:.2f} and collision <= {REAL_GOAL_COLLISION:.2f} on the "
             f"split's held-out scenes ({', '.join(held_out)}).", "",
             "Success / collision / timeout:", "",
             "| method | top speed (m/s) | " + " | ".join(scenes) + " | goal met on the held-out scenes |",

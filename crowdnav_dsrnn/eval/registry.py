@@ -83,8 +83,14 @@ REAL_CROWD_MODEL_FILES = ("dsrnn_real_mix.pt", "dsrnn_real_mix_fast.pt", "dsrnn_
 ones, or (dsrnn_fov360_overtakers_anneal) among ORCA walkers who catch the robot from behind;
 their results are the "Real crowds" table's, :mod:`crowdnav_dsrnn.eval.real_crowds`."""
 
+HEADROOM_MODEL_FILES = ("dsrnn_fov360_overtakers_robot_v1.5_anneal2.pt",)
+"""Shipped models of a robot faster than the paper's (issue 17's speed-headroom question; here
+``robot.v_pref`` 1.5 m/s against the paper's 1.0): not paper models, and not played on the paper's
+robot; their results are the "Speed headroom" table's (results/levers/robot_v*/real/,
+:mod:`crowdnav_dsrnn.eval.real_crowds`)."""
+
 SHIPPED_MODEL_FILES = (*dict.fromkeys(MODEL_FILES.values()), *BASE_MODEL_FILES, *STEP_MODEL_FILES,
-                       *DEPLOYMENT_MODEL_FILES, *REAL_CROWD_MODEL_FILES)
+                       *DEPLOYMENT_MODEL_FILES, *REAL_CROWD_MODEL_FILES, *HEADROOM_MODEL_FILES)
 """Every shipped model file, each once, in the order of the models table."""
 
 Results = dict[tuple[str, str], dict[str, Any]]

@@ -15,8 +15,8 @@ from typing import TYPE_CHECKING
 
 from crowdnav_dsrnn.eval.deploy import HOLONOMIC_MODELS
 from crowdnav_dsrnn.eval.registry import (
-    EXPERIMENT_LABELS, GROUP_EXPERIMENTS, METHOD_LABELS, METHODS, PAPER_NAV_TIME, REAL_CROWD_MODEL_FILES, VALUE_BASELINES,
-    Results, replaced_result_path,
+    EXPERIMENT_LABELS, GROUP_EXPERIMENTS, HEADROOM_MODEL_FILES, METHOD_LABELS, METHODS, PAPER_NAV_TIME,
+    REAL_CROWD_MODEL_FILES, VALUE_BASELINES, Results, replaced_result_path,
 )
 from crowdnav_dsrnn.paths import EXPERIMENTS
 
@@ -98,7 +98,10 @@ def models_markdown(models: list[ShippedModel], results: Results, link_prefix: s
                          + f"replaced in the grid by its fine-tune `models/{f.file}`; its own test results: " + ", ".join(
                 f"[{EXPERIMENT_LABELS[e]}]({link_prefix}{replaced_result_path(Path('results'), m.file, m.kind, e).as_posix()})"
                 for e in grid))
-        if m.training_scenes or m.file in REAL_CROWD_MODEL_FILES:
+        if m.file in HEADROOM_MODEL_FILES:
+            tests.append(f"[speed headroom table]({link_prefix}results/README.md"
+                         "#speed-headroom-the-same-cases-on-a-faster-robot)")
+        elif m.training_scenes or m.file in REAL_CROWD_MODEL_FILES:
             tests.append(f"[real crowds table]({link_prefix}results/README.md#real-crowds-ethucy)")
         elif not m.experiments and (not fine_tunes or m.stem in HOLONOMIC_MODELS):
             tests.append(f"[deployment table]({link_prefix}results/README.md"
