@@ -23,6 +23,7 @@ import yaml
 
 from crowdnav_dsrnn import launch_spec
 from crowdnav_dsrnn.methods import BASELINE_NAMES
+from crowdnav_dsrnn.sim.config import load_sim_config
 
 NODES = {spec.name: spec.module for spec in launch_spec.ALL_NODES}
 """Node name -> the module ``python -m`` runs (from :mod:`crowdnav_dsrnn.launch_spec`, as the launch files)."""
@@ -107,6 +108,13 @@ def write_params(path: Path, *, model: str, experiment: str, first_case: int, ep
                                                      REALTIME_PERCEPTION_INPUT_TIMEOUT)
     if model in BASELINE_NAMES:
         params["policy_node"]["experiment"] = experiment
+    # The simulated robot's limits are the experiment's own: the node's hardware caps
+    # (config/policy_node.yaml) are raised to them, never lowered, so the graph drives the robot the
+    # batched simulator drives (a 1.5 m/s robot is not capped at the default 1.0 m/s).
+    robot = load_sim_config(experiment).robot
+    node = params["policy_node"]
+    node["max_linear_speed"] = max(float(node["max_linear_speed"]), float(robot.v_pref))
+    node["max_angular_speed"] = max(float(node["max_angular_speed"]), float(robot.max_angular_speed))
     # The simulated T265's odometry frame is the world frame: keep it as the navigation frame.
     params["localization_node"].update(zero_on_start=False, use_sim_time=True)
     params["crowdsim_node"].update(experiment=experiment, first_case=first_case, num_episodes=episodes,

@@ -194,6 +194,40 @@ def test_closed_loop_graph_in_real_time_mode(tmp_path, yolo_files):
     assert 0 < node["frames"] <= record["steps"] + 1
 
 
+def test_graph_params_give_the_policy_node_the_simulated_robots_limits(tmp_path):
+    import yaml
+
+    from crowdnav_dsrnn.control.controller import PolicyNodeConfig, slower_than_trained
+    from crowdnav_dsrnn.graph_processes import write_params
+    from crowdnav_dsrnn.paths import config_dir
+    from crowdnav_dsrnn.sim.config import load_sim_config
+
+    def policy_params(experiment, **kwargs):
+        path = write_params(tmp_path / "p.yaml", model="orca", experiment=experiment, first_case=0, episodes=1,
+                            real_time_factor=0.0, gif_path=None, **kwargs)
+        return yaml.safe_load(path.read_text())["policy_node"]["ros__parameters"]
+
+    shipped = yaml.safe_load((config_dir() / "policy_node.yaml").read_text())["policy_node"]["ros__parameters"]
+    assert (shipped["max_linear_speed"], shipped["max_angular_speed"]) == (1.0, 1.0)
+    # A robot faster than the node's hardware caps: raised to the robot's own limits in the sim graph,
+    # so the graph drives the robot the batched simulator drives.
+    fast = policy_params(str(config_dir() / "experiments" / "fov360_robot_v1.5.yaml"))
+    assert fast["max_linear_speed"] == 1.5
+    turtlebot = policy_params("turtlebot")
+    assert (turtlebot["max_linear_speed"], turtlebot["max_angular_speed"]) == (1.0, 2.0)
+    # Never lowered: an override above the robot's limit stays.
+    kept = policy_params("fov360", overrides={"policy_node": {"max_linear_speed": 3.0}})
+    assert kept["max_linear_speed"] == 3.0
+    # On a robot the node warns, a line per limit, when its caps are below the trained robot's.
+    robot = load_sim_config(config_dir() / "experiments" / "fov360_robot_v1.5.yaml").robot
+    notes = slower_than_trained(robot, PolicyNodeConfig())
+    assert len(notes) == 1 and "1.5 m/s" in notes[0] and "max_linear_speed 1 m/s" in notes[0]
+    assert slower_than_trained(robot, PolicyNodeConfig(max_linear_speed=1.5)) == []
+    diff = load_sim_config("turtlebot").robot
+    notes = slower_than_trained(diff, PolicyNodeConfig(max_linear_speed=0.7))
+    assert len(notes) == 1 and "max_angular_speed" in notes[0]
+
+
 def test_realtime_graph_params_turn_lockstep_off(tmp_path):
     import yaml
 

@@ -76,7 +76,9 @@ class PolicyNodeConfig:
     """The goal counts as reached within this distance (m); the simulator's success radius is the
     robot radius (0.3 m), the paper's robot used 0.6 m."""
     max_linear_speed: float = 1.0
-    """Largest commanded linear speed (m/s); holonomic commands are norm-clipped."""
+    """Largest commanded linear speed (m/s); holonomic commands are norm-clipped. Below the speed the
+    model was trained to drive (its robot's v_pref) the node warns at start; `crowdnav graph` raises
+    it to the simulated robot's own limits."""
     max_angular_speed: float = 1.0
     """Largest commanded |angular.z| (rad/s)."""
     max_linear_accel: float = 0.0
@@ -196,6 +198,20 @@ class Command:
     """Why the command is a stop (None for a policy command)."""
     action: np.ndarray | None = None
     """The policy's raw action (holonomic world [vx, vy] or unicycle [dv, dtheta]), if it ran."""
+
+
+def slower_than_trained(robot, config: PolicyNodeConfig) -> list[str]:
+    """What the node's limits (``config``) take away from the robot a policy was trained for
+    (``robot``, a :class:`~crowdnav_dsrnn.sim.config.RobotConfig`): one line per limit below the
+    robot's own, for the node to log as a warning (commands stay inside the node's limits)."""
+    notes = []
+    if config.max_linear_speed < robot.v_pref:
+        notes.append(f"max_linear_speed {config.max_linear_speed:g} m/s is below the speed the policy was trained "
+                     f"to drive (v_pref {robot.v_pref:g} m/s): its commands are capped there")
+    if robot.kinematics == "diff_drive" and config.max_angular_speed < robot.max_angular_speed:
+        notes.append(f"max_angular_speed {config.max_angular_speed:g} rad/s is below the turn rate the policy was "
+                     f"trained with ({robot.max_angular_speed:g} rad/s): its commands are capped there")
+    return notes
 
 
 class PolicyController:

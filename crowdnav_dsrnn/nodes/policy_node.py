@@ -45,7 +45,8 @@ from visualization_msgs.msg import MarkerArray
 
 from crowdnav_dsrnn import ros_interface as ri
 from crowdnav_dsrnn.control import stamps
-from crowdnav_dsrnn.control.controller import Command, PolicyController, PolicyNodeConfig, load_policy_for_node
+from crowdnav_dsrnn.control.controller import (Command, PolicyController, PolicyNodeConfig, load_policy_for_node,
+                                              slower_than_trained)
 from crowdnav_dsrnn.health import NodeIOConfig, Status, policy_status
 from crowdnav_dsrnn.nodes.common import DataclassParameters, NodeHealth, WarningThrottle, guarded, run_node
 from crowdnav_dsrnn.nodes import qos
@@ -126,6 +127,8 @@ class PolicyBehaviour:
         self.get_logger().info(f"running the {description} ({sim_config.robot.kinematics}, "
                                f"FoV {sim_config.robot.fov_deg:g} deg, {sim_config.humans.max_humans} human "
                                f"slots), one command {self._mode}")
+        for note in slower_than_trained(sim_config.robot, config):
+            self.get_logger().warning(note)
         self._health.log_interface()
 
     def _create_command_publisher(self, msg_type):
@@ -198,7 +201,11 @@ class PolicyBehaviour:
 
     def _on_parameters(self, config: PolicyNodeConfig) -> None:
         if self._controller is not None:
+            before = slower_than_trained(self._controller.sim_config.robot, self._controller.config)
             self._controller.set_config(config)
+            for note in slower_than_trained(self._controller.sim_config.robot, config):
+                if note not in before:
+                    self.get_logger().warning(note)
 
     def _on_robot_state(self, msg: Odometry) -> None:
         try:
