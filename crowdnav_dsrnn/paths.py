@@ -62,8 +62,8 @@ def experiment_stem(name_or_path: str | os.PathLike) -> str:
     """The name an experiment goes by: ``fov360_robot_v1.5`` for that name and for
     ``config/experiments/fov360_robot_v1.5.yaml`` alike (only a .yaml or .yml suffix is dropped,
     since a name may hold dots)."""
-    base = Path(name_or_path).name
-    return base.rsplit(".", 1)[0] if Path(base).suffix in (".yaml", ".yml") else base
+    path = Path(name_or_path)
+    return path.stem if path.suffix in (".yaml", ".yml") else path.name
 
 
 DEFAULT_MODEL = "dsrnn_fov360_anneal.pt"
