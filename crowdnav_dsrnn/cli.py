@@ -50,10 +50,11 @@ def _sim(args: argparse.Namespace) -> int:
     from crowdnav_dsrnn.eval.record import record_episode
     from crowdnav_dsrnn.seeds import case_seed
     from crowdnav_dsrnn.sim import render
-    from crowdnav_dsrnn.sim.config import load_sim_config, with_fidelity
+    from crowdnav_dsrnn.sim.config import load_sim_config, with_fidelity, with_humans
     from crowdnav_dsrnn.sim.env import CrowdSimEnv
 
-    method = make_method(args.policy, with_fidelity(load_sim_config(args.experiment), args.fidelity))
+    method = make_method(args.policy, with_humans(with_fidelity(load_sim_config(args.experiment), args.fidelity),
+                                                  args.humans))
     # The episodes play what the method resolved to (a model's heading rule, its observation frame).
     env = CrowdSimEnv(method.sim_config)
     policy = method.policy
@@ -111,7 +112,8 @@ def _register(subparsers, name: str, add_arguments, run, help_text: str) -> None
 
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser with every subcommand registered."""
-    from crowdnav_dsrnn.eval.evaluate import FIDELITY_HELP
+    from crowdnav_dsrnn.eval.evaluate import FIDELITY_HELP, HUMANS_HELP
+    from crowdnav_dsrnn.sim.config import HUMAN_AWARENESS
 
     parser = argparse.ArgumentParser(prog="crowdnav", description="Robot crowd navigation with DS-RNN.")
     # Read by main() wherever it stands; declared here so that --help lists it.
@@ -126,6 +128,7 @@ def build_parser() -> argparse.ArgumentParser:
                      help="experiment name (fov90, fov180, fov360, group10, group15, group20) or YAML path")
     sim.add_argument("--policy", default="orca", help="orca, sf, or the path of a trained model")
     sim.add_argument("--fidelity", help=FIDELITY_HELP)
+    sim.add_argument("--humans", choices=HUMAN_AWARENESS, help=HUMANS_HELP)
     sim.add_argument("--episodes", type=positive_int, default=1, help="number of test cases to run")
     sim.add_argument("--first-case", type=nonnegative_int, default=0, help="first test case k (seed 1000 + k)")
     sim.add_argument("--out", default="outputs/sim", help="directory for PNG/GIF files")
@@ -146,6 +149,7 @@ def build_parser() -> argparse.ArgumentParser:
     from crowdnav_dsrnn.eval.real_crowds import add_real_crowds_arguments, main_real_crowds
     from crowdnav_dsrnn.eval.reference import add_reference_arguments, main_reference
     from crowdnav_dsrnn.eval.report import add_report_arguments, main_report
+    from crowdnav_dsrnn.eval.seen import add_seen_arguments, main_seen
     from crowdnav_dsrnn.eval.shipping import add_export_arguments, main_export
     from crowdnav_dsrnn.graph import add_graph_arguments, main_graph
     from crowdnav_dsrnn.replay import add_replay_arguments, main_replay
@@ -171,6 +175,9 @@ def build_parser() -> argparse.ArgumentParser:
         ("reference", add_reference_arguments, main_reference,
          "the paper's grid under the reference code's rules "
          "(results/reference/<experiment>/<method>.json)"),
+        ("seen", add_seen_arguments, main_seen,
+         "the paper's grid among humans who see the robot "
+         "(results/humans/<mode>/<experiment>/<method>.json)"),
         ("real-crowds", add_real_crowds_arguments, main_real_crowds,
          "every shipped method among the recorded ETH/UCY pedestrians "
          "(results/real/<scene>/<method>.json)"),

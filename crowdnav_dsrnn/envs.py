@@ -5,7 +5,11 @@ Ids: ``CrowdNav-FoV90-v0``, ``CrowdNav-FoV180-v0``, ``CrowdNav-FoV360-v0``,
 ``CrowdNav-Group10-v0``, ``CrowdNav-Group15-v0``, ``CrowdNav-Group20-v0``, ``CrowdNav-TurtleBot-v0``;
 the fov360 robot among the ETH/UCY pedestrians (:mod:`crowdnav_dsrnn.sim.replay`):
 ``CrowdNav-ETH-v0``, ``CrowdNav-Hotel-v0``, ``CrowdNav-Univ-v0``, ``CrowdNav-Zara1-v0``,
-``CrowdNav-Zara2-v0`` (keyword ``data_dir`` for data outside ../shared/data/ethucy).
+``CrowdNav-Zara2-v0`` (keyword ``data_dir`` for data outside data/ethucy).
+
+The simulated-crowd ids take ``humans="invisible" | "visible" | "attentive"`` (what the humans
+know of the robot, :data:`crowdnav_dsrnn.sim.config.HUMAN_AWARENESS`; default the experiment's,
+invisible, the paper's protocol).
 """
 
 from __future__ import annotations

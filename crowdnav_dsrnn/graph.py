@@ -44,9 +44,9 @@ from crowdnav_dsrnn import launch_spec
 from crowdnav_dsrnn.graph_monitor import monitor
 from crowdnav_dsrnn.graph_processes import (FASTDDS_PROFILES_ENV, GraphError, NodeProcesses, default_domain_id,
                                             write_fastdds_profile, write_params)
-from crowdnav_dsrnn.methods import load_method, method_source, with_model_convention
+from crowdnav_dsrnn.methods import check_model_fits, load_method, method_source, with_model_convention
 from crowdnav_dsrnn.paths import DEFAULT_MODEL, experiment_stem
-from crowdnav_dsrnn.sim.config import SimConfig, from_dict, load_sim_config, to_dict, with_fidelity
+from crowdnav_dsrnn.sim.config import SimConfig, from_dict, load_sim_config, to_dict, with_fidelity, with_humans
 
 DRAIN_S = 3.0
 """Wall seconds the monitor waits at most, once the perception node has reported its frames, for
@@ -58,7 +58,8 @@ def run_graph(model: str = DEFAULT_MODEL, *, experiment: str | None = None, epis
               real_time_factor: float = 0.0, timeout: float = 900.0, log_dir: str | os.PathLike | None = None,
               overrides: dict[str, dict[str, Any]] | None = None, perception: bool = False,
               on_outcome: Callable[[dict[str, Any]], None] | None = None, realtime: bool = False,
-              record: str | os.PathLike | None = None, fidelity: str | None = None) -> dict[str, Any]:
+              record: str | os.PathLike | None = None, fidelity: str | None = None,
+              humans: str | None = None) -> dict[str, Any]:
     """Play test cases ``first_case .. first_case + episodes - 1`` through the graph.
 
     Parameters
@@ -70,6 +71,8 @@ def run_graph(model: str = DEFAULT_MODEL, *, experiment: str | None = None, epis
         the experiment's (:func:`~crowdnav_dsrnn.sim.config.with_fidelity`); a model keeps its
         heading rule (:func:`~crowdnav_dsrnn.methods.with_model_convention`). None: the
         experiment's.
+    humans : what the simulator's humans know of the robot (invisible, visible, attentive;
+        :func:`~crowdnav_dsrnn.sim.config.with_humans`); None: the experiment's.
     gif_path : write a GIF of the first episode here.
     domain_id : ROS domain of the run (default
         :func:`~crowdnav_dsrnn.graph_processes.default_domain_id`).
@@ -98,6 +101,9 @@ def run_graph(model: str = DEFAULT_MODEL, *, experiment: str | None = None, epis
     case_seeds(first_case, episodes)  # validates the range
     source = method_source(str(model))
     policy_param, trained = source.spec, source.sim_config
+    if experiment and trained is not None:
+        # The policy node drives what the simulator plays: the model must fit it (one-line error).
+        check_model_fits(source.spec, from_dict(SimConfig, trained), load_sim_config(experiment))
     label = experiment_stem(experiment) if experiment else source.experiment
     if record is not None:
         # The simulator waits for the recorder (RECORD_START_TOPIC): a state published before the
@@ -108,15 +114,16 @@ def run_graph(model: str = DEFAULT_MODEL, *, experiment: str | None = None, epis
     with tempfile.TemporaryDirectory(prefix="crowdnav_graph_") as tmp:
         logs = Path(log_dir) if log_dir is not None else Path(tmp)
         logs.mkdir(parents=True, exist_ok=True)
-        if fidelity is not None:
+        if fidelity is not None or humans is not None:
             # Both nodes read the experiment from one file: write it resolved, switches included.
-            resolved = graph_experiment(trained, experiment, fidelity)
+            resolved = graph_experiment(trained, experiment, fidelity, humans)
             experiment = str(logs / "experiment.yaml")
             Path(experiment).write_text(yaml.safe_dump(to_dict(resolved), sort_keys=False))
         elif experiment is None and trained is not None:
             experiment = str(logs / "experiment.yaml")
             Path(experiment).write_text(yaml.safe_dump(trained, sort_keys=False))
         experiment = experiment or "fov360"
+        awareness = load_sim_config(experiment).humans.awareness
         params = write_params(logs / "params.yaml", model=policy_param, experiment=experiment,
                               first_case=first_case, episodes=episodes, real_time_factor=real_time_factor,
                               gif_path=str(Path(gif_path).resolve()) if gif_path else None, perception=perception,
@@ -201,6 +208,7 @@ def run_graph(model: str = DEFAULT_MODEL, *, experiment: str | None = None, epis
         "runner": "ros_graph",
         "humans": "perception" if perception else "ground_truth",
         "mode": "realtime" if realtime else "lockstep",
+        "human_awareness": awareness,
         **({"policy_phase": float(sim_params.get("policy_phase", 0.5))} if realtime else {}),
         "episodes": episodes,
         "first_case": first_case,
@@ -246,22 +254,24 @@ def _spin(executor, processes: NodeProcesses, t0: float, timeout: float) -> None
         raise GraphError(f"the graph did not finish within {timeout:.0f} s\n{processes.logs()}")
 
 
-def graph_experiment(trained: dict[str, Any] | None, experiment: str | None, fidelity: str) -> SimConfig:
-    """The experiment the graph's nodes play with the switches ``fidelity``: ``experiment`` (a
-    name or YAML path), else the model's training experiment ``trained`` (as its checkpoint stores
-    it; None for a baseline: fov360), and for a model its own heading rule."""
+def graph_experiment(trained: dict[str, Any] | None, experiment: str | None, fidelity: str | None,
+                     humans: str | None = None) -> SimConfig:
+    """The experiment the graph's nodes play with the switches ``fidelity`` and the humans'
+    awareness ``humans`` (None: the experiment's): ``experiment`` (a name or YAML path), else the
+    model's training experiment ``trained`` (as its checkpoint stores it; None for a baseline:
+    fov360), and for a model its own heading rule."""
     base = (load_sim_config(experiment) if experiment else
             from_dict(SimConfig, trained) if trained is not None else load_sim_config("fov360"))
-    resolved = with_fidelity(base, fidelity)
+    resolved = with_humans(with_fidelity(base, fidelity), humans)
     return resolved if trained is None else with_model_convention(from_dict(SimConfig, trained), resolved)
 
 
 def simulator_summary(model: str, *, experiment: str | None = None, episodes: int = 20,
-                      first_case: int = 0, fidelity: str | None = None) -> dict[str, Any]:
+                      first_case: int = 0, fidelity: str | None = None, humans: str | None = None) -> dict[str, Any]:
     """The same test cases in the batched simulator (``run_episodes``), for comparison."""
     from crowdnav_dsrnn.eval.evaluate import evaluate
 
-    method = load_method(model, experiment, fidelity=fidelity)
+    method = load_method(model, experiment, fidelity=fidelity, humans=humans)
     summary = evaluate(method.policy, method.sim_config, method=Path(model).stem, experiment=method.experiment,
                        episodes=episodes, first_case=first_case, num_envs=1, progress=False)
     summary["runner"] = "simulator"
@@ -270,11 +280,11 @@ def simulator_summary(model: str, *, experiment: str | None = None, episodes: in
 
 
 def closed_loop_summary(*, model: str, experiment: str, episodes: int, first_case: int,
-                        progress: bool = True) -> dict[str, Any]:
+                        progress: bool = True, humans: str | None = None) -> dict[str, Any]:
     """The deployment table's closed loop (``crowdnav deploy``): ``model`` through the real-time
     graph with perception_node on the synthetic camera, one outcome line per case."""
     return run_graph(model, experiment=experiment, episodes=episodes, first_case=first_case, perception=True,
-                     realtime=True, timeout=max(900.0, 120.0 * episodes),
+                     realtime=True, timeout=max(900.0, 120.0 * episodes), humans=humans,
                      on_outcome=(lambda r: print(format_record(r), flush=True)) if progress else None)
 
 
@@ -305,12 +315,14 @@ TABLE_HEADER = f"{'case':>6s} {'seed':>6s} {'outcome':>10s} {'time (s)':>9s} {'s
 def add_graph_arguments(parser) -> None:
     """Arguments of ``crowdnav graph``."""
     from crowdnav_dsrnn.argtypes import nonnegative_int, positive_int
-    from crowdnav_dsrnn.eval.evaluate import FIDELITY_HELP
+    from crowdnav_dsrnn.eval.evaluate import FIDELITY_HELP, HUMANS_HELP
+    from crowdnav_dsrnn.sim.config import HUMAN_AWARENESS
 
     parser.add_argument("--model", default=DEFAULT_MODEL,
                         help=f"checkpoint (default models/{DEFAULT_MODEL}) or a baseline: orca, sf")
     parser.add_argument("--experiment", help="what the simulator plays (default: the model's training experiment)")
     parser.add_argument("--fidelity", help=FIDELITY_HELP)
+    parser.add_argument("--humans", choices=HUMAN_AWARENESS, help=HUMANS_HELP)
     parser.add_argument("--episodes", type=positive_int, default=20, help="number of test cases (default 20)")
     parser.add_argument("--first-case", type=nonnegative_int, default=0, help="first test case K (seed 1000 + K)")
     parser.add_argument("--gif", type=Path, help="write a GIF of the first episode here")
@@ -353,7 +365,8 @@ def main_graph(args) -> int:
                             first_case=args.first_case, gif_path=args.gif, domain_id=args.domain_id,
                             real_time_factor=args.real_time_factor, timeout=args.timeout, log_dir=args.log_dir,
                             perception=args.perception, on_outcome=lambda r: print(format_record(r), flush=True),
-                            realtime=args.realtime, record=args.record, fidelity=args.fidelity, overrides=overrides)
+                            realtime=args.realtime, record=args.record, fidelity=args.fidelity, overrides=overrides,
+                            humans=args.humans)
     except (GraphError, OSError, ValueError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 1
@@ -362,7 +375,7 @@ def main_graph(args) -> int:
         print(format_perception(summary["perception"]))
     if args.compare:
         reference = simulator_summary(args.model, experiment=args.experiment, episodes=args.episodes,
-                                      first_case=args.first_case, fidelity=args.fidelity)
+                                      first_case=args.first_case, fidelity=args.fidelity, humans=args.humans)
         print(format_summary(reference) + "  (batched simulator)")
         summary["simulator"] = {k: v for k, v in reference.items() if k != "records"}
     if summary.get("gif"):

@@ -22,7 +22,8 @@ from typing import Any
 
 from crowdnav_dsrnn.paths import experiment_stem, resolve_model
 from crowdnav_dsrnn.policies import BASELINES, make_baseline
-from crowdnav_dsrnn.sim.config import SimConfig, from_dict, load_sim_config, to_dict, with_fidelity, with_sensing
+from crowdnav_dsrnn.sim.config import (SimConfig, from_dict, load_sim_config, to_dict, with_fidelity, with_humans,
+                                       with_sensing)
 
 BASELINE_NAMES = tuple(BASELINES)
 
@@ -159,7 +160,8 @@ def method_source(spec: str | os.PathLike) -> MethodSource:
 
 
 def load_method(spec: str | os.PathLike, experiment: str | os.PathLike | SimConfig | None = None,
-                sensing: str | os.PathLike | None = None, fidelity: str | None = None) -> Method:
+                sensing: str | os.PathLike | None = None, fidelity: str | None = None,
+                humans: str | None = None) -> Method:
     """The method ``spec`` names: ``orca``, ``sf``, or a checkpoint (a path, or a file in models/).
 
     Parameters
@@ -173,6 +175,8 @@ def load_method(spec: str | os.PathLike, experiment: str | os.PathLike | SimConf
         ``reference``) or a comma-separated list of switches
         (:func:`~crowdnav_dsrnn.sim.config.fidelity_config`); None keeps the experiment's. A model
         keeps its own heading rule either way (:func:`with_model_convention`).
+    humans : what the humans know of the robot (``invisible``, ``visible``, ``attentive``;
+        :func:`~crowdnav_dsrnn.sim.config.with_humans`); None keeps the experiment's.
 
     Raises
     ------
@@ -186,8 +190,8 @@ def load_method(spec: str | os.PathLike, experiment: str | os.PathLike | SimConf
 
     if str(spec) in BASELINE_NAMES:
         name = str(spec)
-        sim_config = with_fidelity(with_sensing(as_config(experiment if experiment is not None else "fov360"),
-                                                sensing), fidelity)
+        sim_config = with_humans(with_fidelity(with_sensing(as_config(experiment if experiment is not None
+                                                                      else "fov360"), sensing), fidelity), humans)
         where = experiment if isinstance(experiment, (str, os.PathLike)) else "the given experiment"
         return Method(make_baseline(name, sim_config), sim_config, name, f"{name} baseline on {where or 'fov360'}",
                       experiment=experiment_name(experiment, None))
@@ -197,7 +201,8 @@ def load_method(spec: str | os.PathLike, experiment: str | os.PathLike | SimConf
     path = resolve_model(spec)
     network, meta = load_policy(path)
     trained = meta["sim_config"]
-    target = with_fidelity(with_sensing(trained if experiment is None else as_config(experiment), sensing), fidelity)
+    target = with_humans(with_fidelity(with_sensing(trained if experiment is None else as_config(experiment), sensing),
+                                       fidelity), humans)
     target = with_model_convention(trained, target)
     check_model_fits(path, trained, target)
     kind = meta["network_config"].kind

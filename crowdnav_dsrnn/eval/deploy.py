@@ -26,6 +26,7 @@ FIT_FIGURE = "perception_fit/model_vs_measurement.png"
 MODE_LABELS = {"sim": "simulator, perfect sensing", "sim_noise": "simulator, fitted sensing model",
                "closed_loop": "ROS graph, camera + yolov3-tiny, real time"}
 METHOD_LABELS = {"dsrnn_turtlebot": "DS-RNN TurtleBot (diff-drive, 69.4°)",
+                 "dsrnn_turtlebot_attentive": "DS-RNN TurtleBot trained among attentive humans",
                  "dsrnn_turtlebot_perfect": "DS-RNN TurtleBot trained with perfect sensing (stage 1)",
                  "dsrnn_turtlebot_360": "DS-RNN TurtleBot with a 360° view (diff-drive; needs a 360° people sensor)",
                  "dsrnn_fov90": "DS-RNN FoV 90° (holonomic, adapted)",
@@ -33,10 +34,12 @@ METHOD_LABELS = {"dsrnn_turtlebot": "DS-RNN TurtleBot (diff-drive, 69.4°)",
 GOALS = {"closed_loop_success": 0.85, "closed_loop_collision": 0.10, "gap": 0.05, "sim_success": 0.90}
 
 
-def load_deploy(results_dir: Path) -> dict[tuple[str, str], dict[str, Any]]:
-    """(method, mode) -> summary of ``results_dir/deploy/*.json``."""
+def load_deploy(results_dir: Path, humans: str | None = None) -> dict[tuple[str, str], dict[str, Any]]:
+    """(method, mode) -> summary of ``results_dir/deploy/*.json`` (with ``humans`` visible or
+    attentive: of ``results_dir/deploy/<humans>/*.json``, :func:`deploy_dir`)."""
     out = {}
-    for path in sorted((results_dir / "deploy").glob("*.json")):
+    where = results_dir / Path(deploy_dir(humans)).relative_to("results")
+    for path in sorted(where.glob("*.json")):
         for mode in sorted(MODES, key=len, reverse=True):
             if path.stem.endswith("_" + mode):
                 out[(path.stem[: -len(mode) - 1], mode)] = json.loads(path.read_text())
@@ -98,8 +101,71 @@ def deploy_markdown(results_dir: Path) -> str:
     if ours["sim"] is not None:
         s = ours["sim"]["success_rate"]
         check(s >= GOALS["sim_success"], f"sim success {s:.2f} (goal >= 0.90)")
-    extra = [text for text in (ablation_markdown(results_dir), deploy_failures_markdown(results_dir)) if text]
+    extra = [text for text in (ablation_markdown(results_dir), deploy_failures_markdown(results_dir),
+                               deploy_seen_markdown(results_dir)) if text]
     return "\n".join(lines + [part for text in extra for part in ("", text)])
+
+
+SEEN_GOALS = {"closed_loop_success": 0.90, "closed_loop_collision": 0.05, "gap": 0.05}
+"""Issue 34's goals for the TurtleBot among attentive humans."""
+
+
+def _seen_cell(summary: dict[str, Any] | None) -> str:
+    if summary is None:
+        return "not run"
+    text = _cell(summary)
+    if "humans_disturbed_per_episode" in summary:
+        extra = summary["extra_time_per_disturbed_s"]
+        text += (f"; {summary['humans_disturbed_per_episode']:.2f} disturbed, "
+                 f"{'–' if extra is None else f'{extra:.2f} s'} extra each")
+    return text
+
+
+def deploy_seen_markdown(results_dir: Path) -> str:
+    """The deployment table among humans who see the robot (``crowdnav deploy --humans attentive``,
+    results/deploy/attentive/), with the social cost and issue 34's goals ('' without files)."""
+    results = load_deploy(results_dir, "attentive")
+    if not results:
+        return ""
+    methods = [m for m in METHOD_LABELS if any((m, mode) in results for mode in MODES)]
+    methods += sorted({m for m, _ in results} - set(methods))
+    lines = ["### Among attentive humans", "",
+             "The same test cases among humans who notice the robot and step aside (`crowdnav deploy --humans "
+             "attentive`, `results/deploy/attentive/<method>_<mode>.json`; the attention model: "
+             "[docs/differences.md](../docs/differences.md)). Success / collision / timeout, navigation time; "
+             "then humans disturbed per episode and the "
+             "time each lost (`sim.metrics`).", "",
+             "| method | " + " | ".join(MODE_LABELS[m] for m in MODES) + " |", "|---|" + "---|" * len(MODES)]
+    for method in methods:
+        lines.append(f"| {METHOD_LABELS.get(method, method)} | "
+                     + " | ".join(_seen_cell(results.get((method, mode))) for mode in MODES) + " |")
+    best = next((m for m in ("dsrnn_turtlebot_attentive", "dsrnn_turtlebot")
+                 if results.get((m, "closed_loop")) is not None), None)
+    lines += ["", f"Goals (issue 34, {METHOD_LABELS.get(best, best) if best else 'DS-RNN TurtleBot'}):", ""]
+    if best is None:
+        lines.append("- closed loop: not run yet")
+        return "\n".join(lines)
+    loop = results[(best, "closed_loop")]
+    s, c = loop["success_rate"], loop["collision_rate"]
+    ok = s >= SEEN_GOALS["closed_loop_success"] and c <= SEEN_GOALS["closed_loop_collision"]
+    lines.append(f"- {'met' if ok else 'missed'}: closed loop success {s:.3f} (goal >= 0.90), collision {c:.3f} "
+                 "(goal <= 0.05)")
+    noise = results.get((best, "sim_noise"))
+    if noise is not None:
+        cases = [r["case"] for r in loop["records"] if r.get("scored", True)]
+        gap = abs(success_on(noise, cases) - s)
+        lines.append(f"- {'met' if gap <= SEEN_GOALS['gap'] else 'missed'}: |sim_noise - closed_loop| success = "
+                     f"{gap:.3f} on the closed loop's {len(cases)} cases (goal <= 0.05)")
+    orca = results.get(("orca", "closed_loop")) or results.get(("orca", "sim_noise"))
+    if orca is not None:
+        above = s > orca["success_rate"] and c <= orca["collision_rate"]
+        lines.append(f"- {'met' if above else 'missed'}: above ORCA ({orca['mode']}): success {s:.3f} against "
+                     f"{orca['success_rate']:.3f}, collision {c:.3f} against {orca['collision_rate']:.3f}")
+        mine, theirs = loop.get("extra_time_per_disturbed_s"), orca.get("extra_time_per_disturbed_s")
+        if mine is not None and theirs is not None:
+            lines.append(f"- {'met' if mine <= theirs else 'missed'}: extra time per disturbed person {mine:.2f} s "
+                         f"against ORCA's {theirs:.2f} s")
+    return "\n".join(lines)
 
 
 def deploy_failures_markdown(results_dir: Path) -> str:
@@ -253,8 +319,10 @@ HOLONOMIC_MODELS = ("dsrnn_fov90", "dsrnn_fov360")
 
 
 def run_deploy(method: str, mode: str, episodes: int, first_case: int, out: Path, progress: bool = True,
-               experiment: str = "turtlebot", closed_loop: Callable[..., dict[str, Any]] | None = None) -> dict[str, Any]:
-    """One cell of the deployment table: evaluate ``method`` in ``mode`` and write ``out``.
+               experiment: str = "turtlebot", closed_loop: Callable[..., dict[str, Any]] | None = None,
+               humans: str | None = None) -> dict[str, Any]:
+    """One cell of the deployment table: evaluate ``method`` in ``mode`` and write ``out``;
+    ``humans`` (invisible, visible, attentive) replaces the experiment's humans' awareness.
 
     ``closed_loop`` runs the ROS graph for mode ``closed_loop`` (keywords model, experiment,
     episodes, first_case, progress; the command line passes
@@ -271,12 +339,12 @@ def run_deploy(method: str, mode: str, episodes: int, first_case: int, out: Path
         if closed_loop is None:
             raise ValueError("mode closed_loop needs the ROS graph runner (closed_loop=...)")
         summary = closed_loop(model=model or "orca", experiment=experiment, episodes=episodes,
-                              first_case=first_case, progress=progress)
+                              first_case=first_case, progress=progress, humans=humans)
         summary["mode"] = "closed_loop"
     else:
         from crowdnav_dsrnn.methods import load_method
 
-        resolved = load_method(model or "orca", experiment, "perfect" if mode == "sim" else "noisy")
+        resolved = load_method(model or "orca", experiment, "perfect" if mode == "sim" else "noisy", humans=humans)
         policy, sim_config, extra = resolved.policy, resolved.sim_config, dict(resolved.extra)
         if resolved.meta is not None:
             extra.update(model=str(resolve_model(model)), model_global_step=int(resolved.meta["global_step"]))
@@ -299,27 +367,37 @@ def main_deploy(args, closed_loop: Callable[..., dict[str, Any]] | None = None) 
     unknown = sorted(set(modes) - set(MODES))
     if unknown:
         raise SystemExit(f"error: unknown --modes {unknown}; choose from {', '.join(MODES)}")
-    out_dir = Path(args.out_dir)
+    out_dir = Path(args.out_dir if args.out_dir is not None else deploy_dir(args.humans))
     for method in args.methods.split(","):
         for mode in modes:
             if mode == "closed_loop" and method in HOLONOMIC_MODELS:
                 print(f"skip {method} {mode}: a holonomic model cannot drive the TurtleBot through the policy node")
                 continue
             summary = run_deploy(method, mode, args.episodes, args.first_case, out_dir / f"{method}_{mode}.json",
-                                 progress=not args.quiet, closed_loop=closed_loop)
+                                 progress=not args.quiet, closed_loop=closed_loop, humans=args.humans)
             print(f"{mode:>12s}  {format_summary(summary)}", flush=True)
     return 0
 
 
+def deploy_dir(humans: str | None) -> str:
+    """Where ``crowdnav deploy`` writes by default: results/deploy for the paper's invisible humans,
+    results/deploy/<humans> for humans who see the robot."""
+    return "results/deploy" if humans in (None, "invisible") else f"results/deploy/{humans}"
+
+
 def add_deploy_arguments(parser) -> None:
     from crowdnav_dsrnn.argtypes import nonnegative_int, positive_int
+    from crowdnav_dsrnn.eval.evaluate import HUMANS_HELP
+    from crowdnav_dsrnn.sim.config import HUMAN_AWARENESS
 
     parser.add_argument("--methods", default=",".join(DEFAULT_METHODS),
                         help=f"comma-separated (default {','.join(DEFAULT_METHODS)})")
     parser.add_argument("--modes", default=",".join(MODES), help=f"comma-separated from {', '.join(MODES)}")
     parser.add_argument("--episodes", type=positive_int, default=200, help="test cases (default 200)")
     parser.add_argument("--first-case", type=nonnegative_int, default=0, help="first test case K (seed 1000 + K)")
-    parser.add_argument("--out-dir", default="results/deploy", help="where the JSON files go")
+    parser.add_argument("--out-dir", help="where the JSON files go (default results/deploy, results/deploy/<humans> "
+                        "with --humans visible or attentive)")
+    parser.add_argument("--humans", choices=HUMAN_AWARENESS, help=HUMANS_HELP)
     parser.add_argument("--ablate", metavar="MODEL",
                         help="instead: MODEL under each part of the sensing model switched off (ablation.json)")
     parser.add_argument("--quiet", action="store_true", help="no progress bars")

@@ -24,7 +24,7 @@ import numpy as np
 
 from crowdnav_dsrnn.methods import load_method
 from crowdnav_dsrnn.seeds import case_seeds
-from crowdnav_dsrnn.sim.config import FIDELITY_FLAGS, SimConfig, to_dict
+from crowdnav_dsrnn.sim.config import FIDELITY_FLAGS, HUMAN_AWARENESS, SimConfig, to_dict
 from crowdnav_dsrnn.strict_json import json_safe, write_json
 
 def _nanmean(values) -> float:
@@ -55,7 +55,23 @@ def summarize(records: list[dict[str, Any]]) -> dict[str, float]:
         "min_dist_in_discomfort_m": _nanmean(r["mean_dist_in_discomfort"] for r in records),
         "discounted_return": _nanmean(r["discounted_return"] for r in records),
         "heading_change_rad": _nanmean(r["heading_change"] for r in success),
+        **social_cost(records),
     }
+
+
+def social_cost(records: list[dict[str, Any]]) -> dict[str, float]:
+    """The social cost of being seen (:mod:`crowdnav_dsrnn.sim.metrics`), over the records that
+    measure it (humans who see the robot; none: an empty dict): the mean number of humans
+    disturbed per episode, and their mean extra time (s) and path (m) per disturbed human."""
+    measured = [r for r in records if "humans_disturbed" in r]
+    if not measured:
+        return {}
+    disturbed = sum(r["humans_disturbed"] for r in measured)
+    per_person = (lambda key: sum(r[key] for r in measured) / disturbed) if disturbed else (lambda key: math.nan)
+    return {"humans_disturbed_per_episode": disturbed / len(measured),
+            "extra_time_per_disturbed_s": per_person("disturbed_extra_time"),
+            "extra_path_per_disturbed_m": per_person("disturbed_extra_path"),
+            "min_dist_m": float(np.min([r["min_dist"] for r in measured]))}
 
 
 def evaluate(policy, sim_config: SimConfig, *, method: str, experiment: str, episodes: int = 500,
@@ -77,6 +93,7 @@ def evaluate(policy, sim_config: SimConfig, *, method: str, experiment: str, epi
         "first_case": first_case,
         **summarize(records),
         "wall_time_s": round(wall, 2),
+        "human_awareness": sim_config.humans.awareness,
         "sim_config": to_dict(sim_config),
         **(extra or {}),
         "records": records,
@@ -84,7 +101,7 @@ def evaluate(policy, sim_config: SimConfig, *, method: str, experiment: str, epi
     return json_safe(summary)
 
 
-MERGE_KEYS = ("method", "experiment", "runner", "humans", "mode", "model", "model_global_step")
+MERGE_KEYS = ("method", "experiment", "runner", "humans", "human_awareness", "mode", "model", "model_global_step")
 """Keys that must agree between the parts of a merged evaluation."""
 
 
@@ -183,7 +200,11 @@ def format_summary(summary: dict[str, Any]) -> str:
     return (f"{summary['method']:>10s} {summary['experiment']:>8s} n={summary['episodes']:<4d} "
             f"success {summary['success_rate']:.3f}  collision {summary['collision_rate']:.3f}  "
             f"timeout {summary['timeout_rate']:.3f}  nav time {'n/a' if nav is None else f'{nav:.2f} s'}"
-            + (f"  ({unscored} episodes not scored)" if unscored else ""))
+            + (f"  ({unscored} episodes not scored)" if unscored else "")
+            + (f"  [{summary['human_awareness']} humans: {summary['humans_disturbed_per_episode']:.2f} disturbed per "
+               f"episode, {summary['extra_time_per_disturbed_s']:.2f} s / "
+               f"{summary['extra_path_per_disturbed_m']:.2f} m "
+               "extra each]" if "humans_disturbed_per_episode" in summary else ""))
 
 
 TRAINED_METHODS = ("cadrl", "om_sarl", "rgl", "rnn_attn", "dsrnn")
@@ -218,7 +239,7 @@ def main_evaluate(args) -> int:
     if args.method in TRAINED_METHODS:
         args.model = Path(shipped_model_of(args.method, args.experiment))
         args.label = args.label or args.method
-    resolved = load_method(args.model or args.method, args.experiment, args.sensing, args.fidelity)
+    resolved = load_method(args.model or args.method, args.experiment, args.sensing, args.fidelity, args.humans)
     experiment = resolved.experiment
     if args.model is not None:
         method = args.label or resolved.label
@@ -261,6 +282,13 @@ FIDELITY_HELP = ("the reference code's behaviours where ours differ: reference (
 """``--fidelity``'s help, shared by every command that takes it."""
 
 
+HUMANS_HELP = ("what the humans know of the robot: invisible (the paper's protocol: they never react to it), "
+               "visible (the reference code's robot.visible: every human avoids it with ORCA) or attentive (only "
+               "humans who noticed it: view cone, range, reaction time, 10 %% never notice; humans.attention of the "
+               "experiment). Default: the experiment's, invisible in every shipped one")
+"""``--humans``' help, shared by every command that takes it."""
+
+
 def add_evaluate_arguments(parser) -> None:
     from crowdnav_dsrnn.argtypes import nonnegative_int, positive_int
 
@@ -273,6 +301,7 @@ def add_evaluate_arguments(parser) -> None:
     parser.add_argument("--sensing", help="sensing model: perfect, noisy (fitted to perception_node by "
                         "`crowdnav perception-fit`) or a YAML path (default: the experiment's)")
     parser.add_argument("--fidelity", help=FIDELITY_HELP)
+    parser.add_argument("--humans", choices=HUMAN_AWARENESS, help=HUMANS_HELP)
     parser.add_argument("--episodes", type=positive_int, default=500, help="number of test cases (default 500)")
     parser.add_argument("--first-case", type=nonnegative_int, default=0, help="first test case K (seed 1000 + K)")
     parser.add_argument("--num-envs", type=positive_int, default=50, help="episodes run in parallel")
@@ -282,7 +311,7 @@ def add_evaluate_arguments(parser) -> None:
     parser.add_argument("--real-crowd", metavar="FILE",
                         help="replay recorded pedestrians instead of ORCA humans: a 4-column file (frame, id, x, y) "
                         "or a scene name (eth, hotel, univ, zara1, zara2; data in $CROWDNAV_ETHUCY_DIR, else "
-                        "../shared/data/ethucy)")
+                        "data/ethucy)")
     parser.add_argument("--frame-step", type=float,
                         help="--real-crowd: seconds per annotation step (default 0.4; eth.txt needs 0.667)")
     parser.add_argument("--frame-id-step", type=float,

@@ -34,10 +34,17 @@ def protocol_line(results: Results) -> str:
     simulator configs (a file from before the switches existed ran with all of them off)."""
     on = sorted({name for r in results.values()
                  for name, value in ((r.get("sim_config") or {}).get("fidelity") or {}).items() if value})
+    seen = sorted({((r.get("sim_config") or {}).get("humans") or {}).get("awareness", "invisible")
+                   for r in results.values()} - {"invisible"})
+    if seen:
+        return ("Protocol of Table I, the rates and Fig. 5/6: mixed; humans who see the robot in some results: "
+                f"{', '.join(seen)}.")
     if not on:
         return ("Protocol of Table I, the rates and Fig. 5/6: our rules (`--fidelity ours`, every switch of "
-                "`FidelityConfig` off; README, \"Where we differ from the reference code\"). The same test cases "
-                "under the reference code's rules: [Reference protocol](#reference-protocol).")
+                "`FidelityConfig` off; [docs/differences.md](../docs/differences.md)) among humans who never "
+                "see the robot (`--humans invisible`, the paper's protocol). The same test cases under the reference "
+                "code's rules: [Reference protocol](#reference-protocol); among humans who see the robot: [Humans who "
+                "see the robot](#humans-who-see-the-robot).")
     return (f"Protocol of Table I, the rates and Fig. 5/6: mixed; reference switches on in some results: "
             f"{', '.join(on)}.")
 
@@ -134,6 +141,27 @@ def replace_block(text: str, start: str, end: str, body: str) -> str | None:
     head, rest = text.split(start, 1)
     _, tail = rest.split(end, 1)
     return head + "\n".join([start, "", body, "", end]) + tail
+
+
+MODELS_DOC = Path("docs") / "models.md"
+"""The models table's page, beside the README (its block between :data:`MODELS_START` and
+:data:`MODELS_END`; links relative to ``docs/``)."""
+
+
+def models_doc_block(results: Results, models: list[ShippedModel]) -> tuple[str, str, str]:
+    """(start marker, end marker, body) of the models table of :data:`MODELS_DOC`."""
+    return MODELS_START, MODELS_END, models_markdown(models, results, link_prefix="../")
+
+
+def update_models_doc(doc: Path, results: Results, models: list[ShippedModel]) -> bool:
+    """Replace the models block of ``doc`` (:data:`MODELS_DOC`); False without the file or its markers."""
+    if not doc.is_file():
+        return False
+    text = replace_block(doc.read_text(), *models_doc_block(results, models))
+    if text is None:
+        return False
+    doc.write_text(text)
+    return True
 
 
 def update_readme_table(readme: Path, results: Results, models: list[ShippedModel] | None = None) -> bool:

@@ -60,29 +60,43 @@ def evaluate_reference(cells: list[tuple[str, str, str]], results_dir: Path, fid
                        force: bool = False, progress: bool = True) -> list[Path]:
     """Evaluate each cell under each fidelity whose file is missing or stale (another model file,
     checkpoint step or number of episodes); returns the files written."""
+    written = []
+    for fidelity in fidelities:
+        written += evaluate_grid(cells, fidelity_dir(results_dir, fidelity), episodes, fidelity=fidelity,
+                                 force=force, progress=progress, tag=fidelity,
+                                 extra={"fidelity_preset": fidelity})
+    return written
+
+
+def evaluate_grid(cells: list[tuple[str, str, str]], out_dir: Path, episodes: int, *, fidelity: str | None = None,
+                  humans: str | None = None, force: bool = False, progress: bool = True, tag: str = "",
+                  extra: dict[str, Any] | None = None) -> list[Path]:
+    """Evaluate each (method, experiment, spec) cell on test cases 0..episodes-1 with the switches
+    ``fidelity`` and the humans ``humans`` (None: the experiment's) into
+    ``out_dir/<experiment>/<method>.json``, where that file is missing or stale (another model file,
+    checkpoint step or number of episodes); returns the files written. ``tag`` heads each line printed."""
     from crowdnav_dsrnn.eval.evaluate import evaluate, format_summary, write_summary
     from crowdnav_dsrnn.eval.registry import result_path
     from crowdnav_dsrnn.methods import load_method
 
     written = []
-    for fidelity in fidelities:
-        for method, experiment, spec in cells:
-            out = result_path(fidelity_dir(results_dir, fidelity), method, experiment)
-            resolved = load_method(spec, experiment, None, fidelity)
-            step = int(resolved.meta["global_step"]) if resolved.meta is not None else None
-            model = f"models/{Path(spec).name}" if step is not None else None
-            if out.is_file() and not force:
-                old = json.loads(out.read_text(encoding="utf-8"))
-                # Two models can stop at the same step count, so the file's model counts too.
-                if (old.get("episodes"), old.get("model"), old.get("model_global_step")) == (episodes, model, step):
-                    continue
-            extra: dict[str, Any] = {**resolved.extra, "fidelity_preset": fidelity}
-            if step is not None:
-                extra.update(model=model, model_global_step=step)
-            summary = evaluate(resolved.policy, resolved.sim_config, method=method, experiment=experiment,
-                               episodes=episodes, progress=progress, extra=extra)
-            print(f"{fidelity:>18s}  {format_summary(summary)}", flush=True)
-            written.append(write_summary(summary, out))
+    for method, experiment, spec in cells:
+        out = result_path(out_dir, method, experiment)
+        resolved = load_method(spec, experiment, None, fidelity, humans)
+        step = int(resolved.meta["global_step"]) if resolved.meta is not None else None
+        model = f"models/{Path(spec).name}" if step is not None else None
+        if out.is_file() and not force:
+            old = json.loads(out.read_text(encoding="utf-8"))
+            # Two models can stop at the same step count, so the file's model counts too.
+            if (old.get("episodes"), old.get("model"), old.get("model_global_step")) == (episodes, model, step):
+                continue
+        notes: dict[str, Any] = {**resolved.extra, **(extra or {})}
+        if step is not None:
+            notes.update(model=model, model_global_step=step)
+        summary = evaluate(resolved.policy, resolved.sim_config, method=method, experiment=experiment,
+                           episodes=episodes, progress=progress, extra=notes)
+        print(f"{tag:>18s}  {format_summary(summary)}", flush=True)
+        written.append(write_summary(summary, out))
     return written
 
 

@@ -19,7 +19,8 @@ from __future__ import annotations
 from pathlib import Path
 
 from crowdnav_dsrnn.eval.figures import plot_fig7, plot_outcome_bars, plot_training_curves
-from crowdnav_dsrnn.eval.readme import NOTES_FILE, block, readme_blocks, report_markdown, update_readme_table
+from crowdnav_dsrnn.eval.readme import (MODELS_DOC, NOTES_FILE, block, models_doc_block, readme_blocks, report_markdown,
+                                        update_models_doc, update_readme_table)
 from crowdnav_dsrnn.eval.registry import FOV_EXPERIMENTS, GROUP_EXPERIMENTS, Results, load_results
 from crowdnav_dsrnn.eval.shipping import ShippedModel, evaluate_shipped, shipped_models
 from crowdnav_dsrnn.eval.tables import lost_cells, table1_markdown
@@ -40,6 +41,7 @@ def _results_readme(results_dir: Path, results: Results, models: list[ShippedMod
     from crowdnav_dsrnn.eval.deploy import FIT_FIGURE, deploy_markdown, perception_fit_markdown
     from crowdnav_dsrnn.eval.real_crowds import FIGURE as REAL_FIGURE, real_crowds_markdown
     from crowdnav_dsrnn.eval.reference import reference_markdown
+    from crowdnav_dsrnn.eval.seen import seen_markdown
 
     def present(path: Path) -> Path | None:
         return path if path.is_file() else None
@@ -47,7 +49,7 @@ def _results_readme(results_dir: Path, results: Results, models: list[ShippedMod
     sections = [text + "\n" for text in (deploy_markdown(results_dir),
                                          perception_fit_markdown(results_dir, present(results_dir / FIT_FIGURE)),
                                          real_crowds_markdown(results_dir, present(results_dir / REAL_FIGURE)),
-                                         reference_markdown(results_dir))
+                                         reference_markdown(results_dir), seen_markdown(results_dir))
                 if text]
     notes = results_dir / NOTES_FILE
     return report_markdown(results, models, figures, curves, sections,
@@ -85,6 +87,8 @@ def check_no_losses(results_dir: Path, readme: Path, results: Results, models: l
                (results_dir / "README.md", None,
                 _results_readme(results_dir, results, models, [Path("fig5"), Path("fig6")], None))]
     targets += [(readme, (start, end), body) for start, end, body in readme_blocks(results, models)]
+    start, end, body = models_doc_block(results, models)
+    targets.append((readme.parent / MODELS_DOC, (start, end), body))
     for path, markers, new in targets:
         if not path.is_file():
             continue
@@ -123,6 +127,8 @@ def main_report(args) -> int:
     print(f"wrote {readme} and the figures beside it")
     if update_readme_table(top, results, models):
         print(f"updated the results table in {top}")
+    if update_models_doc(top.parent / MODELS_DOC, results, models):
+        print(f"updated the models table in {top.parent / MODELS_DOC}")
     return 0
 
 

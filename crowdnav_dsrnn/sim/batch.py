@@ -20,6 +20,7 @@ from typing import Any, Sequence
 import numpy as np
 
 from crowdnav_dsrnn.sim import kernels as K
+from crowdnav_dsrnn.sim.attention import AttentionState, attention_seed_state, pack_attention, update_attention
 from crowdnav_dsrnn.sim.config import SimConfig
 from crowdnav_dsrnn.sim.observation import HumanMemory, build_observation, view_heading
 from crowdnav_dsrnn.sim.replay import ReplayCrowd
@@ -133,6 +134,13 @@ class BatchCrowdSim:
         self.frames = (ReplayFrames.zeros(num_envs, config.max_steps + 1, self.num_slots)
                        if self.replay is not None else None)
         """Every step of each replay environment's episode (replay scenario), else None."""
+        self.humans_see_robot = config.humans.awareness != "invisible"
+        """Humans avoid the robot (``humans.awareness`` visible or attentive)."""
+        self.attention_params = pack_attention(config)
+        self.attention = AttentionState.zeros(num_envs, self.num_slots)
+        self.free_velocity = np.zeros((num_envs, self.num_slots, 2))
+        """(B, N, 2) each human's velocity of the last step as it would have been without the robot
+        (humans who see the robot only; :func:`~crowdnav_dsrnn.sim.kernels.step_batch`)."""
 
     # -- state ----------------------------------------------------------------------------
     def state_dict(self) -> dict[str, Any]:
@@ -146,6 +154,7 @@ class BatchCrowdSim:
 
         return {
             "state": fields(self.state), "memory": fields(self.memory), "sensing": fields(self.sensing),
+            **({"attention": fields(self.attention)} if self.humans_see_robot else {}),
             "outcome": self.outcome.copy(), "min_dist": self.min_dist.copy(),
             "reward_terms": self.reward_terms.copy(), "reward": self._reward.copy(),
             "obs": {k: np.array(v, copy=True) for k, v in self.observation.items()},
@@ -162,6 +171,8 @@ class BatchCrowdSim:
             setattr(self.memory, name, np.array(value, copy=True))
         for name, value in saved.get("sensing", {}).items():
             setattr(self.sensing, name, np.array(value, copy=True))
+        for name, value in saved.get("attention", {}).items():
+            setattr(self.attention, name, np.array(value, copy=True))
         self.outcome = np.array(saved["outcome"], copy=True)
         self.min_dist = np.array(saved["min_dist"], copy=True)
         terms = np.array(saved["reward_terms"], copy=True)
@@ -184,6 +195,7 @@ class BatchCrowdSim:
         for i, s in zip(indices, seeds):
             self.state.rng[i] = K.seed_state(s)
             self.sensing.rng[i] = sensing_seed_state(s)
+            self.attention.rng[i] = attention_seed_state(s)
 
     def reset(self, mask: np.ndarray | None = None, seeds: Sequence[int] | None = None) -> dict[str, np.ndarray]:
         """Start new episodes where ``mask`` (all envs by default); returns the observation of all envs.
@@ -210,6 +222,7 @@ class BatchCrowdSim:
         self.reward_terms[idx] = 0.0
         self.memory.clear(idx)
         self.sensing.clear(idx)
+        self.attention.clear(idx)
         obs_sub, mem_sub = self._observe(idx, elapsed=0.0, mask=mask)
         self._store(idx, obs_sub, mem_sub)
         return self._obs
@@ -237,8 +250,12 @@ class BatchCrowdSim:
         s = self.state
         if self.frames is not None:
             self._scripted_vel[:] = self._replay_frame(s.steps + 1)[2]
+        if self.humans_see_robot:
+            update_attention(self.attention_params, active, s.steps, s.robot_pos, s.human_pos, s.human_vel,
+                             s.human_goal, s.human_present, s.human_static, *self.attention.arrays())
         K.step_batch(self.params, active, actions, s.rng, *s.arrays(), s.time, s.steps, s.prev_goal_dist,
-                     self._reward, self.reward_terms, self.outcome, self.min_dist, self._scripted_vel, *s.rings())
+                     self._reward, self.reward_terms, self.outcome, self.min_dist, self._scripted_vel, *s.rings(),
+                     self.attention.aware, self.free_velocity)
         idx = slice(None) if active is self._all else np.flatnonzero(active)
         if self.frames is not None:
             self._set_replay_humans(np.flatnonzero(active), s.steps)
@@ -377,6 +394,7 @@ class BatchCrowdSim:
             "human_radius": s.human_radius[i][present].copy(),
             "human_static": s.human_static[i][present].copy(),
             "human_visible": self.observation["visible"][i][present] > 0.5,
+            **({"human_aware": self.attention.aware[i][present].copy()} if self.humans_see_robot else {}),
             # The slot of each listed human: the lists shrink and grow as recorded people come and go.
             "human_slots": np.flatnonzero(present),
             "fov": self.fov,

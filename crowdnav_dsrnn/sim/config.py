@@ -109,6 +109,58 @@ class RobotConfig:
             _require(f"robot.{name}", getattr(self, name), open_low=False)
 
 
+HUMAN_AWARENESS = ("invisible", "visible", "attentive")
+"""What the humans know of the robot (``humans.awareness``, ``--humans``): ``invisible`` (the
+paper's protocol: they never react to it), ``visible`` (the reference code's ``robot.visible``:
+every moving human counts the robot among its ORCA neighbours, always) or ``attentive`` (our
+option: only a human who has noticed the robot, :class:`AttentionConfig`)."""
+
+
+@dataclass(frozen=True)
+class AttentionConfig:
+    """When a human notices the robot (``humans.awareness: attentive``; our option, beyond the
+    reference codes: CrowdNav++ has a human view cone and one human that may be blind, nothing more).
+
+    A human notices the robot once the robot has been inside the human's view cone (centred on
+    the direction it walks, or faces when standing) and within ``range`` for ``reaction_time``
+    seconds; from then on it counts the robot among its ORCA neighbours, as a ``visible`` human
+    does. It forgets the robot once the robot has been out of its view for ``forget_time``. A
+    fraction ``inattentive_fraction`` of the humans (drawn per human, from the test case's seed)
+    never notices it. Static group members never move, in every mode, as in the reference.
+    """
+
+    fov_deg: float = 180.0
+    """Horizontal view (degrees) in which a human notices the robot. The human visual field spans
+    about 200-220 degrees horizontally (Strasburger, Rentschler and Juttner, J. Vision 2011); its
+    far periphery detects motion poorly, so we take the frontal 180 degrees."""
+    range: float = 5.0
+    """Noticing range (m, centre to centre). Pedestrians start adapting their path to another
+    walker some 4-5 m ahead (Moussaid, Helbing and Theraulaz, PNAS 2011, use a 4-5 m interaction
+    horizon); 5 m is also the range of the issue's first measurement."""
+    reaction_time: float = 0.5
+    """Seconds the robot must be in view before the human reacts: a choice reaction time is about
+    0.4-0.6 s (simple visual reaction about 0.2-0.3 s); rounded up to whole steps of dt."""
+    forget_time: float = 2.0
+    """Seconds out of view after which the human stops avoiding the robot (people do not track
+    what is behind them); our choice, a few steps of memory."""
+    inattentive_fraction: float = 0.1
+    """Share of humans who never notice the robot (on their phones). Thompson et al. (Injury
+    Prevention 2013) saw 29.8 % of pedestrians at crossings doing something distracting, 7.3 %
+    texting; we take 10 %: texting and phone calls, not music (listeners still see)."""
+
+    def __post_init__(self) -> None:
+        if not (math.isfinite(self.fov_deg) and 0.0 < self.fov_deg <= 360.0):
+            raise ValueError(f"humans.attention.fov_deg must be in (0, 360], got {self.fov_deg}")
+        for name in ("range", "reaction_time", "forget_time"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value >= 0.0):
+                raise ValueError(f"humans.attention.{name} must be a finite number >= 0, got {value}")
+        if self.range <= 0.0:
+            raise ValueError(f"humans.attention.range must be > 0, got {self.range}")
+        if not (math.isfinite(self.inattentive_fraction) and 0.0 <= self.inattentive_fraction <= 1.0):
+            raise ValueError(f"humans.attention.inattentive_fraction must be in [0, 1], got {self.inattentive_fraction}")
+
+
 @dataclass(frozen=True)
 class HumanConfig:
     """The humans: how many, their bodies, and how they choose goals."""
@@ -155,6 +207,13 @@ class HumanConfig:
     """Probability of a new goal when a human reaches its goal (continuous flow)."""
     orca: OrcaParams = field(default_factory=OrcaParams)
     """ORCA parameters of the humans."""
+    awareness: str = "invisible"
+    """What the humans know of the robot (:data:`HUMAN_AWARENESS`): ``invisible`` (the default, the
+    paper's protocol), ``visible`` (the reference's ``robot.visible``: the robot, its position,
+    last velocity and radius inflated as a human's, is one more ORCA neighbour of every moving
+    human) or ``attentive`` (only the humans who noticed it, ``attention``)."""
+    attention: AttentionConfig = field(default_factory=AttentionConfig)
+    """When a human notices the robot (``awareness: attentive`` only)."""
     slots: int = 0
     """Human slots in arrays and observations when more than the humans need (0 = as many as the
     most humans of an episode): a training batch that mixes crowds pads every part to its
@@ -180,6 +239,8 @@ class HumanConfig:
             _require(f"humans.{name}[0]", lo)
             _require(f"humans.{name}[1]", hi, lo, open_low=False)
         _require("humans.start_noise", self.start_noise, open_low=False)
+        if self.awareness not in HUMAN_AWARENESS:
+            raise ValueError(f"humans.awareness must be one of {', '.join(HUMAN_AWARENESS)}, got {self.awareness!r}")
         if self.preferred_speed not in ("unit", "v_pref"):
             raise ValueError(f"humans.preferred_speed must be 'unit' or 'v_pref', got {self.preferred_speed!r}")
         for name in ("goal_change_chance", "end_goal_change_chance"):
@@ -447,6 +508,9 @@ class SimConfig:
     def __post_init__(self) -> None:
         if self.scenario not in ("fov", "group", "replay"):
             raise ValueError(f"scenario must be 'fov', 'group' or 'replay', got {self.scenario!r}")
+        if self.scenario == "replay" and self.humans.awareness != "invisible":
+            raise ValueError("recorded people who see the robot are not built yet: the replay scenario needs "
+                             "humans.awareness 'invisible'")
         if self.scenario == "replay" and not self.replay.source:
             raise ValueError("the replay scenario needs replay.source (a scene name or a 4-column file)")
         if self.observation_frame not in ("world", "robot"):
@@ -518,3 +582,19 @@ def with_sensing(config: SimConfig, spec: str | Path | None) -> SimConfig:
     if spec is None:
         return config
     return dataclasses.replace(config, sensing=load_sensing_config(spec))
+
+
+def with_humans(config: SimConfig, awareness: str | None) -> SimConfig:
+    """``config`` with the humans' ``awareness`` of the robot (``--humans``: invisible, visible,
+    attentive); None: unchanged.
+
+    Raises
+    ------
+    ValueError
+        An unknown mode, naming the three.
+    """
+    if awareness is None:
+        return config
+    if awareness not in HUMAN_AWARENESS:
+        raise ValueError(f"--humans must be one of {', '.join(HUMAN_AWARENESS)}, got {awareness!r}")
+    return dataclasses.replace(config, humans=dataclasses.replace(config.humans, awareness=awareness))

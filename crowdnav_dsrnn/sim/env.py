@@ -345,9 +345,12 @@ def _concat(observations: list[dict[str, np.ndarray]]) -> dict[str, np.ndarray]:
     return {k: np.concatenate([o[k] for o in observations]) for k in observations[0]}
 
 
-def make_env(experiment: str = "fov360", **kwargs) -> CrowdSimEnv:
-    """Factory used by the Gymnasium registry."""
-    return CrowdSimEnv(experiment=experiment, **kwargs)
+def make_env(experiment: str = "fov360", humans: str | None = None, **kwargs) -> CrowdSimEnv:
+    """Factory used by the Gymnasium registry; ``humans`` (invisible, visible, attentive) replaces
+    the experiment's ``humans.awareness`` (``gym.make("CrowdNav-FoV360-v0", humans="attentive")``)."""
+    from crowdnav_dsrnn.sim.config import with_humans
+
+    return CrowdSimEnv(with_humans(load_sim_config(experiment), humans), **kwargs)
 
 
 def make_replay_env(scene: str, experiment: str = "fov360", data_dir: str = "", extend_tracks: float = 0.0,

@@ -30,7 +30,7 @@ from crowdnav_dsrnn.sim.orca import compute_new_velocity
  P_RW_DISC_DIST, P_RW_DISC_FACTOR, P_RW_POT, P_RW_SPIN, P_RW_BACK, P_MIN_SPEED, P_MAX_OMEGA,
  P_ACC_V, P_ACC_OMEGA, P_GOAL_R, P_FID_GROUP, P_FID_FIRST_GOALS, P_FID_REDRAWS, P_FID_TIMEOUT,
  P_FID_SAMPLED, P_H_PREF_VPREF, P_RW_TIME, P_OVERTAKERS, P_OT_V_LO, P_OT_V_HI, P_OT_GAP_LO, P_OT_GAP_HI,
- NUM_PARAMS) = range(63)
+ P_AWARENESS, NUM_PARAMS) = range(64)
 
 SCENARIO_FOV = 0
 SCENARIO_GROUP = 1
@@ -40,6 +40,10 @@ KIN_HOLONOMIC = 0
 KIN_UNICYCLE = 1
 KIN_DIFF_DRIVE = 2
 KINEMATICS_CODES = {"holonomic": KIN_HOLONOMIC, "unicycle": KIN_UNICYCLE, "diff_drive": KIN_DIFF_DRIVE}
+AWARE_INVISIBLE = 0
+AWARE_VISIBLE = 1
+AWARE_ATTENTIVE = 2
+AWARENESS_CODES = {"invisible": AWARE_INVISIBLE, "visible": AWARE_VISIBLE, "attentive": AWARE_ATTENTIVE}
 
 # Outcome codes.
 RUNNING = 0
@@ -119,6 +123,7 @@ def pack_params(cfg: SimConfig) -> np.ndarray:
     p[P_OVERTAKERS] = h.overtakers
     p[P_OT_V_LO], p[P_OT_V_HI] = h.overtaker_speed_range
     p[P_OT_GAP_LO], p[P_OT_GAP_HI] = h.overtaker_gap_range
+    p[P_AWARENESS] = AWARENESS_CODES[h.awareness]
     return p
 
 
@@ -768,9 +773,27 @@ def lookahead_batch(p, robot_pos, robot_goal, actions, human_pos, human_vel, hum
 
 
 @njit(cache=True)
+def _preferred_velocity(p, i, j, h_pos, h_goal, h_vpref, pref):
+    """Human j's preferred velocity (into ``pref`` (2,)): the reference's ORCA prefers a unit
+    vector to the goal (the raw vector within 1 m), so v_pref only caps the speed ORCA may pick;
+    preferred_speed "v_pref" scales it to v_pref."""
+    gx = h_goal[i, j, 0] - h_pos[i, j, 0]
+    gy = h_goal[i, j, 1] - h_pos[i, j, 1]
+    dist = math.hypot(gx, gy)
+    if dist > 1.0:
+        gx /= dist
+        gy /= dist
+    if p[P_H_PREF_VPREF] > 0.5:
+        gx *= h_vpref[i, j]
+        gy *= h_vpref[i, j]
+    pref[0] = gx
+    pref[1] = gy
+
+
+@njit(cache=True)
 def human_velocities(p, i, h_pos, h_vel, h_goal, h_radius, h_vpref, h_present, h_static, out,
                      radius_buf, lines, proj_lines, order, dist_sq_buf, result):
-    """ORCA velocities of env i's moving humans from one snapshot (humans ignore the robot).
+    """ORCA velocities of env i's moving humans from one snapshot, ignoring the robot.
 
     Returns the number of humans for which linear_program3 was needed.
     """
@@ -788,19 +811,7 @@ def human_velocities(p, i, h_pos, h_vel, h_goal, h_radius, h_vpref, h_present, h
         out[j, 1] = 0.0
         if not h_present[i, j] or h_static[i, j]:
             continue
-        gx = h_goal[i, j, 0] - h_pos[i, j, 0]
-        gy = h_goal[i, j, 1] - h_pos[i, j, 1]
-        dist = math.hypot(gx, gy)
-        # The reference's ORCA prefers a unit vector to the goal (the raw vector within 1 m), so
-        # v_pref only caps the speed ORCA may pick; preferred_speed "v_pref" scales it to v_pref.
-        if dist > 1.0:
-            gx /= dist
-            gy /= dist
-        if p[P_H_PREF_VPREF] > 0.5:
-            gx *= h_vpref[i, j]
-            gy *= h_vpref[i, j]
-        pref[0] = gx
-        pref[1] = gy
+        _preferred_velocity(p, i, j, h_pos, h_goal, h_vpref, pref)
         n_lp3 += compute_new_velocity(j, pos, vel, radius_buf, pref, h_vpref[i, j], active,
                                       p[P_ORCA_NEIGHBOR_DIST], int(p[P_ORCA_MAX_NB]), p[P_ORCA_TH],
                                       p[P_DT], p[P_ORCA_RESP], lines, proj_lines, order, dist_sq_buf,
@@ -811,9 +822,45 @@ def human_velocities(p, i, h_pos, h_vel, h_goal, h_radius, h_vpref, h_present, h
 
 
 @njit(cache=True)
+def aware_velocities(p, i, r_pos, r_vel, h_pos, h_vel, h_goal, h_radius, h_vpref, h_present, h_static, h_aware,
+                     out, ext_pos, ext_vel, ext_radius, ext_active, lines, proj_lines, order, dist_sq_buf,
+                     result):
+    """Overwrite ``out[j]`` of every moving human j with ``h_aware[i, j]`` by its ORCA velocity
+    with the robot as one more neighbour: the robot's position, its last velocity and its radius
+    inflated as a human's (the reference's ``robot.visible``: the robot's observable state is
+    appended to the human's ORCA observation). The ``ext_*`` buffers hold N + 1 agents."""
+    n = h_present.shape[1]
+    inflate = p[P_ORCA_INFLATE]
+    for j in range(n):
+        ext_pos[j, 0] = h_pos[i, j, 0]
+        ext_pos[j, 1] = h_pos[i, j, 1]
+        ext_vel[j, 0] = h_vel[i, j, 0]
+        ext_vel[j, 1] = h_vel[i, j, 1]
+        ext_radius[j] = h_radius[i, j] + inflate
+        ext_active[j] = h_present[i, j]
+    ext_pos[n, 0] = r_pos[i, 0]
+    ext_pos[n, 1] = r_pos[i, 1]
+    ext_vel[n, 0] = r_vel[i, 0]
+    ext_vel[n, 1] = r_vel[i, 1]
+    ext_radius[n] = p[P_ROBOT_R] + inflate
+    ext_active[n] = True
+    pref = np.empty(2)
+    for j in range(n):
+        if not h_present[i, j] or h_static[i, j] or not h_aware[i, j]:
+            continue
+        _preferred_velocity(p, i, j, h_pos, h_goal, h_vpref, pref)
+        compute_new_velocity(j, ext_pos, ext_vel, ext_radius, pref, h_vpref[i, j], ext_active,
+                             p[P_ORCA_NEIGHBOR_DIST], int(p[P_ORCA_MAX_NB]), p[P_ORCA_TH], p[P_DT],
+                             p[P_ORCA_RESP], lines, proj_lines, order, dist_sq_buf, result)
+        out[j, 0] = result[0]
+        out[j, 1] = result[1]
+
+
+@njit(cache=True)
 def step_batch(p, active_env, actions, rng, r_pos, r_vel, r_theta, r_speed, r_omega, r_goal, h_pos, h_vel, h_goal,
                h_radius, h_vpref, h_present, h_static, time, steps, prev_goal_dist,
-               out_reward, out_terms, out_outcome, out_dmin, scripted_vel, group_center, group_radius, num_groups):
+               out_reward, out_terms, out_outcome, out_dmin, scripted_vel, group_center, group_radius, num_groups,
+               h_aware, out_free_vel):
     """Advance every environment with ``active_env[i]`` by one step of dt.
 
     Order within a step (as in CrowdNav): all human velocities from the same snapshot; the robot
@@ -825,6 +872,12 @@ def step_batch(p, active_env, actions, rng, r_pos, r_vel, r_theta, r_speed, r_om
     In a replay scenario the humans' velocities of the step are ``scripted_vel`` (B, N, 2) (m/s,
     from the recording) instead of ORCA's, and they keep no goals; other scenarios ignore it.
     ``group_center``, ``group_radius`` and ``num_groups`` are the rings :func:`reset_batch` wrote.
+
+    Humans who see the robot (``humans.awareness`` visible or attentive) avoid it where
+    ``h_aware`` (B, N) is set (:func:`aware_velocities`); ``out_free_vel`` (B, N, 2) then gets
+    every human's velocity of the step as it would have been without the robot (its ORCA
+    velocity ignoring the robot; in replay the recording's), for the social cost
+    (:class:`~crowdnav_dsrnn.sim.metrics.EpisodeMeter`). With ``invisible`` both are ignored.
     """
     num_envs, n = h_present.shape
     dt = p[P_DT]
@@ -835,6 +888,15 @@ def step_batch(p, active_env, actions, rng, r_pos, r_vel, r_theta, r_speed, r_om
     order = np.zeros(n, np.int64)
     dist_sq_buf = np.zeros(n)
     result = np.zeros(2)
+    seen = p[P_AWARENESS] != AWARE_INVISIBLE
+    ext_pos = np.zeros((n + 1, 2))
+    ext_vel = np.zeros((n + 1, 2))
+    ext_radius = np.zeros(n + 1)
+    ext_active = np.zeros(n + 1, np.bool_)
+    ext_lines = np.zeros((n + 1, 4))
+    ext_proj = np.zeros((n + 1, 4))
+    ext_order = np.zeros(n + 1, np.int64)
+    ext_dist = np.zeros(n + 1)
     n_terms = out_terms.shape[1]
     gc_interval = int(p[P_GC_INTERVAL_STEPS])
     replay = p[P_SCENARIO] == SCENARIO_REPLAY
@@ -853,6 +915,14 @@ def step_batch(p, active_env, actions, rng, r_pos, r_vel, r_theta, r_speed, r_om
         else:
             human_velocities(p, i, h_pos, h_vel, h_goal, h_radius, h_vpref, h_present, h_static, new_vel,
                              radius_buf, lines, proj_lines, order, dist_sq_buf, result)
+        if seen:
+            for j in range(n):
+                out_free_vel[i, j, 0] = new_vel[j, 0]
+                out_free_vel[i, j, 1] = new_vel[j, 1]
+            if not replay:
+                aware_velocities(p, i, r_pos, r_vel, h_pos, h_vel, h_goal, h_radius, h_vpref, h_present, h_static,
+                                 h_aware, new_vel, ext_pos, ext_vel, ext_radius, ext_active, ext_lines, ext_proj,
+                                 ext_order, ext_dist, result)
         nx, ny, vx, vy, new_theta, new_speed, dth, new_omega = robot_motion(
             p, actions[i, 0], actions[i, 1], r_pos[i, 0], r_pos[i, 1], r_theta[i], r_speed[i], r_omega[i])
 

@@ -23,6 +23,22 @@ time_in_discomfort      fraction of steps with min distance < the reward's disco
 mean_dist_in_discomfort mean min distance over those steps (NaN if none)
 heading_change          sum of |change of heading| (rad)
 ======================  ================================================================
+
+With humans who see the robot (``humans.awareness`` visible or attentive) a record also holds the
+**social cost** of being seen, against each human's counterfactual of every step: the velocity it
+would have taken in that step had it ignored the robot (its ORCA velocity without the robot as a
+neighbour, from the same snapshot; :func:`~crowdnav_dsrnn.sim.kernels.step_batch`). A whole
+episode without the robot is no counterfactual in the ORCA crowds: the humans' goal changes draw
+from the episode's stream as they arrive, so the two runs' crowds part after the first detour.
+
+======================  ================================================================
+humans_disturbed        humans whose velocity differed from their counterfactual by more
+                        than :data:`DISTURBED_DV` in at least one step
+disturbed_extra_time    summed over them: the time they lost (s), per step dt times
+                        1 - (progress along the counterfactual's direction) / (its speed)
+disturbed_extra_path    summed over them: the distance they walked (m) that did not take them
+                        along their counterfactual's direction (|v| - v . u, times dt)
+======================  ================================================================
 """
 
 from __future__ import annotations
@@ -35,6 +51,10 @@ import numpy as np
 from crowdnav_dsrnn.frames import wrap_angle
 from crowdnav_dsrnn.sim import kernels as K
 from crowdnav_dsrnn.sim.batch import BatchCrowdSim
+
+
+DISTURBED_DV = 0.1
+"""m/s: a human whose velocity differs this much from its counterfactual in a step was disturbed."""
 
 
 class EpisodeMeter:
@@ -61,6 +81,9 @@ class EpisodeMeter:
         self.min_dist, self.disc_steps, self.disc_dist = np.full(b, np.inf), np.zeros(b), np.zeros(b)
         self.turn = np.zeros(b)
         """(B,) heading change of the last step (rad, wrapped)."""
+        self.social = sim.humans_see_robot
+        n = sim.num_slots
+        self.human_dv, self.human_lost, self.human_side = np.zeros((b, n)), np.zeros((b, n)), np.zeros((b, n))
 
     def before_step(self) -> None:
         s = self.sim.state
@@ -82,6 +105,23 @@ class EpisodeMeter:
         close = a & (d < self.discomfort)
         self.disc_steps[close] += 1
         self.disc_dist[close] += d[close]
+        if self.social:
+            self._social_step(a)
+
+    def _social_step(self, a: np.ndarray) -> None:
+        """Accumulate each human's departure from its counterfactual velocity in the step."""
+        s, dt = self.sim.state, self.sim.config.time_step
+        moved = a[:, None] & s.human_present & ~s.human_static
+        v, free = s.human_vel, self.sim.free_velocity
+        speed_free = np.linalg.norm(free, axis=-1)
+        unit = np.divide(free, speed_free[..., None], out=np.zeros_like(free), where=speed_free[..., None] > 1e-9)
+        along = np.sum(v * unit, axis=-1)
+        dv = np.where(moved, np.linalg.norm(v - free, axis=-1), 0.0)
+        lost = np.where(moved & (speed_free > 1e-9), dt * (1.0 - along / np.maximum(speed_free, 1e-9)), 0.0)
+        side = np.where(moved, dt * (np.linalg.norm(v, axis=-1) - np.where(speed_free > 1e-9, along, 0.0)), 0.0)
+        self.human_dv = np.maximum(self.human_dv, dv)
+        self.human_lost += lost
+        self.human_side += side
 
     def record(self, i: int, seed: int, outcome: int) -> dict[str, Any]:
         """The record of environment ``i``'s finished episode (see the module docstring), with
@@ -104,6 +144,11 @@ class EpisodeMeter:
                                         else math.nan),
             "heading_change": float(self.heading[i]),
         }
+        if self.social:
+            disturbed = self.human_dv[i] > DISTURBED_DV
+            record["humans_disturbed"] = int(disturbed.sum())
+            record["disturbed_extra_time"] = float(self.human_lost[i][disturbed].sum())
+            record["disturbed_extra_path"] = float(self.human_side[i][disturbed].sum())
         self.clear(i)
         return record
 
@@ -112,3 +157,7 @@ class EpisodeMeter:
         for acc in (self.ret, self.disc_ret, self.path, self.heading, self.disc_steps, self.disc_dist, self.turn):
             acc[i] = 0.0
         self.min_dist[i] = np.inf
+        if self.social:
+            self.human_dv[i] = 0.0
+            self.human_lost[i] = 0.0
+            self.human_side[i] = 0.0

@@ -78,6 +78,9 @@ def draw_frame(ax, frames: Sequence[dict], index: int = -1, title: str | None = 
         color = "tab:blue" if visible else "tab:red"
         ax.add_patch(Circle(frame["human_pos"][j], frame["human_radius"][j], fill=False, color=color, lw=1.5,
                             hatch="///" if frame["human_static"][j] else None, zorder=3))
+        if "human_aware" in frame and frame["human_aware"][j]:
+            # A human who sees the robot (humans.awareness visible / attentive) and avoids it: a dot.
+            ax.plot(*frame["human_pos"][j], marker="o", markersize=3, color=color, zorder=3)
     rx, ry = frame["robot_pos"]
     r = frame["robot_radius"]
     ax.add_patch(Circle((rx, ry), r, color="gold", ec="black", zorder=4))
