@@ -6,7 +6,8 @@ For ROS, the install prefix also gets
 - ``share/ament_index/resource_index/packages/{crowdnav_dsrnn,sim_bridge}``: the markers that
   make ``ament_index_python.get_package_prefix`` (and so ``ros2 run``) find both packages;
 - ``share/<pkg>/package.xml`` for each package, ``share/crowdnav_dsrnn/config/**.yaml`` (and the
-  RViz config ``crowdnav.rviz``) and ``share/crowdnav_dsrnn/models/`` (checkpoints);
+  RViz config ``crowdnav.rviz``) and ``share/crowdnav_dsrnn/models/`` (the checkpoints of
+  ``INSTALLED_MODELS``, the ones the nodes and the demo use);
 - ``lib/<pkg>/<exe>``: one small executable Python script per entry of ``EXECUTABLES``, which is
   where ``ros2 run PKG EXE`` looks.
 
@@ -44,6 +45,11 @@ EXECUTABLES: list[tuple[str, str, str]] = [
     ("sim_bridge", "crowdsim_node", "sim_bridge.crowdsim_node:main"),
     ("crowdnav_dsrnn", "perception_node", "perception.perception_node:main"),
 ]
+
+# The models the nodes and the demo use (config/policy_node.yaml, config/turtlebot.yaml, the demo's
+# DEFAULT_MODEL; a test checks they are these): the only ones installed. The research CLI finds the
+# others in models/ of the source tree (an editable install), with a one-line error where they are absent.
+INSTALLED_MODELS = ("dsrnn_fov360_anneal", "dsrnn_turtlebot")
 
 ROS_PACKAGES = ("crowdnav_dsrnn", "sim_bridge")
 PYTHON_PACKAGES = ("crowdnav_dsrnn", "perception", "sim_bridge")
@@ -162,7 +168,8 @@ setup(
         ("share/sim_bridge", ["resource/manifests/sim_bridge/package.xml"]),
         *_tree("config", "share/crowdnav_dsrnn/config", ("*.yaml", "*.rviz")),
         *_tree("launch", "share/crowdnav_dsrnn/launch", ("*.launch.py",)),
-        *_tree("models", "share/crowdnav_dsrnn/models", ("*.pt", "*.yaml")),
+        *_tree("models", "share/crowdnav_dsrnn/models",
+               tuple(f"{name}{suffix}" for name in INSTALLED_MODELS for suffix in (".pt", "_config.yaml"))),
     ],
     cmdclass=cmdclass,
 )

@@ -6,8 +6,9 @@ policy_node:
   ros__parameters:
     # A checkpoint (relative paths are also looked up in the package's models/), or orca / sf.
     model: dsrnn_fov360_anneal.pt
-    # Configures the baselines only; a checkpoint brings its training experiment.
-    experiment: fov360
+    # The experiment the policy drives (dt, robot, FoV; name or YAML path). Empty: a checkpoint's
+    # training experiment, fov360 for a baseline. A checkpoint must fit it (kinematics, dt).
+    experiment: ""
     lockstep: false
     nav_frame: odom
     input_timeout: 0.5

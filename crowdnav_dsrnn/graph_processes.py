@@ -22,7 +22,6 @@ from typing import Any
 import yaml
 
 from crowdnav_dsrnn import launch_spec
-from crowdnav_dsrnn.methods import BASELINE_NAMES
 from crowdnav_dsrnn.sim.config import load_sim_config
 
 NODES = {spec.name: spec.module for spec in launch_spec.ALL_NODES}
@@ -106,8 +105,8 @@ def write_params(path: Path, *, model: str, experiment: str, first_case: int, ep
         # reads them, so the 0.5 s default would stop the robot on every slow frame.
         params["policy_node"]["input_timeout"] = max(float(params["policy_node"]["input_timeout"]),
                                                      REALTIME_PERCEPTION_INPUT_TIMEOUT)
-    if model in BASELINE_NAMES:
-        params["policy_node"]["experiment"] = experiment
+    # The policy drives what the simulator plays (a checkpoint must fit it, as in crowdnav evaluate).
+    params["policy_node"]["experiment"] = experiment
     # The simulated robot's limits are the experiment's own: the node's hardware caps
     # (config/policy_node.yaml) are raised to them, never lowered, so the graph drives the robot the
     # batched simulator drives (a 1.5 m/s robot is not capped at the default 1.0 m/s).

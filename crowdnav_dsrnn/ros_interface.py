@@ -5,7 +5,7 @@ Everything that turns a ROS message into the numpy-level types of :mod:`crowdnav
 (and back) lives here, so nodes stay "message -> numpy -> library call -> message". Topic names
 are relative (they follow a node namespace and are remapped the usual way, ``-r from:=to``).
 
-Conventions (README, "ROS interface", has the full table):
+Conventions (docs/ros.md, "Topics", has the full table):
 
 - Navigation frame: ``odom`` by default (the localization node's re-zeroed frame); robot state,
   humans and goals are in it. There is no tf: inputs in another frame are rejected.

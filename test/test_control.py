@@ -439,6 +439,26 @@ def test_model_resolution_fails_clearly(tmp_path):
     assert isinstance(policy, OrcaPolicy) and sim_config.robot.fov_deg == 90.0 and "orca" in description
 
 
+def test_the_node_drives_the_experiment_it_is_given_and_refuses_a_model_that_does_not_fit(tmp_path):
+    """A checkpoint on another experiment plays that experiment's robot and view (the graph passes
+    the simulator's experiment, crowdnav_dsrnn.graph_processes.write_params); one of another robot
+    is a one-line error, as crowdnav evaluate gives."""
+    import yaml
+
+    from crowdnav_dsrnn.graph_processes import write_params
+
+    _, own, _ = load_policy_for_node(PolicyNodeConfig(model="dsrnn_fov360_anneal.pt"))
+    _, narrow, _ = load_policy_for_node(PolicyNodeConfig(model="dsrnn_fov360_anneal.pt", experiment="fov90"))
+    assert own.robot.fov_deg == 360.0 and narrow.robot.fov_deg == 90.0
+    with pytest.raises(ValueError, match=r"dsrnn_turtlebot\.pt was trained with diff_drive kinematics") as exc:
+        load_policy_for_node(PolicyNodeConfig(model="dsrnn_turtlebot.pt", experiment="fov360"))
+    assert "\n" not in str(exc.value)
+    params = yaml.safe_load(write_params(tmp_path / "p.yaml", model="dsrnn_fov360_anneal.pt", experiment="fov90",
+                                         first_case=0, episodes=1, real_time_factor=0.0, gif_path=None).read_text())
+    assert params["policy_node"]["ros__parameters"]["experiment"] == "fov90"
+    assert params["crowdsim_node"]["ros__parameters"]["experiment"] == "fov90"
+
+
 def _shipped() -> bool:
     try:
         resolve_model(DEFAULT_MODEL)

@@ -254,6 +254,32 @@ def test_launch_files_name_only_what_colcon_installed(colcon_install) -> None:
     assert (share / "config" / "experiments" / f"{robot['experiment']}.yaml").is_file()
     if (REPO / "models" / robot["model"]).is_file():
         assert (share / "models" / robot["model"]).is_file()
+    # Only the models the nodes and the demo use are installed (setup.py's INSTALLED_MODELS).
+    installed = sorted(p.name for p in (share / "models").glob("*.pt"))
+    assert installed == sorted(f"{name}.pt" for name in _installed_models())
+
+
+def _installed_models() -> tuple[str, ...]:
+    """setup.py's INSTALLED_MODELS, read from its source (setup.py runs setup() when imported)."""
+    import ast
+
+    tree = ast.parse((REPO / "setup.py").read_text(encoding="utf-8"))
+    for node in tree.body:
+        if isinstance(node, ast.Assign) and getattr(node.targets[0], "id", None) == "INSTALLED_MODELS":
+            return ast.literal_eval(node.value)
+    raise AssertionError("setup.py has no INSTALLED_MODELS")
+
+
+def test_the_installed_models_are_the_ones_the_nodes_and_the_demo_use() -> None:
+    import yaml
+
+    from crowdnav_dsrnn.paths import DEFAULT_MODEL
+
+    used = {DEFAULT_MODEL}
+    for name in ("policy_node.yaml", "turtlebot.yaml"):
+        params = yaml.safe_load((REPO / "config" / name).read_text(encoding="utf-8"))["policy_node"]["ros__parameters"]
+        used.add(params["model"])
+    assert sorted(used) == sorted(f"{name}.pt" for name in _installed_models())
 
 
 def test_pip_install_resolves_like_ros2_run(tmp_path, monkeypatch) -> None:

@@ -1,10 +1,11 @@
 """The replay scenario: recorded pedestrians (ETH/UCY 4-column files) as CrowdSim's humans.
 
 Synthetic recordings (written here) test the mechanics without the data; the tests on the real
-scenes skip when ../shared/data/ethucy (or $CROWDNAV_ETHUCY_DIR) is missing.
+scenes read data/ethucy/ (or $CROWDNAV_ETHUCY_DIR).
 """
 
 import csv
+from pathlib import Path
 import json
 import math
 import re
@@ -31,16 +32,16 @@ FOV360 = load_sim_config("fov360")
 DT = FOV360.time_step
 
 
-def _scene_available(scene: str) -> bool:
-    try:
-        resolve_source(ReplayConfig(source=scene))
-    except FileNotFoundError:
-        return False
-    return True
+def test_the_scenes_ship_with_the_repository_and_the_variable_still_overrides(tmp_path, monkeypatch):
+    """A fresh clone has every scene (data/ethucy/); $CROWDNAV_ETHUCY_DIR still moves the lookup."""
+    from crowdnav_dsrnn.sim.recordings import DATA_DIR_ENV, DEFAULT_DATA_DIR
 
-
-needs_data = pytest.mark.skipif(not all(_scene_available(s) for s in SCENES),
-                                reason="ETH/UCY data not found (../shared/data/ethucy or $CROWDNAV_ETHUCY_DIR)")
+    assert DEFAULT_DATA_DIR == Path(__file__).resolve().parents[1] / "data" / "ethucy"
+    for scene in SCENES:
+        assert resolve_source(ReplayConfig(source=scene)).parent == DEFAULT_DATA_DIR
+    monkeypatch.setenv(DATA_DIR_ENV, str(tmp_path))
+    with pytest.raises(FileNotFoundError, match=str(tmp_path)):
+        resolve_source(ReplayConfig(source="zara1"))
 
 
 def write_recording(path, tracks, frame_id_step=10, first_frame=0):
@@ -177,7 +178,6 @@ def test_a_replay_with_extended_tracks_shows_people_earlier(street):
     present = [sim.frames.present[0].sum(axis=1) for sim in sims]  # people in the arena at each step
     assert (present[1] >= present[0]).all() and (present[1] > present[0]).any()
 
-@needs_data
 def test_eth_timing_pitfall_of_the_data_readme():
     """eth.txt at the benchmark's 0.4 s per 10 frames runs 10/6 too fast; eth_original.txt (6
     frames = 0.4 s) and eth.txt at 0.667 s walk at 1.38 m/s and agree in place and time."""
@@ -232,8 +232,6 @@ def test_people_enter_and_leave_their_slots(street):
 
 
 def test_a_window_of_a_real_scene_has_a_varying_crowd():
-    if not _scene_available("zara1"):
-        pytest.skip("zara1 not found")
     cfg = replay_sim_config(FOV360, ReplayConfig(source="zara1"))
     sim = BatchCrowdSim(cfg, 1)
     sim.reset(seeds=[1000])
@@ -313,7 +311,6 @@ def test_the_robot_path_crosses_the_main_flow(street):
         assert (np.linalg.norm(case.position[:5] - case.robot_start, axis=-1)[first] >= clearance).all()
 
 
-@needs_data
 @pytest.mark.parametrize("scene", list(SCENES))
 def test_each_scene_has_fixed_test_cases(scene):
     cfg = replay_sim_config(FOV360, ReplayConfig(source=scene))
@@ -331,7 +328,6 @@ def test_each_scene_has_fixed_test_cases(scene):
         assert c.present[0].any()
 
 
-@needs_data
 def test_registered_replay_ids_make_envs():
     for scene, env_id in REPLAY_ENV_IDS.items():
         assert env_id in gym.registry
@@ -402,8 +398,6 @@ def test_evaluate_cli_on_any_4_column_file(street, tmp_path, capsys):
 
 
 def test_evaluate_cli_on_a_scene_with_orca(tmp_path, capsys):
-    if not _scene_available("zara2"):
-        pytest.skip("zara2 not found")
     out = tmp_path / "orca.json"
     assert main(["evaluate", "--method", "orca", "--real-crowd", "zara2", "--episodes", "2", "--out", str(out),
                  "--quiet"]) == 0

@@ -13,7 +13,7 @@
 # Warm start: every weight of the shipped FoV 360 model (same robot, so the action head is kept
 # too); the learning rate decays linearly to 0 over the run (anneal_lr, our option), half the
 # 4e-4 the FoV models were trained at, as a fine-tuning step.
-# Needs the ETH/UCY files (../shared/data/ethucy or $CROWDNAV_ETHUCY_DIR).
+# Needs the ETH/UCY files (data/ethucy or $CROWDNAV_ETHUCY_DIR).
 experiment: fov360
 network:
   kind: dsrnn

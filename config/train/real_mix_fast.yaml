@@ -9,7 +9,7 @@
 # Validation pools seeds 0..99 of this run's ORCA crowd (the fast one) and of each training scene.
 # Against that crowd the ORCA-trained models collide 4-5x more often than in FoV 360 (500 cases,
 # `crowdnav evaluate --model M --experiment fov360_fast_humans`, results/levers/fov360_fast_humans_*.json).
-# Needs the ETH/UCY files (../shared/data/ethucy or $CROWDNAV_ETHUCY_DIR).
+# Needs the ETH/UCY files (data/ethucy or $CROWDNAV_ETHUCY_DIR).
 experiment: fov360_fast_humans
 network:
   kind: dsrnn

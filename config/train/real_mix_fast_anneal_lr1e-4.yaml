@@ -4,7 +4,7 @@
 # edge). What the velocity run gains over this one is the velocity's; what both gain over
 # dsrnn_real_mix_fast.pt is the extra 1.5M steps'.
 # `crowdnav train --config config/train/real_mix_fast_anneal_lr1e-4.yaml --run-dir
-# runs/dsrnn_real_mix_fast_anneal_lr1e-4`. Needs the ETH/UCY files (../shared/data/ethucy or
+# runs/dsrnn_real_mix_fast_anneal_lr1e-4`. Needs the ETH/UCY files (data/ethucy or
 # $CROWDNAV_ETHUCY_DIR).
 experiment: fov360_fast_humans
 network:

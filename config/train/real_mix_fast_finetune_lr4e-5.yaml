@@ -8,7 +8,7 @@
 # zara1 in the other 48; hotel and zara2 stay held out. Validation pools seeds 0..99 of the fast
 # ORCA crowd and of each training scene, as real_mix_fast's, so the two runs compare on it:
 # `crowdnav train --config config/train/real_mix_fast_finetune_lr4e-5.yaml --run-dir
-# runs/dsrnn_real_mix_fast_lr4e-5`. Needs the ETH/UCY files (../shared/data/ethucy or
+# runs/dsrnn_real_mix_fast_lr4e-5`. Needs the ETH/UCY files (data/ethucy or
 # $CROWDNAV_ETHUCY_DIR).
 # Measured and stopped at 0.83M of 3M steps (2,200 s): its 100-episode pooled validation stayed at
 # 0.80-0.85 (0.82 at 96k, 0.82 at 768k), no rise; the core went to real_mix_fast_velocity.yaml.

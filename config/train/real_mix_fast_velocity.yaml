@@ -11,7 +11,7 @@
 # eth, univ and zara1 in 48; hotel and zara2 held out), the same validation pool, so the two runs
 # compare on it; lr 1e-4 -> 0 over 1.5M steps (the real-mix runs peaked as their decays neared 0).
 # `crowdnav train --config config/train/real_mix_fast_velocity.yaml --run-dir
-# runs/dsrnn_real_mix_fast_velocity`. Needs the ETH/UCY files (../shared/data/ethucy or
+# runs/dsrnn_real_mix_fast_velocity`. Needs the ETH/UCY files (data/ethucy or
 # $CROWDNAV_ETHUCY_DIR).
 experiment: fov360_fast_humans
 network:

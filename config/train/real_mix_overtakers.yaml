@@ -11,7 +11,7 @@
 # an annealed model, as group10_anneal.yaml). Validation pools the overtaker crowd and the three
 # training scenes; the start is re-validated on the same pool (`crowdnav export --checkpoint`).
 # `crowdnav train --config config/train/real_mix_overtakers.yaml --run-dir runs/dsrnn_real_mix_overtakers`.
-# Needs the ETH/UCY files (../shared/data/ethucy or $CROWDNAV_ETHUCY_DIR).
+# Needs the ETH/UCY files (data/ethucy or $CROWDNAV_ETHUCY_DIR).
 experiment: fov360_overtakers
 network:
   kind: dsrnn

@@ -8,7 +8,7 @@
 # mix's ~450 env steps/s). Validation pools the overtaker crowd and the three training scenes; the
 # start is re-validated on the same pool (`crowdnav export --checkpoint ... --run-crowds`).
 # `crowdnav train --config config/train/real_mix_overtakers_robot_v1.5.yaml --run-dir runs/dsrnn_real_mix_overtakers_robot_v1.5`.
-# Needs the ETH/UCY files (../shared/data/ethucy or $CROWDNAV_ETHUCY_DIR).
+# Needs the ETH/UCY files (data/ethucy or $CROWDNAV_ETHUCY_DIR).
 experiment: fov360_overtakers
 sim:
   robot:

@@ -7,7 +7,7 @@
 # models/dsrnn_real_mix_fast_anneal_lr1e-4.pt (v_pref is part of the robot node's input), lr 1e-4
 # -> 0 over 1.2M steps. A measurement for the decision the issue needs, not a grid model:
 # `crowdnav train --config config/train/real_mix_robot_v1.5.yaml --run-dir runs/dsrnn_real_mix_robot_v1.5`.
-# Needs the ETH/UCY files (../shared/data/ethucy or $CROWDNAV_ETHUCY_DIR).
+# Needs the ETH/UCY files (data/ethucy or $CROWDNAV_ETHUCY_DIR).
 experiment: fov360_fast_humans
 sim:
   robot:

@@ -61,9 +61,11 @@ class PolicyNodeConfig:
     model: str = DEFAULT_MODEL
     """Checkpoint to run (a relative path not found from the working directory is looked up in the
     package's models/ directory), or a baseline: 'orca' or 'sf'."""
-    experiment: str = "fov360"
-    """Experiment (name or YAML path) that configures the baselines (dt, robot, FoV); a checkpoint
-    brings its own training experiment and ignores this."""
+    experiment: str = ""
+    """Experiment (name or YAML path) the policy drives: its dt, robot and FoV. Empty: a
+    checkpoint's own training experiment, fov360 for a baseline. A checkpoint must fit the
+    experiment as in ``crowdnav evaluate`` (same kinematics and dt,
+    :func:`~crowdnav_dsrnn.methods.check_model_fits`)."""
     lockstep: bool = False
     """Compute one command per (robot state, humans) pair with equal stamps instead of on a timer
     of period dt; for the simulator bridge's deterministic lockstep mode."""
@@ -129,16 +131,20 @@ def _tighter(a: float, b: float) -> float:
 
 
 def load_policy_for_node(config: PolicyNodeConfig) -> tuple[Any, SimConfig, str]:
-    """The policy, the experiment it drives and a description, from ``config.model`` (a baseline
-    plays ``config.experiment``; a checkpoint its training experiment).
+    """The policy, the experiment it drives and a description, from ``config.model`` on
+    ``config.experiment`` (empty: a checkpoint's training experiment, fov360 for a baseline).
 
     Raises
     ------
     ModelNotFoundError, crowdnav_dsrnn.rl.checkpoint.CheckpointError, ValueError
+        Also a ValueError, one line, for a checkpoint that does not fit the experiment.
     """
-    from crowdnav_dsrnn.methods import BASELINE_NAMES, load_method
+    from crowdnav_dsrnn.methods import load_method
 
-    method = load_method(config.model, config.experiment if config.model in BASELINE_NAMES else None)
+    try:
+        method = load_method(config.model, config.experiment or None)
+    except SystemExit as exc:  # check_model_fits speaks to a command line; a node reports a ValueError
+        raise ValueError(str(exc).removeprefix("error: ")) from None
     return method.policy, method.sim_config, method.description
 
 

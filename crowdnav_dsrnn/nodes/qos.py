@@ -1,4 +1,4 @@
-"""The named QoS profiles of the node suite's topics (README, "ROS interface", has the table).
+"""The named QoS profiles of the node suite's topics (docs/ros.md, "Topics", has the table).
 
 The profiles are what the publishers offer. Subscriptions to what a driver publishes go through
 :func:`input_qos`: BEST_EFFORT by default, so that a driver with sensor-data QoS matches, or

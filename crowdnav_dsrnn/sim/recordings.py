@@ -15,8 +15,9 @@ slot takes its next occupant only after staying empty for at least one simulator
 observation's memory of the last occupant is dropped, :func:`assign_slots`).
 
 **Where the data is.** Scene names resolve in ``ReplayConfig.data_dir``, else in the directory
-of the environment variable ``CROWDNAV_ETHUCY_DIR``, else in ``../shared/data/ethucy`` beside the
-repository root. The files are read from there, never copied into the package nor downloaded;
+of the environment variable ``CROWDNAV_ETHUCY_DIR``, else in ``data/ethucy/`` of the source tree
+(shipped there, with their sources and terms). The files are read from there, never installed
+with the package nor downloaded;
 a missing file is a one-line ``FileNotFoundError``. Cite Pellegrini et al., ICCV 2009 (eth,
 hotel) and Lerner et al., Eurographics 2007 (univ, zara1, zara2) for results on these scenes.
 
@@ -47,8 +48,9 @@ import numpy as np
 
 DATA_DIR_ENV = "CROWDNAV_ETHUCY_DIR"
 """Environment variable that overrides where scene names are looked up."""
-DEFAULT_DATA_DIR = (Path(__file__).resolve().parents[2] / ".." / "shared" / "data" / "ethucy").resolve()
-"""Scene files are looked up here by default (``../shared/data/ethucy`` beside the repository)."""
+DEFAULT_DATA_DIR = Path(__file__).resolve().parents[2] / "data" / "ethucy"
+"""Scene files are looked up here by default: ``data/ethucy/`` of the source tree, where the five
+scenes ship with their citations and terms of use (``data/ethucy/README.md``)."""
 SCENES = {"eth": "eth_original.txt", "hotel": "hotel.txt", "univ": "univ.txt", "zara1": "zara1.txt",
           "zara2": "zara2.txt"}
 """Scene name -> file in the data directory (all at 0.4 s per annotation step; eth from the
@@ -65,8 +67,8 @@ class ReplayConfig:
     source: str = ""
     """A scene name (eth, hotel, univ, zara1, zara2) or the path of a 4-column file."""
     data_dir: str = ""
-    """Directory of the scene files; empty = $CROWDNAV_ETHUCY_DIR, else ../shared/data/ethucy
-    beside the repository root."""
+    """Directory of the scene files; empty = $CROWDNAV_ETHUCY_DIR, else data/ethucy/ of the
+    source tree."""
     frame_step: float = 0.4
     """Seconds per annotation step (0.4 in every ETH/UCY file; 0.667 for eth.txt, see the data
     README's ETH timing note)."""
