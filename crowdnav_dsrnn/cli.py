@@ -145,6 +145,7 @@ def build_parser() -> argparse.ArgumentParser:
     from crowdnav_dsrnn.eval.deploy import add_deploy_arguments
     from crowdnav_dsrnn.eval.evaluate import add_evaluate_arguments, add_merge_arguments, main_evaluate, main_merge
     from crowdnav_dsrnn.eval.failures import add_failures_arguments, main_failures
+    from crowdnav_dsrnn.eval.lidar_detector import add_lidar_detector_arguments, main_lidar_detector
     from crowdnav_dsrnn.eval.perception_fit import add_perception_fit_arguments, main_perception_fit
     from crowdnav_dsrnn.eval.real_crowds import add_real_crowds_arguments, main_real_crowds
     from crowdnav_dsrnn.eval.reference import add_reference_arguments, main_reference
@@ -181,6 +182,9 @@ def build_parser() -> argparse.ArgumentParser:
         ("real-crowds", add_real_crowds_arguments, main_real_crowds,
          "every shipped method among the recorded ETH/UCY pedestrians "
          "(results/real/<scene>/<method>.json)"),
+        ("lidar-detector", add_lidar_detector_arguments, main_lidar_detector,
+         "train the 2D-lidar people detector on simulated scans and measure it on held-out ones "
+         "(models/lidar_people_<profile>.json, results/lidar_detector/)"),
         ("failures", add_failures_arguments, main_failures,
          "re-play an evaluation's collisions and timeouts and classify them"),
         ("export", add_export_arguments, main_export, "ship a run's best checkpoint with its config and curve"),

@@ -41,6 +41,7 @@ def _results_readme(results_dir: Path, results: Results, models: list[ShippedMod
     from crowdnav_dsrnn.eval.deploy import FIT_FIGURE, deploy_markdown, perception_fit_markdown
     from crowdnav_dsrnn.eval.real_crowds import FIGURE as REAL_FIGURE, real_crowds_markdown
     from crowdnav_dsrnn.eval.reference import reference_markdown
+    from crowdnav_dsrnn.eval.lidar_detector import lidar_markdown
     from crowdnav_dsrnn.eval.seen import seen_markdown
 
     def present(path: Path) -> Path | None:
@@ -49,7 +50,8 @@ def _results_readme(results_dir: Path, results: Results, models: list[ShippedMod
     sections = [text + "\n" for text in (deploy_markdown(results_dir),
                                          perception_fit_markdown(results_dir, present(results_dir / FIT_FIGURE)),
                                          real_crowds_markdown(results_dir, present(results_dir / REAL_FIGURE)),
-                                         reference_markdown(results_dir), seen_markdown(results_dir))
+                                         reference_markdown(results_dir), seen_markdown(results_dir),
+                                         lidar_markdown(results_dir))
                 if text]
     notes = results_dir / NOTES_FILE
     return report_markdown(results, models, figures, curves, sections,
