@@ -26,7 +26,7 @@ policy_node:
     base_frame: base_link
     # A humans message larger than this (serialized bytes; ~230 per human) is dropped before it is
     # deserialised (a throttled warning): it bounds the work per message (~40 ms here at the default).
-    max_humans_bytes: 65536
+    max_humans_bytes: 524288
     # Inputs (crowdnav_dsrnn.health.NodeIOConfig): false = BEST_EFFORT, which matches best-effort
     # (sensor-data QoS) and reliable publishers; true = RELIABLE, reliable publishers only (the
     # simulated graph sets it). Warn "no messages on <topic> for N s" after silence_timeout (wall s).

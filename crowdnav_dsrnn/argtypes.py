@@ -23,3 +23,18 @@ def int_at_least(low: int):
 
 positive_int = int_at_least(1)
 nonnegative_int = int_at_least(0)
+
+
+def finite_float(text: str) -> float:
+    """An argparse ``type``: a finite float (argparse's ``float`` takes "nan" and "inf"); the range
+    of each option is checked where it is used."""
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
+    if value != value or value in (float("inf"), float("-inf")):
+        raise argparse.ArgumentTypeError(f"must be a finite number, got {text!r}")
+    return value
+
+
+finite_float.__name__ = "finite number"

@@ -51,8 +51,10 @@ def _sim(args: argparse.Namespace) -> int:
     from crowdnav_dsrnn.seeds import case_seed
     from crowdnav_dsrnn.sim import render
     from crowdnav_dsrnn.sim.config import load_sim_config, with_fidelity, with_humans
+    from crowdnav_dsrnn.outputs import check_output
     from crowdnav_dsrnn.sim.env import CrowdSimEnv
 
+    check_output(args.out, kind="directory")
     method = make_method(args.policy, with_humans(with_fidelity(load_sim_config(args.experiment), args.fidelity),
                                                   args.humans))
     # The episodes play what the method resolved to (a model's heading rule, its observation frame).
@@ -80,7 +82,9 @@ def _curve(args: argparse.Namespace) -> int:
 
     run = Path(args.run)
     csv_path = run / "progress.csv" if run.is_dir() else run
-    out = Path(args.out) if args.out else csv_path.with_suffix(".png")
+    from crowdnav_dsrnn.outputs import check_output
+
+    out = check_output(Path(args.out) if args.out else csv_path.with_suffix(".png"), kind="png", inputs=[csv_path])
     print(f"wrote {plot_training_curve(csv_path, out, args.title)}")
     return 0
 

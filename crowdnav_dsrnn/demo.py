@@ -40,7 +40,9 @@ def main(args) -> int:
     from crowdnav_dsrnn.policies import make_baseline
     from crowdnav_dsrnn.sim.config import load_sim_config
 
-    out = Path(args.out)
+    from crowdnav_dsrnn.outputs import check_output
+
+    out = check_output(args.out, kind="directory")
     out.mkdir(parents=True, exist_ok=True)
 
     model = _shipped_model()

@@ -314,7 +314,7 @@ TABLE_HEADER = f"{'case':>6s} {'seed':>6s} {'outcome':>10s} {'time (s)':>9s} {'s
 
 def add_graph_arguments(parser) -> None:
     """Arguments of ``crowdnav graph``."""
-    from crowdnav_dsrnn.argtypes import nonnegative_int, positive_int
+    from crowdnav_dsrnn.argtypes import finite_float, nonnegative_int, positive_int
     from crowdnav_dsrnn.eval.evaluate import FIDELITY_HELP, HUMANS_HELP
     from crowdnav_dsrnn.sim.config import HUMAN_AWARENESS
 
@@ -333,7 +333,7 @@ def add_graph_arguments(parser) -> None:
     parser.add_argument("--compare", action="store_true",
                         help="also run the same cases in the batched simulator and print both")
     parser.add_argument("--domain-id", type=int, help="ROS domain of the run (default: derived from the pid)")
-    parser.add_argument("--real-time-factor", type=float, default=0.0,
+    parser.add_argument("--real-time-factor", type=finite_float, default=0.0,
                         help="crowdsim pacing, 1.0 = wall clock (default 0: as fast as the policy answers; "
                              "1.0 with --realtime)")
     parser.add_argument("--realtime", action="store_true",
@@ -342,10 +342,10 @@ def add_graph_arguments(parser) -> None:
     parser.add_argument("--record", type=Path, metavar="BAG.mcap",
                         help="record every topic the nodes publish, /clock included, into this MCAP file "
                              "(crowdnav replay plays it)")
-    parser.add_argument("--policy-phase", type=float, default=None,
+    parser.add_argument("--policy-phase", type=finite_float, default=None,
                         help="with --realtime: the fraction of a step perception has for a camera frame before the "
                         "policy's tick (crowdsim_node policy_phase, multiples of 1/8; default 0.5)")
-    parser.add_argument("--timeout", type=float, default=900.0, help="wall seconds for the whole run")
+    parser.add_argument("--timeout", type=finite_float, default=900.0, help="wall seconds for the whole run")
 
 
 def main_graph(args) -> int:
@@ -360,6 +360,13 @@ def main_graph(args) -> int:
         print("error: --policy-phase needs --realtime (lockstep answers every state)", file=sys.stderr)
         return 2
     overrides = {"crowdsim_node": {"policy_phase": args.policy_phase}} if args.policy_phase is not None else None
+    from crowdnav_dsrnn.outputs import check_output
+
+    model_file = args.model if args.model not in ("orca", "sf") else None
+    check_output(args.out, kind="summary", inputs=[model_file, args.experiment])
+    check_output(args.record, kind="bag", inputs=[model_file, args.experiment, args.out], flag="--record")
+    check_output(args.gif, kind="gif", inputs=[model_file, args.experiment, args.out, args.record], flag="--gif")
+    check_output(args.log_dir, kind="directory", flag="--log-dir")
     try:
         summary = run_graph(args.model, experiment=args.experiment, episodes=args.episodes,
                             first_case=args.first_case, gif_path=args.gif, domain_id=args.domain_id,

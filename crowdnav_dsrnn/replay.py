@@ -20,9 +20,11 @@ from crowdnav_dsrnn import bags
 
 def add_replay_arguments(parser) -> None:
     """Arguments of ``crowdnav replay``."""
+    from crowdnav_dsrnn.argtypes import finite_float
+
     parser.add_argument("bag", type=Path, help="the .mcap file")
     parser.add_argument("--info", action="store_true", help="list the bag's topics, types and counts, then exit")
-    parser.add_argument("--rate", type=float, default=1.0,
+    parser.add_argument("--rate", type=finite_float, default=1.0,
                         help="times the recorded pace (default 1; 0 = as fast as possible, or as the nodes answer)")
     parser.add_argument("--topics", nargs="+", default=(), metavar="TOPIC", help="play only these topics")
     parser.add_argument("--exclude", nargs="+", default=(), metavar="TOPIC", help="do not play these topics")
@@ -31,7 +33,7 @@ def add_replay_arguments(parser) -> None:
                         help="lockstep: before each message, wait until the nodes have published on each TOPIC as "
                              "many messages as the bag holds before it (these are not played), e.g. /cmd_vel "
                              "/crowdnav/goal_status")
-    parser.add_argument("--answer-timeout", type=float, default=10.0,
+    parser.add_argument("--answer-timeout", type=finite_float, default=10.0,
                         help="wall seconds to wait for one answer before going on (default 10)")
     parser.add_argument("--wait-subscribers", nargs="+", default=(), metavar="TOPIC",
                         help="start once each of these (published) topics has a subscriber")

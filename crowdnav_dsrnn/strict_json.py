@@ -24,8 +24,8 @@ def json_safe(value: Any) -> Any:
 
 
 def write_json(path, data: Any, indent: int = 1) -> Path:
-    """Write ``data`` as strict JSON (:func:`json_safe`) to ``path``, making its folder; returns the path."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(json.dumps(json_safe(data), indent=indent) + "\n", encoding="utf-8")
-    return path
+    """Write ``data`` as strict JSON (:func:`json_safe`) to ``path``, making its folder, through a
+    temporary file renamed into place; returns the path."""
+    from crowdnav_dsrnn.outputs import atomic_write_text
+
+    return atomic_write_text(path, json.dumps(json_safe(data), indent=indent) + "\n")

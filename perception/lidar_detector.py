@@ -214,7 +214,7 @@ class LegClassifier:
         data = {"kind": "lidar_people_classifier", "features": list(FEATURE_NAMES), "profile": self.profile,
                 "threshold": self.threshold, "w1": self.w1.tolist(), "b1": self.b1.tolist(), "w2": self.w2.tolist(),
                 "b2": self.b2, "mean": self.mean.tolist(), "scale": self.scale.tolist(), "notes": self.notes or {}}
-        tmp = path.with_suffix(path.suffix + ".tmp")
+        tmp = path.with_name(f".{path.name}.tmp")
         tmp.write_text(json.dumps(data) + "\n")
         tmp.replace(path)
         return path

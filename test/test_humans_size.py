@@ -105,6 +105,6 @@ def test_an_oversized_humans_message_is_dropped_unread_and_normal_ones_pass(ros,
 
 
 def test_max_humans_bytes_is_validated():
-    assert PolicyNodeConfig().max_humans_bytes == 65536
+    assert PolicyNodeConfig().max_humans_bytes == 524288
     with pytest.raises(ValueError, match="max_humans_bytes must be at least 1024"):
         PolicyNodeConfig(max_humans_bytes=100)

@@ -95,12 +95,13 @@ class PolicyNodeConfig:
     ros2_control's diff_drive_controller takes it, instead of geometry_msgs/Twist."""
     base_frame: str = "base_link"
     """frame_id of the stamped commands (stamped_cmd_vel)."""
-    max_humans_bytes: int = 65536
+    max_humans_bytes: int = 524288
     """A humans message larger than this (serialized bytes) is dropped before it is deserialised,
     with a throttled warning, which bounds the work per message (the humans then go stale as if the
     message were lost). A tracked human's marker is about 230 bytes and takes about 0.14 ms to
-    deserialise (bench/humans_message_cost.py): the default is about 280 humans, about 40 ms; the
-    policy keeps the nearest 4 per human slot anyway."""
+    deserialise (bench/humans_message_cost.py): the default, 512 KiB, is about 2,200 humans, about
+    0.3 s, twice a station crowd of 1,000 tracked people (232 kB); the policy keeps the nearest 4
+    per human slot anyway."""
 
     def __post_init__(self) -> None:
         if not self.model:

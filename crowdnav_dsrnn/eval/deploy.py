@@ -358,16 +358,17 @@ def main_deploy(args, closed_loop: Callable[..., dict[str, Any]] | None = None) 
     """``crowdnav deploy``: the deployment table's evaluations (results/deploy/); ``closed_loop`` as
     in :func:`run_deploy`."""
     from crowdnav_dsrnn.eval.evaluate import format_summary
+    from crowdnav_dsrnn.outputs import check_output
 
+    out_dir = check_output(args.out_dir if args.out_dir is not None else deploy_dir(args.humans), kind="directory",
+                           flag="--out-dir")
     if args.ablate:
-        run_ablation(args.ablate, args.episodes, args.first_case, Path(args.out_dir) / "ablation.json",
-                     progress=not args.quiet)
+        run_ablation(args.ablate, args.episodes, args.first_case, out_dir / "ablation.json", progress=not args.quiet)
         return 0
     modes = args.modes.split(",")
     unknown = sorted(set(modes) - set(MODES))
     if unknown:
         raise SystemExit(f"error: unknown --modes {unknown}; choose from {', '.join(MODES)}")
-    out_dir = Path(args.out_dir if args.out_dir is not None else deploy_dir(args.humans))
     for method in args.methods.split(","):
         for mode in modes:
             if mode == "closed_loop" and method in HOLONOMIC_MODELS:

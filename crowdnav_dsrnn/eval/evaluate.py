@@ -23,6 +23,7 @@ from typing import Any
 import numpy as np
 
 from crowdnav_dsrnn.methods import load_method
+from crowdnav_dsrnn.outputs import check_output
 from crowdnav_dsrnn.seeds import case_seeds
 from crowdnav_dsrnn.sim.config import FIDELITY_FLAGS, HUMAN_AWARENESS, SimConfig, to_dict
 from crowdnav_dsrnn.strict_json import json_safe, write_json
@@ -167,14 +168,45 @@ def _merge_perception(blocks: list[dict[str, Any]]) -> dict[str, Any]:
                       "weighted by frames"}
 
 
+SUMMARY_KEYS = ("method", "experiment", "episodes", "first_case", "records")
+RECORD_KEYS = ("seed", "outcome", "time", "steps")
+
+
+def read_summary(path: str | Path) -> dict[str, Any]:
+    """An evaluation summary with its records, checked: a JSON object with :data:`SUMMARY_KEYS`,
+    ``episodes`` equal to the number of records, each record an object with :data:`RECORD_KEYS`.
+
+    Raises
+    ------
+    SystemExit
+        One line naming the file and what is wrong with it.
+    """
+    path = Path(path)
+    try:
+        data = json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise SystemExit(f"error: {path}: not an evaluation summary ({exc})") from None
+    if not isinstance(data, dict):
+        raise SystemExit(f"error: {path}: not an evaluation summary (a JSON {type(data).__name__}, not an object)")
+    missing = [k for k in SUMMARY_KEYS if k not in data]
+    if missing:
+        raise SystemExit(f"error: {path}: not an evaluation summary with records (no {', '.join(missing)})")
+    records = data["records"]
+    if not isinstance(records, list) or not all(isinstance(r, dict) for r in records):
+        raise SystemExit(f"error: {path}: 'records' must be a list of objects")
+    if data["episodes"] != len(records):
+        raise SystemExit(f"error: {path}: says {data['episodes']} episodes but holds {len(records)} records")
+    for k, record in enumerate(records):
+        lacking = [key for key in RECORD_KEYS if key not in record]
+        if lacking:
+            raise SystemExit(f"error: {path}: record {k} has no {', '.join(lacking)}")
+    return data
+
+
 def main_merge(args) -> int:
     """``crowdnav merge A.json B.json ... --out F``."""
-    parts = []
-    for path in args.parts:
-        try:
-            parts.append(json.loads(Path(path).read_text(encoding="utf-8")))
-        except (OSError, json.JSONDecodeError) as exc:
-            raise SystemExit(f"error: {path}: not an evaluation summary ({exc})") from None
+    check_output(args.out, kind="summary", inputs=args.parts)
+    parts = [read_summary(path) for path in args.parts]
     try:
         merged = merge_summaries(parts)
     except (KeyError, ValueError) as exc:
@@ -239,6 +271,7 @@ def main_evaluate(args) -> int:
     if args.method in TRAINED_METHODS:
         args.model = Path(shipped_model_of(args.method, args.experiment))
         args.label = args.label or args.method
+    check_output(args.out, kind="summary", inputs=[args.model, args.real_crowd, args.experiment, args.sensing])
     resolved = load_method(args.model or args.method, args.experiment, args.sensing, args.fidelity, args.humans)
     experiment = resolved.experiment
     if args.model is not None:
@@ -290,7 +323,7 @@ HUMANS_HELP = ("what the humans know of the robot: invisible (the paper's protoc
 
 
 def add_evaluate_arguments(parser) -> None:
-    from crowdnav_dsrnn.argtypes import nonnegative_int, positive_int
+    from crowdnav_dsrnn.argtypes import finite_float, nonnegative_int, positive_int
 
     parser.add_argument("--method", choices=["orca", "sf", *TRAINED_METHODS],
                         help="a baseline that needs no model (orca, sf), or the shipped model of a trained method on "
@@ -312,11 +345,11 @@ def add_evaluate_arguments(parser) -> None:
                         help="replay recorded pedestrians instead of ORCA humans: a 4-column file (frame, id, x, y) "
                         "or a scene name (eth, hotel, univ, zara1, zara2; data in $CROWDNAV_ETHUCY_DIR, else "
                         "data/ethucy)")
-    parser.add_argument("--frame-step", type=float,
+    parser.add_argument("--frame-step", type=finite_float,
                         help="--real-crowd: seconds per annotation step (default 0.4; eth.txt needs 0.667)")
-    parser.add_argument("--frame-id-step", type=float,
+    parser.add_argument("--frame-id-step", type=finite_float,
                         help="--real-crowd: frame-id difference of one step (default: the most common one)")
-    parser.add_argument("--scale", type=float, help="--real-crowd: metres per file unit (default 1)")
-    parser.add_argument("--extend-tracks", type=float, metavar="S",
+    parser.add_argument("--scale", type=finite_float, help="--real-crowd: metres per file unit (default 1)")
+    parser.add_argument("--extend-tracks", type=finite_float, metavar="S",
                         help="--real-crowd: people also walk S seconds before and after their annotated track, "
                         "straight on (default 0: they appear and vanish where the annotation does)")

@@ -256,11 +256,14 @@ def failure_files_markdown(files: list[Path], link_root: Path) -> list[str]:
 
 def main_failures(args) -> int:
     """``crowdnav failures EVAL.json [--out F] [--limit N]``."""
+    from crowdnav_dsrnn.outputs import check_output
+
+    from crowdnav_dsrnn.eval.evaluate import read_summary
+
     path = Path(args.evaluation)
-    try:
-        summary = json.loads(path.read_text(encoding="utf-8"))
-    except (OSError, json.JSONDecodeError) as exc:
-        raise SystemExit(f"error: {path}: not an evaluation summary ({exc})") from None
+    check_output(args.out, kind="failures", inputs=[path])
+    check_output(args.gifs, kind="directory", flag="--gifs")
+    summary = read_summary(path)
     try:
         data = replay_failures(summary, args.limit, progress=not args.quiet,
                                gif_dir=Path(args.gifs) if args.gifs else None, gif_stem=f"{summary.get('experiment', 'eval')}_{path.stem}")

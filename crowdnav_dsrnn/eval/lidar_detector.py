@@ -296,7 +296,14 @@ def main_lidar_detector(args) -> int:
         lidar_profile(args.profile)
     except ValueError as exc:
         raise SystemExit(f"error: {exc}") from None
+    from crowdnav_dsrnn.outputs import check_output
+
     model = Path(args.model) if args.model else classifier_path(args.profile)
+    out = Path(args.out) if args.out else Path(args.results) / "lidar_detector" / f"{args.profile}.json"
+    check_output(args.results, kind="directory", flag="--results")
+    check_output(out, kind="lidar_results", inputs=[model])
+    if not args.measure_only:
+        check_output(model, kind="lidar_classifier", flag="--model")
     if args.measure_only:
         try:
             clf = LegClassifier.load(model)
@@ -309,7 +316,6 @@ def main_lidar_detector(args) -> int:
         print(f"wrote {clf.save(model)} ({clf.notes['segments']} segments, {clf.notes['person_segments']} of people)")
     summary = measure(LidarDetector(clf, args.threshold), args.profile, height=args.height, progress=not args.quiet)
     summary["classifier"] = str(model)
-    out = Path(args.out) if args.out else Path(args.results) / "lidar_detector" / f"{args.profile}.json"
     from crowdnav_dsrnn.strict_json import write_json
 
     write_json(out, summary)
@@ -320,11 +326,13 @@ def main_lidar_detector(args) -> int:
 
 
 def add_lidar_detector_arguments(parser) -> None:
+    from crowdnav_dsrnn.argtypes import finite_float
+
     from perception.lidar import LIDAR_PROFILES
 
     parser.add_argument("--profile", default="rplidar_a2", help=f"lidar: {', '.join(LIDAR_PROFILES)} (default rplidar_a2)")
-    parser.add_argument("--height", type=float, default=0.25, help="mount height (m; below 0.8 the scan cuts legs)")
-    parser.add_argument("--threshold", type=float,
+    parser.add_argument("--height", type=finite_float, default=0.25, help="mount height (m; below 0.8 the scan cuts legs)")
+    parser.add_argument("--threshold", type=finite_float,
                         help="segment probability of a person (default: the classifier's, picked on validation)")
     parser.add_argument("--model", help="the classifier file (default models/lidar_people_<profile>.json)")
     parser.add_argument("--measure-only", action="store_true", help="measure the existing classifier, do not train")

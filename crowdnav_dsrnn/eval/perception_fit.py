@@ -502,7 +502,12 @@ def write_fit(config: SensingConfig, diagnostics: dict[str, Any], measurements: 
 
 def main_perception_fit(args) -> int:
     """``crowdnav perception-fit``: measure the pipeline, fit, compare the model with the pipeline."""
+    from crowdnav_dsrnn.outputs import check_output
     from crowdnav_dsrnn.paths import config_dir
+
+    check_output(args.data, kind="json", inputs=[args.from_data], flag="--data")
+    check_output(Path(args.out) if args.out else config_dir() / "sensing" / "d435_fitted.yaml", kind="yaml",
+                 inputs=[args.from_data, args.data, args.experiment])
 
     sim_config = load_sim_config(args.experiment)
     seeds = [FIT_SEED_OFFSET + args.first_episode + k for k in range(args.episodes)]

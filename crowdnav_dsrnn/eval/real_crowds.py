@@ -483,7 +483,10 @@ def plot_real_trajectories(results_dir: Path, models_dir: Path | None, case: int
 
 def main_real_crowds(args) -> int:
     """``crowdnav real-crowds``."""
+    from crowdnav_dsrnn.outputs import check_output
     from crowdnav_dsrnn.paths import models_dir
+
+    check_output(args.results, kind="directory", flag="--results")
     from crowdnav_dsrnn.sim.recordings import SCENES
 
     if args.walking_speeds:
@@ -514,7 +517,7 @@ def main_real_crowds(args) -> int:
 
 
 def add_real_crowds_arguments(parser) -> None:
-    from crowdnav_dsrnn.argtypes import positive_int
+    from crowdnav_dsrnn.argtypes import finite_float, positive_int
 
     parser.add_argument("--scenes", help="comma-separated scenes (default: eth, hotel, univ, zara1, zara2)")
     parser.add_argument("--methods", help="comma-separated: orca, sf and shipped model stems such as dsrnn_fov360 "
@@ -524,7 +527,7 @@ def add_real_crowds_arguments(parser) -> None:
     parser.add_argument("--models", help="directory of shipped models (default: the package's models/)")
     parser.add_argument("--force", action="store_true", help="evaluate again even where the file is up to date")
     parser.add_argument("--quiet", action="store_true", help="no progress bars")
-    parser.add_argument("--extend-tracks", type=float, default=0.0, metavar="S",
+    parser.add_argument("--extend-tracks", type=finite_float, default=0.0, metavar="S",
                         help="people also walk S seconds before and after their annotated track, straight on "
                         "(replay.extend_tracks; default 0, the committed results; give another --results)")
     parser.add_argument("--walking-speeds", action="store_true",

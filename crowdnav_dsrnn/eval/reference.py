@@ -191,15 +191,21 @@ def _keep(cells: list[tuple[str, str, str]], column: int, given: str | None, cho
 
 def main_reference(args) -> int:
     """``crowdnav reference``."""
+    from crowdnav_dsrnn.outputs import check_output
     from crowdnav_dsrnn.paths import models_dir
 
+    check_output(args.results, kind="directory", flag="--results")
+    if args.models and not Path(args.models).is_dir():
+        raise SystemExit(f"error: --models {args.models}: no such directory")
     cells = grid_methods(Path(args.models) if args.models else models_dir())
     cells = _keep(cells, 0, args.methods, METHODS, "--methods")
     cells = _keep(cells, 1, args.experiments, EXPERIMENTS, "--experiments")
     fidelities = [ALL, *FIDELITY_FLAGS] if args.per_flag else [ALL]
     written = evaluate_reference(cells, Path(args.results), fidelities, args.episodes, force=args.force,
                                  progress=not args.quiet)
-    print(f"wrote {len(written)} files under {Path(args.results) / REFERENCE_DIR}")
+    print(f"wrote {len(written)} files under {Path(args.results) / REFERENCE_DIR}" if written else
+          f"every file under {Path(args.results) / REFERENCE_DIR} is up to date ({len(cells)} cells x "
+          f"{len(fidelities)} rule sets)")
     return 0
 
 

@@ -110,6 +110,10 @@ def main_report(args) -> int:
         mdir = None
     if args.models and not mdir.is_dir():
         raise ReportRefused(f"--models {mdir}: no such directory")
+    from crowdnav_dsrnn.outputs import check_output
+
+    check_output(args.readme, kind="markdown", flag="--readme")
+    check_output(args.results, kind="directory", flag="--results")
     results_dir = Path(args.results)
     if not results_dir.is_dir():
         raise ReportRefused(f"--results {results_dir}: no such directory; nothing written")

@@ -131,8 +131,10 @@ def seen_markdown(results_dir: Path) -> str:
 def main_seen(args) -> int:
     """``crowdnav seen``."""
     from crowdnav_dsrnn.eval.reference import _keep, evaluate_grid
+    from crowdnav_dsrnn.outputs import check_output
     from crowdnav_dsrnn.paths import models_dir
 
+    check_output(args.results, kind="directory", flag="--results")
     mdir = Path(args.models) if args.models else models_dir()
     if not mdir.is_dir():
         raise SystemExit(f"error: --models {mdir}: no such directory")

@@ -347,6 +347,9 @@ def evaluate_shipped(models: list[ShippedModel], results_dir: Path, episodes: in
 
 
 def main_export(args) -> int:
+    from crowdnav_dsrnn.outputs import check_output
+
+    check_output(args.out, kind="checkpoint", inputs=[args.checkpoint, Path(args.run) / "config.yaml"])
     try:
         w = export_run(args.run, args.out, args.checkpoint, revalidate_episodes=args.revalidate,
                        num_envs=args.num_envs, progress=not args.no_progress, experiment=args.experiment,

@@ -111,6 +111,34 @@ class NetworkConfig:
     def __post_init__(self) -> None:
         if self.kind not in ("dsrnn", "rnn_attn"):
             raise ValueError(f"unknown network kind {self.kind!r}; expected 'dsrnn' or 'rnn_attn'")
+        check_layer_sizes(self)
+
+
+MAX_LAYER_SIZE = 16384
+"""The largest layer or input size a network config may ask for: a checkpoint that asks for more
+(a corrupt or hostile file) is refused before any weight is allocated (a 957k-parameter DS-RNN
+uses at most 256)."""
+
+
+def check_layer_sizes(config) -> None:
+    """Every ``*_size``, ``*_dim`` and ``*_sizes`` field of the dataclass ``config`` lies in
+    [1, :data:`MAX_LAYER_SIZE`].
+
+    Raises
+    ------
+    ValueError
+        Naming the field and the value.
+    """
+    import dataclasses
+
+    for f in dataclasses.fields(config):
+        if not f.name.endswith(("_size", "_dim", "_sizes")) or "int" not in str(f.type):
+            continue
+        value = getattr(config, f.name)
+        values = value if isinstance(value, (tuple, list)) else (value,)
+        for v in values:
+            if isinstance(v, bool) or not isinstance(v, int) or not 1 <= v <= MAX_LAYER_SIZE:
+                raise ValueError(f"network.{f.name} must be whole numbers in [1, {MAX_LAYER_SIZE}], got {value!r}")
 
 
 def layer_init(layer: nn.Linear, std: float = math.sqrt(2), bias_const: float = 0.0) -> nn.Linear:

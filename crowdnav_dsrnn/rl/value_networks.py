@@ -42,7 +42,7 @@ import torch
 import torch.nn as nn
 
 from crowdnav_dsrnn.policies.value_planner import JointState, constant_velocity
-from crowdnav_dsrnn.rl.networks import masked_softmax, mlp
+from crowdnav_dsrnn.rl.networks import MAX_LAYER_SIZE, check_layer_sizes, masked_softmax, mlp
 
 VALUE_KINDS = ("cadrl", "sarl", "om_sarl", "rgl")
 """Network kinds of this module (the checkpoint loader tells them from DS-RNN's by this)."""
@@ -89,6 +89,9 @@ class ValueNetworkConfig:
             raise ValueError(f"unknown value network kind {self.kind!r}; expected one of {VALUE_KINDS}")
         if self.om_cell_num < 1 or self.om_cell_size <= 0 or self.rgl_dim < 1 or self.rgl_layers < 1:
             raise ValueError("om_cell_num, om_cell_size, rgl_dim and rgl_layers must be positive")
+        if self.om_cell_num > 64 or self.rgl_layers > 64 or self.rgl_dim > MAX_LAYER_SIZE:
+            raise ValueError(f"om_cell_num and rgl_layers must be at most 64 and rgl_dim at most {MAX_LAYER_SIZE}")
+        check_layer_sizes(self)
 
     @property
     def occupancy_map(self) -> bool:

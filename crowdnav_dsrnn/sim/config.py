@@ -329,8 +329,9 @@ class SensingConfig:
 
     def __post_init__(self) -> None:
         nb = len(self.range_bins) + 1
-        if list(self.range_bins) != sorted(self.range_bins) or any(b <= 0 for b in self.range_bins):
-            raise ValueError(f"sensing.range_bins must be positive and increasing, got {self.range_bins}")
+        bins = list(self.range_bins)
+        if any(not (math.isfinite(b) and b > 0) for b in bins) or any(b >= c for b, c in zip(bins, bins[1:])):
+            raise ValueError(f"sensing.range_bins must be positive, finite and strictly increasing, got {self.range_bins}")
         for name in ("detection_prob", "start_prob", "position_noise"):
             values = getattr(self, name)
             if values and len(values) != nb:
@@ -573,6 +574,15 @@ def load_sensing_config(spec: str | Path) -> SensingConfig:
         path = Path(spec)
         if not path.is_file():
             raise FileNotFoundError(f"sensing model not found: {path} (give perfect, noisy or a YAML path)")
+    import yaml
+
+    try:
+        content = yaml.safe_load(path.read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, yaml.YAMLError) as exc:
+        raise ValueError(f"{path}: not a sensing model ({exc})") from None
+    if not content or (isinstance(content, dict) and "sensing" in content and not content["sensing"]):
+        raise ValueError(f"{path}: an empty sensing model; give its fields (an empty file is not perfect sensing: "
+                         "say --sensing perfect)")
     # `crowdnav perception-fit` writes the fields under "sensing:"; a bare mapping of them is read too.
     return load_config(SensingConfig, path, what="sensing model", section="sensing")
 

@@ -182,6 +182,19 @@ class Recording:
         return float(np.mean(speeds)) if len(speeds) else math.nan
 
 
+def _data_line(path: Path, row: int) -> int:
+    """The 1-based line number of data row ``row`` (blank and ``#`` lines are not rows)."""
+    seen = -1
+    with open(path, encoding="utf-8", errors="replace") as f:
+        for number, text in enumerate(f, start=1):
+            stripped = text.split("#", 1)[0].strip()
+            if stripped:
+                seen += 1
+                if seen == row:
+                    return number
+    return row + 1
+
+
 def read_recording(path: str | os.PathLike, frame_step: float = 0.4, frame_id_step: float = 0.0,
                    scale: float = 1.0, slot_gap: float = 0.25, name: str | None = None,
                    extend: float = 0.0) -> Recording:
@@ -208,10 +221,15 @@ def read_recording(path: str | os.PathLike, frame_step: float = 0.4, frame_id_st
     path = Path(path)
     try:
         rows = np.loadtxt(path, ndmin=2)
-    except ValueError as exc:
+    except (ValueError, UnicodeDecodeError) as exc:
         raise ValueError(f"{path}: not a 4-column numeric file (frame, id, x, y): {exc}") from None
     if rows.shape[1] != 4 or len(rows) == 0:
         raise ValueError(f"{path}: expected rows of 4 columns (frame, id, x, y), got shape {rows.shape}")
+    bad = ~np.isfinite(rows).all(axis=1)
+    if bad.any():
+        # The file's line of the first bad row (np.loadtxt skips blank and comment lines).
+        line = _data_line(path, int(np.flatnonzero(bad)[0]))
+        raise ValueError(f"{path}, line {line}: a non-finite number (NaN or inf); {int(bad.sum())} such rows in all")
     rows = rows[np.lexsort((rows[:, 0], rows[:, 1]))]  # by pedestrian, then frame
     frame, ped = rows[:, 0], rows[:, 1]
     same_ped = ped[1:] == ped[:-1]
