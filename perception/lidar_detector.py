@@ -27,6 +27,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+from numba import njit
 
 from perception.lidar import Scan
 
@@ -74,75 +75,150 @@ def segment_scan(scan: Scan, jump: float = JUMP_DISTANCE) -> list[Segment]:
         joined[-1] = False
     if joined.all():  # one closed ring (a round room with nothing in it)
         return [Segment(np.arange(k), points)]
-    # Start at a beam that does not continue from its predecessor.
+    # Start at a beam that does not continue from its predecessor, so no segment wraps in the order.
     start = int(np.flatnonzero(~np.roll(joined, 1))[0]) if full else 0
-    segments, current = [], []
-    for offset in range(k):
-        i = (start + offset) % k
-        if ok[i]:
-            current.append(i)
-        if not joined[i] and current:
-            segments.append(np.array(current))
-            current = []
-    if current:
-        segments.append(np.array(current))
-    return [Segment(idx, points[idx]) for idx in segments]
+    order = (start + np.arange(k)) % k
+    ok_o, joined_o = ok[order], joined[order]
+    # A segment is a run of valid beams; it ends at each beam that does not join the next.
+    ends = np.flatnonzero(ok_o & ~joined_o)
+    starts = np.concatenate([[0], ends[:-1] + 1]) if len(ends) else np.zeros(0, np.int64)
+    segments = []
+    for lo, hi in zip(starts, ends):
+        run = order[lo:hi + 1]
+        run = run[ok[run]]
+        if len(run):
+            segments.append(Segment(run, points[run]))
+    return segments
 
 
-def _circle_fit(points: np.ndarray) -> tuple[float, float]:
-    """Algebraic circle fit: (radius, circularity = rms residual)."""
-    if len(points) < 3:
-        return 0.0, 0.0
-    x, y = points[:, 0], points[:, 1]
-    a = np.stack([-2 * x, -2 * y, np.ones_like(x)], axis=-1)
-    b = -(x * x + y * y)
-    sol, *_ = np.linalg.lstsq(a, b, rcond=None)
-    cx, cy, c = sol
-    r2 = cx * cx + cy * cy - c
-    if r2 <= 0:
-        return 0.0, 0.0
-    r = math.sqrt(r2)
-    residual = np.hypot(x - cx, y - cy) - r
-    return min(r, 5.0), float(np.sqrt(np.mean(residual * residual)))
+@njit(cache=True)
+def _features_one(p, out, jump_before, jump_after):
+    """The features of one segment's points ``p`` (n, 2) into ``out`` (see :data:`FEATURE_NAMES`)."""
+    n = p.shape[0]
+    cx = 0.0
+    cy = 0.0
+    for i in range(n):
+        cx += p[i, 0]
+        cy += p[i, 1]
+    cx /= n
+    cy /= n
+    width = math.hypot(p[n - 1, 0] - p[0, 0], p[n - 1, 1] - p[0, 1])
+    # Spread around the centre, and mean distance to the per-axis median.
+    dev = np.empty(n)
+    sxx = 0.0
+    syy = 0.0
+    sxy = 0.0
+    for i in range(n):
+        dx = p[i, 0] - cx
+        dy = p[i, 1] - cy
+        dev[i] = math.hypot(dx, dy)
+        sxx += dx * dx
+        syy += dy * dy
+        sxy += dx * dy
+    mx = np.median(p[:, 0])
+    my = np.median(p[:, 1])
+    median_dev = 0.0
+    for i in range(n):
+        median_dev += math.hypot(p[i, 0] - mx, p[i, 1] - my)
+    median_dev /= n
+    # Linearity: the smaller principal spread (rms distance to the best line).
+    a = sxx / n
+    d = syy / n
+    b = sxy / n
+    lam = 0.5 * (a + d) - math.sqrt(0.25 * (a - d) * (a - d) + b * b)
+    linearity = math.sqrt(max(lam, 0.0)) if n >= 2 else 0.0
+    # Algebraic circle fit (normal equations of x^2 + y^2 = 2 cx x + 2 cy y - c).
+    radius = 0.0
+    circularity = 0.0
+    if n >= 3:
+        m = np.zeros((3, 3))
+        v = np.zeros(3)
+        for i in range(n):
+            row0 = -2.0 * p[i, 0]
+            row1 = -2.0 * p[i, 1]
+            rhs = -(p[i, 0] * p[i, 0] + p[i, 1] * p[i, 1])
+            m[0, 0] += row0 * row0
+            m[0, 1] += row0 * row1
+            m[0, 2] += row0
+            m[1, 1] += row1 * row1
+            m[1, 2] += row1
+            m[2, 2] += 1.0
+            v[0] += row0 * rhs
+            v[1] += row1 * rhs
+            v[2] += rhs
+        m[1, 0] = m[0, 1]
+        m[2, 0] = m[0, 2]
+        m[2, 1] = m[1, 2]
+        det = np.linalg.det(m)
+        if abs(det) > 1e-18:
+            sol = np.linalg.solve(m, v)
+            r2 = sol[0] * sol[0] + sol[1] * sol[1] - sol[2]
+            if r2 > 0.0:
+                r = math.sqrt(r2)
+                acc = 0.0
+                for i in range(n):
+                    res = math.hypot(p[i, 0] - sol[0], p[i, 1] - sol[1]) - r
+                    acc += res * res
+                radius = min(r, 5.0)
+                circularity = math.sqrt(acc / n)
+    # Boundary length and regularity.
+    boundary = 0.0
+    steps_sq = 0.0
+    for i in range(n - 1):
+        step = math.hypot(p[i + 1, 0] - p[i, 0], p[i + 1, 1] - p[i, 1])
+        boundary += step
+        steps_sq += step * step
+    if n >= 2:
+        mean_step = boundary / (n - 1)
+        regularity = math.sqrt(max(steps_sq / (n - 1) - mean_step * mean_step, 0.0))
+    else:
+        regularity = 0.0
+    # Curvature (inverse circumradius of consecutive triples) and the angle at each inner point.
+    curvature = 0.0
+    angle_diff = math.pi
+    if n >= 3:
+        curv = 0.0
+        ang = 0.0
+        for i in range(n - 2):
+            ax, ay = p[i, 0], p[i, 1]
+            bx, by = p[i + 1, 0], p[i + 1, 1]
+            qx, qy = p[i + 2, 0], p[i + 2, 1]
+            ab = math.hypot(bx - ax, by - ay)
+            bc = math.hypot(qx - bx, qy - by)
+            ca = math.hypot(ax - qx, ay - qy)
+            cross = abs((bx - ax) * (qy - ay) - (by - ay) * (qx - ax))
+            curv += 2.0 * cross / max(ab * bc * ca, 1e-9)
+            v1x, v1y = ax - bx, ay - by
+            v2x, v2y = qx - bx, qy - by
+            cosang = (v1x * v2x + v1y * v2y) / max(math.hypot(v1x, v1y) * math.hypot(v2x, v2y), 1e-9)
+            ang += math.acos(min(1.0, max(-1.0, cosang)))
+        curvature = min(curv / (n - 2), 50.0)
+        angle_diff = ang / (n - 2)
+    out[0] = n
+    out[1] = width
+    out[2] = np.std(dev)
+    out[3] = median_dev
+    out[4] = linearity
+    out[5] = circularity
+    out[6] = radius
+    out[7] = boundary
+    out[8] = regularity
+    out[9] = curvature
+    out[10] = angle_diff
+    out[11] = math.hypot(cx, cy)
+    out[12] = min(5.0, max(-5.0, jump_before))
+    out[13] = min(5.0, max(-5.0, jump_after))
 
 
 def segment_features(segments: list[Segment], scan: Scan) -> np.ndarray:
-    """(S, len(FEATURE_NAMES)) features of each segment."""
+    """(S, len(FEATURE_NAMES)) features of each segment (compiled, one call per segment)."""
     out = np.zeros((len(segments), len(FEATURE_NAMES)))
     ranges = np.where(scan.valid(), scan.ranges, scan.range_max)
     k = len(ranges)
     for s, seg in enumerate(segments):
-        p = seg.points
-        n = len(p)
-        centre = p.mean(axis=0)
-        width = float(np.linalg.norm(p[-1] - p[0]))
-        dev = np.linalg.norm(p - centre, axis=-1)
-        median = np.median(p, axis=0)
-        if n >= 2:
-            u, sv, vt = np.linalg.svd(p - centre, full_matrices=False)
-            linearity = float(sv[-1] / math.sqrt(n)) if len(sv) > 1 else 0.0
-        else:
-            linearity = 0.0
-        radius, circularity = _circle_fit(p)
-        steps = np.linalg.norm(np.diff(p, axis=0), axis=-1) if n >= 2 else np.zeros(1)
-        if n >= 3:
-            a, b, c = p[:-2], p[1:-1], p[2:]
-            ab, bc, ca = (np.linalg.norm(b - a, axis=-1), np.linalg.norm(c - b, axis=-1),
-                          np.linalg.norm(a - c, axis=-1))
-            cross = np.abs((b - a)[:, 0] * (c - a)[:, 1] - (b - a)[:, 1] * (c - a)[:, 0])
-            curvature = float(np.mean(2.0 * cross / np.maximum(ab * bc * ca, 1e-9)))
-            v1, v2 = a - b, c - b
-            cosang = np.sum(v1 * v2, axis=-1) / np.maximum(np.linalg.norm(v1, axis=-1) * np.linalg.norm(v2, axis=-1),
-                                                          1e-9)
-            angle_diff = float(np.mean(np.arccos(np.clip(cosang, -1.0, 1.0))))
-        else:
-            curvature, angle_diff = 0.0, math.pi
         first, last = int(seg.indices[0]), int(seg.indices[-1])
-        jump_before = float(ranges[(first - 1) % k] - ranges[first])
-        jump_after = float(ranges[(last + 1) % k] - ranges[last])
-        out[s] = (n, width, float(dev.std()), float(np.mean(np.linalg.norm(p - median, axis=-1))), linearity,
-                  circularity, radius, float(steps.sum()), float(steps.std()), min(curvature, 50.0), angle_diff,
-                  float(np.linalg.norm(centre)), np.clip(jump_before, -5.0, 5.0), np.clip(jump_after, -5.0, 5.0))
+        _features_one(np.ascontiguousarray(seg.points, dtype=np.float64), out[s],
+                      float(ranges[(first - 1) % k] - ranges[first]), float(ranges[(last + 1) % k] - ranges[last]))
     return out
 
 

@@ -544,13 +544,18 @@ def test_localizer_drops_reorders_and_restarts_after_a_clock_jump():
         assert localizer.update(_camera_message(t, (t, 0.0), 0.0, (1.0, 0.0), 0.0, cfg)).state is not None
     reordered = localizer.update(_camera_message(0.15, (0.15, 0.0), 0.0, (1.0, 0.0), 0.0, cfg))
     assert reordered.state is None and reordered.warnings[0][0] == "stamp"
-    future = localizer.update(_camera_message(1e6, (0.3, 0.0), 0.0, (1.0, 0.0), 0.0, cfg))
-    assert future.state is not None
-    # The valid stream after it: restarted at once, no "jump" of the pose measured across it.
+    # Issue 36: one message far in the future, or stamped 0, amid the stream is an outlier: dropped
+    # with a warning, and the valid stream goes on as if it had not come.
+    for outlier in (1e6, 0.0):
+        dropped = localizer.update(_camera_message(outlier, (0.3, 0.0), 0.0, (1.0, 0.0), 0.0, cfg))
+        assert dropped.state is None and dropped.warnings[0][0] == "stamp" and "dropped" in dropped.warnings[0][1]
     for t in (0.4, 0.5):
         result = localizer.update(_camera_message(t, (t, 0.0), 0.0, (1.0, 0.0), 0.0, cfg))
-        assert result.state is not None and result.state.stamp == t
-        assert [kind for kind, _ in result.warnings] == (["clock jump"] if t == 0.4 else [])
+        assert result.state is not None and result.state.stamp == t and result.warnings == []
+    # A real jump (the source's clock stepped 10 s on) is taken once three messages agree on it.
+    verdicts = [localizer.update(_camera_message(t, (0.6, 0.0), 0.0, (0.0, 0.0), 0.0, cfg)) for t in (10.5, 10.6, 10.7)]
+    assert [r.state is None for r in verdicts] == [True, True, False]
+    assert [kind for kind, _ in verdicts[-1].warnings] == ["clock jump"] and verdicts[-1].state.stamp == 10.7
 
 
 # -- sim bridge ----------------------------------------------------------------------------------

@@ -58,6 +58,10 @@ on one odometry frame): such a message is dropped, like one with NaN."""
 POSITION_JUMP_SLACK = 0.05
 """m a pose may lie beyond ``max_speed`` x dt from the last one (measurement noise, stamps close
 together) before it counts as a jump."""
+CLOCK_JUMP_CONFIRM = 3
+"""Odometry messages in a row that must agree on a clock jump (back, or more than a second ahead)
+before the stream restarts from it; an isolated outlier (one message stamped 0, or far in the
+future, amid a valid stream) is dropped with a warning (:class:`~crowdnav_dsrnn.control.stamps.StampOrder`)."""
 HEADING_JUMP = 1.0
 """rad between the heading and the last one turned on by the yaw rate beyond which a pose counts as
 a jump (more than any heading noise or one control period's error of the gyro's prediction)."""
@@ -157,7 +161,7 @@ class Localizer:
         """Pose jumps seen (clock jumps: ``self._order.jumps``)."""
         self.low_confidence = 0
         """Poses dropped for their covariance (above ``max_position_std``)."""
-        self._order = stamps.StampOrder()
+        self._order = stamps.StampOrder(confirm=CLOCK_JUMP_CONFIRM)
         self._set_extrinsic()
 
     def set_config(self, config: LocalizationConfig) -> None:
@@ -200,6 +204,11 @@ class Localizer:
                                                             "pose dropped")])
         newest = self._order.newest
         verdict = self._order.check(odom.stamp)
+        if verdict == stamps.OUTLIER:
+            return LocalizationResult(None, [("stamp", f"odometry stamp {odom.stamp:.3f} s is more than "
+                                                       f"{stamps.CLOCK_JUMP:g} s off the stream's {newest:.3f} s; "
+                                                       f"message dropped (a clock jump needs {CLOCK_JUMP_CONFIRM} "
+                                                       "messages in a row that agree)")])
         if verdict in (stamps.STALE, stamps.REPEAT) and self.last is not None and not self._rezero_pending:
             return LocalizationResult(None, [("stamp", f"odometry stamp {odom.stamp:.3f} s is not newer than "
                                                        f"{newest:.3f} s; message dropped")])
@@ -208,7 +217,8 @@ class Localizer:
             # No motion can be measured across the jump.
             self.last = None
             warnings.append(("clock jump", f"clock jump: odometry stamp {odom.stamp:.3f} s is more than "
-                                           f"{stamps.CLOCK_JUMP:g} s behind {newest:.3f} s; restarted from it"))
+                                           f"{stamps.CLOCK_JUMP:g} s off {newest:.3f} s, confirmed by "
+                                           f"{CLOCK_JUMP_CONFIRM} messages in a row; restarted from it"))
 
         # Base pose and velocity in the odometry frame.
         r_odom_base = r_odom_cam @ self._r_base_cam.T

@@ -89,8 +89,18 @@ HEADROOM_MODEL_FILES = ("dsrnn_fov360_overtakers_robot_v1.5_anneal2.pt",)
 robot; their results are the "Speed headroom" table's (results/levers/robot_v*/real/,
 :mod:`crowdnav_dsrnn.eval.real_crowds`)."""
 
+SEEN_GRID_MODEL_FILES: dict[tuple[str, str], str] = {}
+"""Models trained among attentive humans (issue 34, ``humans.awareness: attentive``) that play the
+paper's grid among humans who see the robot, as (row, experiment) -> file
+(:mod:`crowdnav_dsrnn.eval.seen`; row ``dsrnn_attentive``). None yet: the FoV 360 run
+(config/train/fov360_attentive.yaml) tied its start on re-validation (1.000 / 0.000 both), so the
+grid plays the paper's model (results/NOTES.md)."""
+SEEN_DEPLOYMENT_MODEL_FILES = ("dsrnn_turtlebot_attentive.pt",)
+"""The TurtleBot model trained among attentive humans (the deployment table among attentive humans)."""
+SEEN_MODEL_FILES = (*SEEN_GRID_MODEL_FILES.values(), *SEEN_DEPLOYMENT_MODEL_FILES)
+
 SHIPPED_MODEL_FILES = (*dict.fromkeys(MODEL_FILES.values()), *BASE_MODEL_FILES, *STEP_MODEL_FILES,
-                       *DEPLOYMENT_MODEL_FILES, *REAL_CROWD_MODEL_FILES, *HEADROOM_MODEL_FILES)
+                       *DEPLOYMENT_MODEL_FILES, *REAL_CROWD_MODEL_FILES, *HEADROOM_MODEL_FILES, *SEEN_MODEL_FILES)
 """Every shipped model file, each once, in the order of the models table."""
 
 Results = dict[tuple[str, str], dict[str, Any]]

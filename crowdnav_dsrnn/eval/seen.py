@@ -2,7 +2,7 @@
 
 Every cell of the paper's grid (ORCA, SF and the shipped models of
 :data:`~crowdnav_dsrnn.eval.registry.MODEL_FILES`, :func:`~crowdnav_dsrnn.eval.reference.grid_methods`)
-and the models trained for that world (:data:`SEEN_MODEL_FILES`) is evaluated on the same 500
+and the models trained for that world (:data:`~crowdnav_dsrnn.eval.registry.SEEN_GRID_MODEL_FILES`) is evaluated on the same 500
 test cases as under the paper's protocol, with ``--humans visible`` or ``attentive``
 (:data:`~crowdnav_dsrnn.sim.config.HUMAN_AWARENESS`), into
 ``results/humans/<mode>/<experiment>/<method>.json``. A test case starts from the same state in
@@ -22,7 +22,8 @@ import json
 from pathlib import Path
 from typing import Any
 
-from crowdnav_dsrnn.eval.registry import EXPERIMENT_LABELS, METHOD_LABELS, METHODS, load_results, result_path
+from crowdnav_dsrnn.eval.registry import (EXPERIMENT_LABELS, METHOD_LABELS, METHODS, SEEN_GRID_MODEL_FILES, load_results,
+                                          result_path)
 from crowdnav_dsrnn.paths import EXPERIMENTS
 
 SEEN_DIR = "humans"
@@ -30,11 +31,10 @@ SEEN_DIR = "humans"
 SEEN_MODES = ("visible", "attentive")
 """The worlds of this grid (``invisible`` is the paper's, ``results/<experiment>/``)."""
 
-SEEN_MODEL_FILES = {("dsrnn_attentive", "fov360"): "dsrnn_fov360_attentive.pt"}
-"""Models trained among attentive humans (issue 34), as (row, experiment) -> file under models/;
-their rows sit below the paper's methods, which were all trained among invisible humans."""
 SEEN_METHOD_LABELS = {"dsrnn_attentive": "DS-RNN trained among attentive humans"}
-SEEN_METHODS = (*METHODS, *dict.fromkeys(m for m, _ in SEEN_MODEL_FILES))
+"""Rows of the models of :data:`~crowdnav_dsrnn.eval.registry.SEEN_GRID_MODEL_FILES`, below the
+paper's methods (all trained among invisible humans)."""
+SEEN_METHODS = (*METHODS, *dict.fromkeys(m for m, _ in SEEN_GRID_MODEL_FILES))
 
 
 def seen_dir(results_dir: Path, mode: str) -> Path:
@@ -44,12 +44,13 @@ def seen_dir(results_dir: Path, mode: str) -> Path:
 
 def seen_cells(models_dir: Path | None) -> list[tuple[str, str, str]]:
     """(method, experiment, spec) of every cell: the paper's grid, then the models of
-    :data:`SEEN_MODEL_FILES` found in ``models_dir``."""
+    :data:`~crowdnav_dsrnn.eval.registry.SEEN_GRID_MODEL_FILES` found in ``models_dir``."""
     from crowdnav_dsrnn.eval.reference import grid_methods
 
     cells = grid_methods(models_dir)
     if models_dir is not None:
-        cells += [(m, e, str(models_dir / f)) for (m, e), f in SEEN_MODEL_FILES.items() if (models_dir / f).is_file()]
+        cells += [(m, e, str(models_dir / f)) for (m, e), f in SEEN_GRID_MODEL_FILES.items()
+                  if (models_dir / f).is_file()]
     return sorted(cells, key=lambda c: (EXPERIMENTS.index(c[1]), SEEN_METHODS.index(c[0])))
 
 

@@ -16,7 +16,8 @@ from typing import TYPE_CHECKING
 from crowdnav_dsrnn.eval.deploy import HOLONOMIC_MODELS
 from crowdnav_dsrnn.eval.registry import (
     EXPERIMENT_LABELS, GROUP_EXPERIMENTS, HEADROOM_MODEL_FILES, METHOD_LABELS, METHODS, PAPER_NAV_TIME,
-    REAL_CROWD_MODEL_FILES, VALUE_BASELINES, Results, replaced_result_path,
+    REAL_CROWD_MODEL_FILES, SEEN_DEPLOYMENT_MODEL_FILES, SEEN_MODEL_FILES, VALUE_BASELINES, Results,
+    replaced_result_path,
 )
 from crowdnav_dsrnn.paths import EXPERIMENTS
 
@@ -98,7 +99,12 @@ def models_markdown(models: list[ShippedModel], results: Results, link_prefix: s
                          + f"replaced in the grid by its fine-tune `models/{f.file}`; its own test results: " + ", ".join(
                 f"[{EXPERIMENT_LABELS[e]}]({link_prefix}{replaced_result_path(Path('results'), m.file, m.kind, e).as_posix()})"
                 for e in grid))
-        if m.file in HEADROOM_MODEL_FILES:
+        if m.file in SEEN_MODEL_FILES:
+            tests.append(f"[humans who see the robot]({link_prefix}results/README.md#humans-who-see-the-robot)")
+            if m.file in SEEN_DEPLOYMENT_MODEL_FILES:
+                tests.append(f"[deployment among attentive humans]({link_prefix}results/README.md"
+                             "#among-attentive-humans)")
+        elif m.file in HEADROOM_MODEL_FILES:
             tests.append(f"[speed headroom table]({link_prefix}results/README.md"
                          "#speed-headroom-the-same-cases-on-a-faster-robot)")
         elif m.training_scenes or m.file in REAL_CROWD_MODEL_FILES:
