@@ -669,3 +669,23 @@ def test_a_policy_phase_off_the_eighths_grid_is_rejected(phase):
 def test_invalid_crowdsim_parameters_are_rejected(bad):
     with pytest.raises(ValueError):
         CrowdSimNodeConfig(**bad)
+
+
+def test_warm_up_leaves_no_trace_in_the_first_steps():
+    """The policy node warms its controller before it reports up (the first lockstep answer is
+    then not the slow one); the steps after it are those of a controller never warmed."""
+    from crowdnav_dsrnn.control.controller import Goal, load_policy_for_node
+
+    commands = []
+    for warm in (False, True):
+        policy, sim_config, _ = load_policy_for_node(PolicyNodeConfig(model="dsrnn_fov360_anneal.pt"))
+        ctl = PolicyController(policy, sim_config, PolicyNodeConfig())
+        if warm:
+            ctl.warm_up()
+        ctl.set_goal(Goal(0.0, (4.0, 3.0)))
+        steps = []
+        for k in range(4):
+            feed(ctl, 0.25 * k, robot=(0.1 * k, 0.0), humans=((2.0, 1.0 - 0.1 * k), (-1.0, 3.0)))
+            steps.append(ctl.step(0.25 * k).action)
+        commands.append(np.array(steps))
+    np.testing.assert_array_equal(commands[0], commands[1])

@@ -359,6 +359,21 @@ class PolicyController:
         command.action = action
         return command
 
+    def warm_up(self) -> None:
+        """Run the observation builder and the policy once on a made-up state (the robot at the
+        origin, its goal 5 m ahead, nobody around), then forget it all: the first real step does
+        not pay for the compiled code's first call (numba's compile or cache load, torch's first
+        forward), which on a loaded machine can take longer than a lockstep answer may."""
+        goal, memory, memory_stamp = self.goal, self.memory, self._memory_stamp
+        try:
+            self.goal = Goal(0.0, (5.0, 0.0))
+            with np.errstate(over="ignore", invalid="ignore"):
+                obs = self._observe(RobotState(0.0, np.zeros(2), np.zeros(2), 0.0))
+            self.policy.act(obs, np.array([True]))
+        finally:
+            self.goal, self.memory, self._memory_stamp = goal, memory, memory_stamp
+            self._reset_policy()
+
     def _stale_age(self) -> float:
         timeout = self.config.input_timeout
         return timeout - min(WATCHDOG_LEAD, 0.1 * timeout)

@@ -100,6 +100,8 @@ class PolicyBehaviour:
         config = self._params.config
         policy, sim_config, description = load_policy_for_node(config)
         self._controller = PolicyController(policy, sim_config, config)
+        # Before the status says the node is up: its first real answer is then as fast as the rest.
+        self._controller.warm_up()
         self._description = description
         self._mode = "lockstep" if config.lockstep else f"every {sim_config.time_step} s"
         self._cmd_pub = self._create_command_publisher(TwistStamped if config.stamped_cmd_vel else Twist)
