@@ -23,6 +23,7 @@ from __future__ import annotations
 import ast
 import dataclasses
 import inspect
+import math
 import os
 import re
 import textwrap
@@ -249,6 +250,18 @@ def error_line(exc: BaseException) -> str:
     return " ".join(str(message).split())
 
 
+def non_finite_values(data: Any, prefix: str = ""):
+    """(dotted key, value) of every NaN or infinite float in the nested mapping / list ``data``."""
+    if isinstance(data, float) and not math.isfinite(data):
+        yield prefix or "(value)", data
+    elif isinstance(data, Mapping):
+        for key, value in data.items():
+            yield from non_finite_values(value, f"{prefix}.{key}" if prefix else str(key))
+    elif isinstance(data, (list, tuple)):
+        for k, value in enumerate(data):
+            yield from non_finite_values(value, f"{prefix}[{k}]")
+
+
 def load_config(cls: type[T], path: str | os.PathLike | None = None, overrides: Sequence[str] = (), *,
                 what: str = "config", section: str | None = None,
                 check: Callable[[T], Any] | None = None) -> T:
@@ -277,7 +290,11 @@ def load_config(cls: type[T], path: str | os.PathLike | None = None, overrides: 
     apply_overrides(data, overrides)
     where = str(path) if path is not None else "(defaults and overrides)"
     try:
-        cfg = from_dict(cls, parse_scalars(data))
+        data = parse_scalars(data)
+        bad = next(non_finite_values(data), None)
+        if bad is not None:
+            raise ValueError(f"{bad[0]}: a non-finite number ({bad[1]}); every number must be finite")
+        cfg = from_dict(cls, data)
         if check is not None:
             check(cfg)
     except (KeyError, TypeError, ValueError, FileNotFoundError) as exc:

@@ -90,3 +90,19 @@ def test_load_config_from_yaml_with_overrides(tmp_path):
 
 def test_field_docs():
     assert field_docs(Outer) == {"name": "A name that spans two lines.", "inner": "The nested group."}
+
+
+def test_a_non_finite_number_in_a_yaml_config_is_refused_naming_the_key(tmp_path):
+    """Issue 36: NaN or inf anywhere in a YAML file we read is refused with the file and the key."""
+    import pytest
+
+    from crowdnav_dsrnn.sim.config import load_sim_config
+
+    path = tmp_path / "exp.yaml"
+    path.write_text("robot:\n  v_pref: .inf\nhumans:\n  radius_range: [0.3, .nan]\n")
+    with pytest.raises(ValueError, match=r"exp\.yaml: robot\.v_pref: a non-finite number \(inf\)") as exc:
+        load_sim_config(path)
+    assert "\n" not in str(exc.value)
+    path.write_text("humans:\n  radius_range: [0.3, .nan]\n")
+    with pytest.raises(ValueError, match=r"humans\.radius_range\[1\]: a non-finite number"):
+        load_sim_config(path)

@@ -263,3 +263,17 @@ def test_bad_modes_on_the_command_line_are_one_line_errors(capsys):
     with pytest.raises(ValueError, match="--humans must be one of"):
         with_humans(SimConfig(), "sometimes")
     assert HumanConfig().awareness == "invisible"
+
+
+def test_the_report_labels_its_tables_with_the_humans_and_lists_the_attentive_grid():
+    from crowdnav_dsrnn.eval.seen import load_seen, seen_dir
+
+    text = (ROOT / "results" / "README.md").read_text()
+    assert "among humans who never see the robot (`--humans invisible`, the paper's protocol)" in text
+    seen = load_seen(seen_dir(ROOT / "results", "attentive"))
+    assert len(seen) == 42  # the paper's grid: 7 methods x 6 experiments
+    assert "### Humans: attentive" in text
+    for r in seen.values():
+        assert r["human_awareness"] == "attentive" and r["episodes"] == 500
+        assert f"{r['success_rate']:.3f} / {r['collision_rate']:.3f}" in text
+        assert f"{r['humans_disturbed_per_episode']:.2f}, {r['extra_time_per_disturbed_s']:.2f} s" in text

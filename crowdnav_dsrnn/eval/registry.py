@@ -95,8 +95,10 @@ paper's grid among humans who see the robot, as (row, experiment) -> file
 (:mod:`crowdnav_dsrnn.eval.seen`; row ``dsrnn_attentive``). None yet: the FoV 360 run
 (config/train/fov360_attentive.yaml) tied its start on re-validation (1.000 / 0.000 both), so the
 grid plays the paper's model (results/NOTES.md)."""
-SEEN_DEPLOYMENT_MODEL_FILES = ("dsrnn_turtlebot_attentive.pt",)
-"""The TurtleBot model trained among attentive humans (the deployment table among attentive humans)."""
+SEEN_DEPLOYMENT_MODEL_FILES: tuple[str, ...] = ()
+"""TurtleBot models trained among attentive humans (the deployment table among attentive humans).
+None yet: the run of config/train/turtlebot_attentive.yaml re-validated 0.902 / 0.098 against its
+start's 0.890 / 0.106 on the same 500 episodes, within the noise of the rule (results/NOTES.md)."""
 SEEN_MODEL_FILES = (*SEEN_GRID_MODEL_FILES.values(), *SEEN_DEPLOYMENT_MODEL_FILES)
 
 SHIPPED_MODEL_FILES = (*dict.fromkeys(MODEL_FILES.values()), *BASE_MODEL_FILES, *STEP_MODEL_FILES,
