@@ -223,7 +223,7 @@ def test_the_switch_reaches_the_simulator_in_every_command(tmp_path):
     from crowdnav_dsrnn.rl.ppo import load_train_config, sim_config_of
 
     parser = build_parser()
-    for command in (["evaluate", "--method", "orca"], ["graph"], ["deploy"], ["sim"]):
+    for command in (["evaluate", "--method", "orca"], ["graph"], ["deploy"], ["sim"], ["real-crowds"]):
         assert parser.parse_args([*command, "--humans", "attentive"]).humans == "attentive"
         assert parser.parse_args(command).humans is None
     env = gym.make("CrowdNav-FoV90-v0", humans="visible")
@@ -277,3 +277,49 @@ def test_the_report_labels_its_tables_with_the_humans_and_lists_the_attentive_gr
         assert r["human_awareness"] == "attentive" and r["episodes"] == 500
         assert f"{r['success_rate']:.3f} / {r['collision_rate']:.3f}" in text
         assert f"{r['humans_disturbed_per_episode']:.2f}, {r['extra_time_per_disturbed_s']:.2f} s" in text
+
+
+def _replay_walker(tmp_path, awareness: str, **attention):
+    """A recorded person walking straight along +x for 80 s, the robot standing on their path."""
+    from crowdnav_dsrnn.sim.recordings import ReplayConfig
+    from crowdnav_dsrnn.sim.replay import replay_sim_config
+
+    path = tmp_path / "walker.txt"
+    rows = [(10 * k, 1.0, -30.0 + 1.2 * 0.4 * k, 0.0) for k in range(200)]
+    path.write_text("".join(f"{f}\t{p}\t{x}\t{y}\n" for f, p, x, y in rows))
+    base = with_humans(load_sim_config("fov360"), awareness)
+    base = dataclasses.replace(base, humans=dataclasses.replace(
+        base.humans, attention=dataclasses.replace(base.humans.attention, **attention)))
+    sim = BatchCrowdSim(replay_sim_config(base, ReplayConfig(source=str(path))), 1)
+    sim.reset(seeds=[1000])
+    slot = int(np.flatnonzero(sim.frames.present[0].any(axis=0))[0])
+    recorded = sim.frames.position[0, :, slot]
+    # The robot stands on the path 6 s ahead of the person, its goal behind it.
+    sim.state.robot_pos[0] = recorded[24] + [0.0, 0.05]
+    sim.state.robot_goal[0] = recorded[24] + [0.0, 9.0]
+    return sim, slot, recorded
+
+
+def test_recorded_people_follow_their_recording_exactly_unless_they_notice_the_robot(tmp_path):
+    sim, slot, recorded = _replay_walker(tmp_path, "invisible")
+    for k in range(1, 40):
+        sim.step(np.zeros((1, 2)))
+        if sim.outcome[0]:
+            break
+        assert np.array_equal(sim.state.human_pos[0, slot], recorded[k])
+    assert sim.outcome[0] == 2  # walked into the robot, as the recording says
+
+
+def test_a_recorded_person_who_notices_the_robot_leaves_the_recording_and_rejoins_it(tmp_path):
+    sim, slot, recorded = _replay_walker(tmp_path, "attentive", reaction_time=0.0, inattentive_fraction=0.0)
+    off, back = [], []
+    for k in range(1, 60):
+        sim.step(np.zeros((1, 2)))
+        gap = float(np.linalg.norm(sim.state.human_pos[0, slot] - recorded[k]))
+        off.append(gap)
+        back.append(bool(sim.attention.off_path[0, slot]))
+    assert sim.outcome[0] == 0  # nobody walked into the robot
+    assert max(off) > 0.3 and any(back)  # stepped aside, off the recording
+    assert off[-1] == 0.0 and not back[-1]  # and back on it, exactly, once past
+    # The social cost is measured against the recording.
+    assert sim.free_velocity.shape == sim.state.human_vel.shape

@@ -131,12 +131,13 @@ def method_label(name: str) -> str:
     return f"{METHOD_LABELS[kind]} ({rest})" if rest else METHOD_LABELS[kind]
 
 
-def on_own_robot(name: str, spec: str):
+def on_own_robot(name: str, spec: str, humans: str | None = None):
     """The method ``spec`` on the robot it drives among the recorded crowds: a model's training
-    experiment, :data:`BASELINE_ROBOT` for a baseline."""
+    experiment, :data:`BASELINE_ROBOT` for a baseline; ``humans`` the recorded people's awareness
+    of the robot (None: the experiment's)."""
     from crowdnav_dsrnn.methods import BASELINE_NAMES, load_method
 
-    return load_method(spec, BASELINE_ROBOT if spec in BASELINE_NAMES else None)
+    return load_method(spec, BASELINE_ROBOT if spec in BASELINE_NAMES else None, humans=humans)
 
 
 
@@ -156,10 +157,11 @@ def result_file(results_dir: Path, scene: str, method: str) -> Path:
 
 
 def evaluate_real_crowds(scenes: list[str], methods: list[tuple[str, str]], results_dir: Path, episodes: int,
-                         force: bool = False, progress: bool = True, extend_tracks: float = 0.0) -> list[Path]:
+                         force: bool = False, progress: bool = True, extend_tracks: float = 0.0,
+                         humans: str | None = None) -> list[Path]:
     """Evaluate each (scene, method) whose result file is missing or stale (another checkpoint step,
-    number of episodes or ``extend_tracks``, :class:`~crowdnav_dsrnn.sim.recordings.ReplayConfig`);
-    returns the files written."""
+    number of episodes, ``extend_tracks`` (:class:`~crowdnav_dsrnn.sim.recordings.ReplayConfig`) or
+    humans' awareness); returns the files written."""
     from crowdnav_dsrnn.eval.evaluate import evaluate, format_summary, write_summary
     from crowdnav_dsrnn.methods import among_real_crowd
     from crowdnav_dsrnn.rl.checkpoint import training_scenes
@@ -170,13 +172,15 @@ def evaluate_real_crowds(scenes: list[str], methods: list[tuple[str, str]], resu
         replay = ReplayConfig(source=scene, extend_tracks=extend_tracks)
         for name, spec in methods:
             out = result_file(results_dir, scene, name)
-            robot = on_own_robot(name, spec)
+            robot = on_own_robot(name, spec, humans)
             method = among_real_crowd(spec, robot, replay)
+            awareness = method.sim_config.humans.awareness
             step = int(method.meta["global_step"]) if method.meta is not None else None
             if out.is_file() and not force:
                 old = json.loads(out.read_text(encoding="utf-8"))
                 old_extend = old.get("sim_config", {}).get("replay", {}).get("extend_tracks", 0.0)
-                if (old.get("episodes"), old.get("model_global_step"), old_extend) == (episodes, step, extend_tracks):
+                if (old.get("episodes"), old.get("model_global_step"), old_extend,
+                        old.get("human_awareness", "invisible")) == (episodes, step, extend_tracks, awareness):
                     continue
             extra: dict[str, Any] = {**method.extra, "robot_experiment": robot.experiment, "real_crowd": str(resolve_source(replay))}
             if trained_among := training_scenes(method.meta):
@@ -507,12 +511,18 @@ def main_real_crowds(args) -> int:
             raise SystemExit(f"error: --methods {missing} not available; choose from "
                              f"{', '.join(name for name, _ in methods)}")
         methods = [(name, spec) for name, spec in methods if name in wanted]
+    results = Path(args.results)
+    if args.humans not in (None, "invisible"):
+        # Beside the paper's grid among the same humans (crowdnav seen): results/humans/<mode>/real/.
+        from crowdnav_dsrnn.eval.seen import seen_dir
+
+        results = seen_dir(results, args.humans)
     try:
-        written = evaluate_real_crowds(scenes, methods, Path(args.results), args.episodes, force=args.force,
-                                       progress=not args.quiet, extend_tracks=args.extend_tracks)
+        written = evaluate_real_crowds(scenes, methods, results, args.episodes, force=args.force,
+                                       progress=not args.quiet, extend_tracks=args.extend_tracks, humans=args.humans)
     except FileNotFoundError as exc:
         raise SystemExit(f"error: {exc}") from None
-    print(f"wrote {len(written)} files under {Path(args.results) / REAL_DIR}")
+    print(f"wrote {len(written)} files under {results / REAL_DIR}")
     return 0
 
 
@@ -530,5 +540,10 @@ def add_real_crowds_arguments(parser) -> None:
     parser.add_argument("--extend-tracks", type=finite_float, default=0.0, metavar="S",
                         help="people also walk S seconds before and after their annotated track, straight on "
                         "(replay.extend_tracks; default 0, the committed results; give another --results)")
+    from crowdnav_dsrnn.eval.evaluate import HUMANS_HELP
+    from crowdnav_dsrnn.sim.config import HUMAN_AWARENESS
+
+    parser.add_argument("--humans", choices=HUMAN_AWARENESS,
+                        help=HUMANS_HELP + "; visible or attentive write under <results>/humans/<mode>/real/")
     parser.add_argument("--walking-speeds", action="store_true",
                         help=f"only measure how fast the simulated and the recorded people walk (<results>/real/{WALKING_SPEEDS})")

@@ -18,6 +18,18 @@ human avoids the robot in that step (``aware``), from
    for ``forget_time``.
 
 ``visible`` humans are simply all aware, all the time; ``invisible`` ones never.
+
+**Recorded people who step aside** (the replay scenario). A recorded person who has noticed the
+robot leaves the recording: ORCA steers them, with the robot and the other present people as
+neighbours, towards where the recording goes: they prefer their recorded velocity of the step
+plus the way back to their recorded position over :data:`REJOIN_TIME`, within
+:data:`REPLAY_MAX_SPEED` (or 1.2 times their recorded speed, if that is faster). Time is not
+shifted: someone who fell behind catches up with their own recording, and once they are within
+:data:`REJOIN_DISTANCE` of it and no longer avoiding the robot they follow it exactly again
+(``AttentionState.off_path``). The lag is bounded by the detour: a person chases a point that moves
+at their recorded speed with up to 1.8 m/s. Where the recording ends they leave, wherever they are.
+People who have not noticed the robot follow the recording exactly; with ``invisible`` humans
+none of this runs, and the replay is the recording, bit for bit.
 """
 
 from __future__ import annotations
@@ -34,6 +46,17 @@ from crowdnav_dsrnn.sim.kernels import AWARE_ATTENTIVE, AWARENESS_CODES, rng_uni
 (A_MODE, A_HALF_FOV, A_RANGE, A_REACT_STEPS, A_FORGET_STEPS, A_BLIND, NUM_ATTENTION_PARAMS) = range(7)
 
 _NEVER = -1
+
+REJOIN_TIME = 1.0
+"""s over which a recorded person off their recording aims to close the gap to it."""
+REJOIN_DISTANCE = 0.05
+"""m: a recorded person this close to their recording, and not avoiding the robot, is back on it."""
+REPLAY_BODY_RADIUS = 0.15
+"""m: the radius a recorded person off their recording keeps from the other recorded people
+(shoulder to shoulder; the robot is kept at an aware simulated human's distance)."""
+REPLAY_MAX_SPEED = 1.8
+"""m/s a recorded person may walk off their recording (a brisk walk; 1.2 x their recorded speed
+if that is faster)."""
 
 
 def pack_attention(config: SimConfig) -> np.ndarray:
@@ -70,13 +93,14 @@ class AttentionState:
     last_seen: np.ndarray   #: (B, N) int, last step the robot was in view
     aware: np.ndarray       #: (B, N) bool, avoids the robot in the coming step
     occupied: np.ndarray    #: (B, N) bool, the slot held a human at the last update
+    off_path: np.ndarray    #: (B, N) bool, a recorded person away from their recording
 
     @classmethod
     def zeros(cls, num_envs: int, num_slots: int) -> "AttentionState":
         b, n = num_envs, num_slots
         return cls(np.zeros((b, 4), np.uint64), np.zeros((b, n), bool), np.zeros((b, n)),
                    np.full((b, n), _NEVER, np.int64), np.full((b, n), _NEVER, np.int64), np.zeros((b, n), bool),
-                   np.zeros((b, n), bool))
+                   np.zeros((b, n), bool), np.zeros((b, n), bool))
 
     def arrays(self):
         """The arrays in the order :func:`update_attention` takes them."""

@@ -20,7 +20,8 @@ from typing import Any, Sequence
 import numpy as np
 
 from crowdnav_dsrnn.sim import kernels as K
-from crowdnav_dsrnn.sim.attention import AttentionState, attention_seed_state, pack_attention, update_attention
+from crowdnav_dsrnn.sim.attention import (REJOIN_DISTANCE, REJOIN_TIME, REPLAY_BODY_RADIUS, REPLAY_MAX_SPEED, AttentionState,
+                                          attention_seed_state, pack_attention, update_attention)
 from crowdnav_dsrnn.sim.config import SimConfig
 from crowdnav_dsrnn.sim.observation import HumanMemory, build_observation, view_heading
 from crowdnav_dsrnn.sim.replay import ReplayCrowd
@@ -250,15 +251,24 @@ class BatchCrowdSim:
         s = self.state
         if self.frames is not None:
             self._scripted_vel[:] = self._replay_frame(s.steps + 1)[2]
+        recorded = None
         if self.humans_see_robot:
             update_attention(self.attention_params, active, s.steps, s.robot_pos, s.human_pos, s.human_vel,
                              s.human_goal, s.human_present, s.human_static, *self.attention.arrays())
+            if self.frames is not None:
+                recorded = self._scripted_vel.copy()
+                self._steer_off_recording(active)
         K.step_batch(self.params, active, actions, s.rng, *s.arrays(), s.time, s.steps, s.prev_goal_dist,
                      self._reward, self.reward_terms, self.outcome, self.min_dist, self._scripted_vel, *s.rings(),
                      self.attention.aware, self.free_velocity)
         idx = slice(None) if active is self._all else np.flatnonzero(active)
         if self.frames is not None:
+            moved = (s.human_pos.copy(), s.human_vel.copy()) if recorded is not None else None
             self._set_replay_humans(np.flatnonzero(active), s.steps)
+            if recorded is not None:
+                self._rejoin(active, *moved)
+                # The counterfactual of a recorded person is their recording.
+                self.free_velocity[active] = recorded[active]
         obs_sub, mem_sub = self._observe(idx, elapsed=self.config.time_step, mask=active)
         self._store(idx, obs_sub, mem_sub)
         outcome = self.outcome.copy()
@@ -277,6 +287,31 @@ class BatchCrowdSim:
             s.human_v_pref[i] = self.config.humans.v_pref
             s.human_static[i] = False
         self._set_replay_humans(envs, np.zeros(self.num_envs, np.int64))
+
+    def _steer_off_recording(self, active: np.ndarray) -> None:
+        """The velocities of the step (into ``_scripted_vel``) of the recorded people who avoid the
+        robot or are away from their recording (:mod:`crowdnav_dsrnn.sim.attention`)."""
+        s, a = self.state, self.attention
+        steer = active[:, None] & s.human_present & (a.aware | a.off_path)
+        if not steer.any():
+            return
+        recorded_now = self._replay_frame(s.steps)[0]
+        pref = self._scripted_vel + (recorded_now - s.human_pos) / REJOIN_TIME
+        vmax = np.maximum(REPLAY_MAX_SPEED, 1.2 * np.linalg.norm(self._scripted_vel, axis=-1))
+        K.steer_replayed(self.params, active, s.robot_pos, s.robot_vel, s.human_pos, s.human_vel, s.human_radius,
+                         s.human_present, steer, a.aware, pref, vmax, REPLAY_BODY_RADIUS, self._scripted_vel)
+
+    def _rejoin(self, active: np.ndarray, moved_pos: np.ndarray, moved_vel: np.ndarray) -> None:
+        """After the recorded frame was written: people who were steered and are still recorded keep
+        where they walked unless that is within REJOIN_DISTANCE of their recording (then they are back
+        on it, exactly)."""
+        s, a = self.state, self.attention
+        steered = active[:, None] & (a.aware | a.off_path) & s.human_present
+        off = steered & (np.linalg.norm(moved_pos - s.human_pos, axis=-1) > REJOIN_DISTANCE)
+        s.human_pos[off] = moved_pos[off]
+        s.human_goal[off] = moved_pos[off]
+        s.human_vel[off] = moved_vel[off]
+        a.off_path[active] = off[active]
 
     def _draw_case(self, i: int, seed: int):
         """The case of ``seed`` into environment ``i``'s frames; returns it."""

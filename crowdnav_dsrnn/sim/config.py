@@ -509,9 +509,6 @@ class SimConfig:
     def __post_init__(self) -> None:
         if self.scenario not in ("fov", "group", "replay"):
             raise ValueError(f"scenario must be 'fov', 'group' or 'replay', got {self.scenario!r}")
-        if self.scenario == "replay" and self.humans.awareness != "invisible":
-            raise ValueError("recorded people who see the robot are not built yet: the replay scenario needs "
-                             "humans.awareness 'invisible'")
         if self.scenario == "replay" and not self.replay.source:
             raise ValueError("the replay scenario needs replay.source (a scene name or a 4-column file)")
         if self.observation_frame not in ("world", "robot"):

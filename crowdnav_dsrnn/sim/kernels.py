@@ -857,6 +857,62 @@ def aware_velocities(p, i, r_pos, r_vel, h_pos, h_vel, h_goal, h_radius, h_vpref
 
 
 @njit(cache=True)
+def steer_replayed(p, active_env, r_pos, r_vel, h_pos, h_vel, h_radius, h_present, steer, with_robot, pref, vmax,
+                   body, out_vel):
+    """ORCA velocities of the recorded people who leave their recording (``steer`` (B, N)): each
+    prefers ``pref`` (B, N, 2; its recorded velocity plus the way back to its recording) within
+    ``vmax`` (B, N), with the other present people (at their positions and velocities) and, where
+    ``with_robot`` (B, N) (it has noticed the robot), the robot as neighbours. The robot is kept
+    at the distance :func:`aware_velocities` keeps (both radii and ORCA's margin); other people
+    only at ``body`` radius each (recorded people walk closer together than ORCA's margins allow,
+    and avoided each other in the recording already). Written to ``out_vel`` (B, N, 2); other
+    slots untouched."""
+    num_envs, n = h_present.shape
+    inflate = p[P_ORCA_INFLATE]
+    ext_pos = np.zeros((n + 1, 2))
+    ext_vel = np.zeros((n + 1, 2))
+    ext_radius = np.zeros(n + 1)
+    ext_active = np.zeros(n + 1, np.bool_)
+    lines = np.zeros((n + 1, 4))
+    proj = np.zeros((n + 1, 4))
+    order = np.zeros(n + 1, np.int64)
+    dist = np.zeros(n + 1)
+    result = np.zeros(2)
+    pv = np.zeros(2)
+    for i in range(num_envs):
+        if not active_env[i]:
+            continue
+        for j in range(n):
+            ext_pos[j, 0] = h_pos[i, j, 0]
+            ext_pos[j, 1] = h_pos[i, j, 1]
+            ext_vel[j, 0] = h_vel[i, j, 0]
+            ext_vel[j, 1] = h_vel[i, j, 1]
+            ext_radius[j] = body
+            ext_active[j] = h_present[i, j]
+        ext_pos[n, 0] = r_pos[i, 0]
+        ext_pos[n, 1] = r_pos[i, 1]
+        ext_vel[n, 0] = r_vel[i, 0]
+        ext_vel[n, 1] = r_vel[i, 1]
+        for j in range(n):
+            if not (h_present[i, j] and steer[i, j]):
+                continue
+            ext_active[n] = with_robot[i, j]
+            # The robot-person distance ORCA keeps is that of an aware simulated human.
+            ext_radius[n] = p[P_ROBOT_R] + h_radius[i, j] + 2.0 * inflate - body
+            pv[0] = pref[i, j, 0]
+            pv[1] = pref[i, j, 1]
+            speed = math.hypot(pv[0], pv[1])
+            if speed > vmax[i, j]:
+                pv[0] *= vmax[i, j] / speed
+                pv[1] *= vmax[i, j] / speed
+            compute_new_velocity(j, ext_pos, ext_vel, ext_radius, pv, vmax[i, j], ext_active,
+                                 p[P_ORCA_NEIGHBOR_DIST], int(p[P_ORCA_MAX_NB]), p[P_ORCA_TH], p[P_DT],
+                                 p[P_ORCA_RESP], lines, proj, order, dist, result)
+            out_vel[i, j, 0] = result[0]
+            out_vel[i, j, 1] = result[1]
+
+
+@njit(cache=True)
 def step_batch(p, active_env, actions, rng, r_pos, r_vel, r_theta, r_speed, r_omega, r_goal, h_pos, h_vel, h_goal,
                h_radius, h_vpref, h_present, h_static, time, steps, prev_goal_dist,
                out_reward, out_terms, out_outcome, out_dmin, scripted_vel, group_center, group_radius, num_groups,
