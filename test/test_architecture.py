@@ -16,7 +16,7 @@ PACKAGES = ("crowdnav_dsrnn", "perception", "sim_bridge")
 # Lowest first. A module is placed by the longest prefix of its dotted name found here.
 LAYERS = (
     ("base", ("crowdnav_dsrnn.frames", "crowdnav_dsrnn.paths", "crowdnav_dsrnn.seeds", "crowdnav_dsrnn.strict_json",
-              "crowdnav_dsrnn.argtypes", "crowdnav_dsrnn.health", "crowdnav_dsrnn.bags", "crowdnav_dsrnn.config")),
+              "crowdnav_dsrnn.outputs", "crowdnav_dsrnn.argtypes", "crowdnav_dsrnn.health", "crowdnav_dsrnn.bags", "crowdnav_dsrnn.config")),
     ("simulator", ("crowdnav_dsrnn.sim", "crowdnav_dsrnn.envs", "crowdnav_dsrnn")),
     ("policies", ("crowdnav_dsrnn.policies",)),
     ("learning", ("crowdnav_dsrnn.rl",)),

@@ -200,7 +200,7 @@ def test_user_errors_are_one_line_with_exit_code_2(tmp_path, capsys):
     not_a_dir = tmp_path / "file"
     not_a_dir.write_text("")
     for argv, expected in [
-        (["sim", "--experiment", str(bad), "--no-png"], f"{bad}: time_step must be in (0, inf), got nan"),
+        (["sim", "--experiment", str(bad), "--no-png"], f"{bad}: time_step: a non-finite number (nan)"),
         (["sim", "--experiment", str(malformed), "--no-png"], f"{malformed}:2: malformed YAML"),
         (["sim", "--experiment", "nosuch", "--no-png"], "unknown experiment 'nosuch'"),
         (["sim", "--policy", str(tmp_path / "none.pt"), "--no-png"], "none.pt"),

@@ -491,7 +491,7 @@ def test_reference_command_writes_the_grid_per_flag_and_the_report_section(tmp_p
         assert alone["sim_config"]["fidelity"] == {f: f == flag for f in FIDELITY_FLAGS}
     capsys.readouterr()
     assert main(args) == 0
-    assert "wrote 0 files" in capsys.readouterr().out  # up to date
+    assert "is up to date" in capsys.readouterr().out  # nothing to do, and it says so
     text = reference_markdown(results)
     row = next(line for line in text.splitlines() if line.startswith("| ORCA |"))
     assert f"{ref['success_rate']:.2f}, {ref['nav_time_s']:.2f} s ({ref['success_rate'] - ours['success_rate']:+.2f})" in row

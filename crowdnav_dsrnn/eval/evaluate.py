@@ -189,6 +189,9 @@ def read_summary(path: str | Path) -> dict[str, Any]:
     if not isinstance(data, dict):
         raise SystemExit(f"error: {path}: not an evaluation summary (a JSON {type(data).__name__}, not an object)")
     missing = [k for k in SUMMARY_KEYS if k not in data]
+    if missing == ["records"] or ("records" in missing and "method" in data):
+        raise SystemExit(f"error: {path}: no per-episode records (write it with crowdnav evaluate --out; "
+                         f"missing: {', '.join(missing)})")
     if missing:
         raise SystemExit(f"error: {path}: not an evaluation summary with records (no {', '.join(missing)})")
     records = data["records"]
