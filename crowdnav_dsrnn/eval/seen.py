@@ -120,13 +120,53 @@ def seen_markdown(results_dir: Path) -> str:
                   "velocity off their counterfactual, the velocity they would have taken had they ignored the robot, "
                   "by more than 0.1 m/s in some step), then per disturbed human the time lost and the path walked "
                   "off their counterfactual's direction, then the closest robot-human approach (surface to surface) "
-                  "over all cases:", "",
+                  "over all cases (negative: bodies overlapped, a collision):", "",
                   "| method | " + " | ".join(EXPERIMENT_LABELS[e] for e in EXPERIMENTS) + " |",
                   "|" + "---|" * (len(EXPERIMENTS) + 1)]
         lines += [f"| {_label(m)} | " + " | ".join(_cost_cell(seen.get((m, e))) for e in EXPERIMENTS) + " |"
                   for m in rows]
         lines.append("")
+        lines += _real_markdown(results_dir, mode)
     return "\n".join(lines).rstrip()
+
+
+def _real_markdown(results_dir: Path, mode: str) -> list[str]:
+    """The recorded crowds among ``mode`` people (``crowdnav real-crowds --humans MODE``), beside the
+    recordings' own people (who ignore the robot) on the same cases; [] without files."""
+    from crowdnav_dsrnn.eval.real_crowds import load_real_results, method_label
+    from crowdnav_dsrnn.eval.reference import same_cases
+    from crowdnav_dsrnn.sim.recordings import SCENES
+
+    seen = load_real_results(seen_dir(results_dir, mode))
+    if not seen:
+        return []
+    ours = load_real_results(results_dir)
+    scenes = [s for s in SCENES if any(k[0] == s for k in seen)]
+    methods = sorted({m for _, m in seen})
+    lines = [f"Recorded crowds among {mode} people (`crowdnav real-crowds --humans {mode}`, "
+             f"`results/{SEEN_DIR}/{mode}/real/<scene>/<method>.json`): a person who notices the robot leaves "
+             "the recording and rejoins it (`sim.attention`). Success / collision, in parentheses the change in "
+             "success from the recording's own people on the same cases, then humans disturbed per episode and "
+             "the extra time of each against the recording:", "",
+             "| method | " + " | ".join(scenes) + " |", "|" + "---|" * (len(scenes) + 1)]
+    for m in methods:
+        cells = []
+        for s in scenes:
+            r, o = seen.get((s, m)), ours.get((s, m))
+            if r is None:
+                cells.append("not yet")
+                continue
+            text = f"{r['success_rate']:.3f} / {r['collision_rate']:.3f}"
+            if same_cases(o, r):
+                text += f" ({r['success_rate'] - o['success_rate']:+.3f})"
+            if "humans_disturbed_per_episode" in r:
+                extra = r["extra_time_per_disturbed_s"]
+                text += (f"; {r['humans_disturbed_per_episode']:.2f}, "
+                         f"{'–' if extra is None else f'{extra:.2f} s'}")
+            cells.append(text)
+        lines.append(f"| {method_label(m)} | " + " | ".join(cells) + " |")
+    lines.append("")
+    return lines
 
 
 def main_seen(args) -> int:
