@@ -514,7 +514,7 @@ def main_real_crowds(args) -> int:
     results = Path(args.results)
     if args.humans not in (None, "invisible"):
         # Beside the paper's grid among the same humans (crowdnav seen): results/humans/<mode>/real/.
-        from crowdnav_dsrnn.eval.seen import seen_dir
+        from crowdnav_dsrnn.eval.registry import seen_dir
 
         results = seen_dir(results, args.humans)
     try:

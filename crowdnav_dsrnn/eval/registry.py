@@ -114,6 +114,16 @@ def served_experiments(model_file: str) -> tuple[str, ...]:
     return tuple(sorted({e for (_, e), f in MODEL_FILES.items() if f == model_file}, key=EXPERIMENTS.index))
 
 
+SEEN_DIR = "humans"
+"""Under the results directory: ``humans/<mode>/``, the results among humans who see the robot."""
+
+
+def seen_dir(results_dir: Path, mode: str) -> Path:
+    """Where the results among ``mode`` humans (visible, attentive) go: the paper's grid
+    (:mod:`crowdnav_dsrnn.eval.seen`) and, under ``real/``, the recorded crowds."""
+    return Path(results_dir) / SEEN_DIR / mode
+
+
 def result_path(results_dir: Path, method: str, experiment: str) -> Path:
     """The summary file of ``method`` on ``experiment``."""
     return results_dir / experiment / f"{method}.json"

@@ -22,12 +22,10 @@ import json
 from pathlib import Path
 from typing import Any
 
-from crowdnav_dsrnn.eval.registry import (EXPERIMENT_LABELS, METHOD_LABELS, METHODS, SEEN_GRID_MODEL_FILES, load_results,
-                                          result_path)
+from crowdnav_dsrnn.eval.registry import (EXPERIMENT_LABELS, METHOD_LABELS, METHODS, SEEN_DIR, SEEN_GRID_MODEL_FILES,
+                                          load_results, result_path, seen_dir)
 from crowdnav_dsrnn.paths import EXPERIMENTS
 
-SEEN_DIR = "humans"
-"""Under the results directory: ``humans/<mode>/``."""
 SEEN_MODES = ("visible", "attentive")
 """The worlds of this grid (``invisible`` is the paper's, ``results/<experiment>/``)."""
 
@@ -35,11 +33,6 @@ SEEN_METHOD_LABELS = {"dsrnn_attentive": "DS-RNN trained among attentive humans"
 """Rows of the models of :data:`~crowdnav_dsrnn.eval.registry.SEEN_GRID_MODEL_FILES`, below the
 paper's methods (all trained among invisible humans)."""
 SEEN_METHODS = (*METHODS, *dict.fromkeys(m for m, _ in SEEN_GRID_MODEL_FILES))
-
-
-def seen_dir(results_dir: Path, mode: str) -> Path:
-    """Where the grid among ``mode`` humans goes."""
-    return results_dir / SEEN_DIR / mode
 
 
 def seen_cells(models_dir: Path | None) -> list[tuple[str, str, str]]:
