@@ -146,8 +146,8 @@ def replaced_result_path(results_dir: Path, model_file: str, method: str, experi
     return results_dir / "levers" / f"{experiment}_{tag}_{method}.json"
 
 
-def load_results(results_dir: Path) -> Results:
-    """The summary of every (method, experiment) whose file is present, records dropped.
+def load_results(results_dir: Path, methods: tuple[str, ...] = METHODS) -> Results:
+    """The summary of every (method, experiment) of ``methods`` whose file is present, records dropped.
 
     Raises
     ------
@@ -156,7 +156,7 @@ def load_results(results_dir: Path) -> Results:
     """
     out = {}
     for experiment in EXPERIMENTS:
-        for method in METHODS:
+        for method in methods:
             path = result_path(results_dir, method, experiment)
             if path.is_file():
                 try:

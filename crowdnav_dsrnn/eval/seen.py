@@ -18,12 +18,11 @@ each, and the closest approach.
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 from typing import Any
 
 from crowdnav_dsrnn.eval.registry import (EXPERIMENT_LABELS, METHOD_LABELS, METHODS, SEEN_DIR, SEEN_GRID_MODEL_FILES,
-                                          load_results, result_path, seen_dir)
+                                          load_results, seen_dir)
 from crowdnav_dsrnn.paths import EXPERIMENTS
 
 SEEN_MODES = ("visible", "attentive")
@@ -49,18 +48,7 @@ def seen_cells(models_dir: Path | None) -> list[tuple[str, str, str]]:
 
 def load_seen(base: Path) -> dict[tuple[str, str], dict[str, Any]]:
     """The summaries (records dropped) of every (method, experiment) of the grid under ``base``."""
-    out = load_results(base)
-    for method in SEEN_METHODS[len(METHODS):]:
-        for experiment in EXPERIMENTS:
-            path = result_path(base, method, experiment)
-            if path.is_file():
-                try:
-                    data = json.loads(path.read_text())
-                except json.JSONDecodeError as exc:
-                    raise ValueError(f"{path}: not a summary JSON ({exc})") from None
-                data.pop("records", None)
-                out[(method, experiment)] = data
-    return out
+    return load_results(base, SEEN_METHODS)
 
 
 def _label(method: str) -> str:
