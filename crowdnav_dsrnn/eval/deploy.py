@@ -66,21 +66,26 @@ def success_on(summary: dict[str, Any], cases) -> float:
     return sum(o == "success" for o in outcomes) / len(outcomes)
 
 
+def _mode_table(results: dict[tuple[str, str], dict[str, Any]], cell) -> list[str]:
+    """The method x mode table of ``results`` (known methods first), each cell ``cell(summary)``."""
+    methods = [m for m in METHOD_LABELS if any((m, mode) in results for mode in MODES)]
+    methods += sorted({m for m, _ in results} - set(methods))
+    lines = ["| method | " + " | ".join(MODE_LABELS[m] for m in MODES) + " |", "|---|" + "---|" * len(MODES)]
+    lines += [f"| {METHOD_LABELS.get(method, method)} | " + " | ".join(cell(results.get((method, mode))) for mode in MODES)
+              + " |" for method in methods]
+    return lines
+
+
 def deploy_markdown(results_dir: Path) -> str:
     """The deployment table and goal checks ('' if there are no deployment results)."""
     results = load_deploy(results_dir)
     if not results:
         return ""
-    methods = [m for m in METHOD_LABELS if any((m, mode) in results for mode in MODES)]
-    methods += sorted({m for m, _ in results} - set(methods))
     lines = ["## Deployment: the TurtleBot experiment, three ways of sensing", "",
              "Same test cases for every cell (`results/deploy/<method>_<mode>.json`); success / collision / "
              "timeout, navigation time. Holonomic methods drive the differential-drive robot through "
              "`DiffDriveAdapter` (turn toward their velocity, drive at its forward part).", "",
-             "| method | " + " | ".join(MODE_LABELS[m] for m in MODES) + " |", "|---|" + "---|" * len(MODES)]
-    for method in methods:
-        lines.append(f"| {METHOD_LABELS.get(method, method)} | "
-                     + " | ".join(_cell(results.get((method, mode))) for mode in MODES) + " |")
+             *_mode_table(results, _cell)]
     ours = {mode: results.get(("dsrnn_turtlebot", mode)) for mode in MODES}
     lines += ["", "Goals (DS-RNN TurtleBot):", ""]
 
@@ -127,18 +132,13 @@ def deploy_seen_markdown(results_dir: Path) -> str:
     results = load_deploy(results_dir, "attentive")
     if not results:
         return ""
-    methods = [m for m in METHOD_LABELS if any((m, mode) in results for mode in MODES)]
-    methods += sorted({m for m, _ in results} - set(methods))
     lines = ["### Among attentive humans", "",
              "The same test cases among humans who notice the robot and step aside (`crowdnav deploy --humans "
              "attentive`, `results/deploy/attentive/<method>_<mode>.json`; the attention model: "
              "[docs/differences.md](../docs/differences.md)). Success / collision / timeout, navigation time; "
              "then humans disturbed per episode and the "
              "time each lost (`sim.metrics`).", "",
-             "| method | " + " | ".join(MODE_LABELS[m] for m in MODES) + " |", "|---|" + "---|" * len(MODES)]
-    for method in methods:
-        lines.append(f"| {METHOD_LABELS.get(method, method)} | "
-                     + " | ".join(_seen_cell(results.get((method, mode))) for mode in MODES) + " |")
+             *_mode_table(results, _seen_cell)]
     best = next((m for m in ("dsrnn_turtlebot_attentive", "dsrnn_turtlebot")
                  if results.get((m, "closed_loop")) is not None), None)
     lines += ["", f"Goals (issue 34, {METHOD_LABELS.get(best, best) if best else 'DS-RNN TurtleBot'}):", ""]
