@@ -44,12 +44,15 @@ EXECUTABLES: list[tuple[str, str, str]] = [
     ("crowdnav_dsrnn", "localization_node", "crowdnav_dsrnn.nodes.localization_node:main"),
     ("sim_bridge", "crowdsim_node", "sim_bridge.crowdsim_node:main"),
     ("crowdnav_dsrnn", "perception_node", "perception.perception_node:main"),
+    ("crowdnav_dsrnn", "lidar_people_node", "perception.lidar_people_node:main"),
 ]
 
 # The models the nodes and the demo use (config/policy_node.yaml, config/turtlebot.yaml, the demo's
 # DEFAULT_MODEL; a test checks they are these): the only ones installed. The research CLI finds the
 # others in models/ of the source tree (an editable install), with a one-line error where they are absent.
 INSTALLED_MODELS = ("dsrnn_fov360_anneal", "dsrnn_turtlebot")
+INSTALLED_FILES = ("lidar_people_rplidar_a2.json",)
+"""Other files of models/ the nodes read: lidar_people_node's shipped leg classifier."""
 
 ROS_PACKAGES = ("crowdnav_dsrnn", "sim_bridge")
 PYTHON_PACKAGES = ("crowdnav_dsrnn", "perception", "sim_bridge")
@@ -169,7 +172,8 @@ setup(
         *_tree("config", "share/crowdnav_dsrnn/config", ("*.yaml", "*.rviz")),
         *_tree("launch", "share/crowdnav_dsrnn/launch", ("*.launch.py",)),
         *_tree("models", "share/crowdnav_dsrnn/models",
-               tuple(f"{name}{suffix}" for name in INSTALLED_MODELS for suffix in (".pt", "_config.yaml"))),
+               tuple(f"{name}{suffix}" for name in INSTALLED_MODELS for suffix in (".pt", "_config.yaml"))
+               + INSTALLED_FILES),
     ],
     cmdclass=cmdclass,
 )

@@ -20,7 +20,8 @@ os.environ.setdefault("OMP_NUM_THREADS", "1")
 
 import numpy as np  # noqa: E402
 
-from crowdnav_dsrnn.eval.lidar_detector import TEST_SEEDS, DENSITIES, classifier_path, simulated_scans  # noqa: E402
+from crowdnav_dsrnn.eval.lidar_detector import TEST_SEEDS, DENSITIES, simulated_scans  # noqa: E402
+from perception.lidar_people import classifier_file  # noqa: E402
 from perception.lidar_detector import LegClassifier, LidarDetector, segment_features, segment_scan  # noqa: E402
 
 
@@ -30,7 +31,7 @@ def main() -> int:
     parser.add_argument("--scans", type=int, default=100)
     parser.add_argument("--rounds", type=int, default=5)
     args = parser.parse_args()
-    detector = LidarDetector(LegClassifier.load(classifier_path(args.profile)))
+    detector = LidarDetector(LegClassifier.load(classifier_file(args.profile)))
     scans = []
     for scan, _, _ in simulated_scans(args.profile, TEST_SEEDS, DENSITIES):
         scans.append(scan)

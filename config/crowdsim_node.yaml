@@ -31,3 +31,10 @@ crowdsim_node:
     camera: false
     camera_xyz: [0.0, 0.0, 1.0]
     camera_rpy: [0.0, 0.0, 0.0]
+    # Publish a simulated 2D lidar's LaserScan on scan (frame laser) at its own rate: rplidar_a1,
+    # rplidar_a2, rplidar_a3 or lds_02 ("" = none); the laser frame in base_link (z = beam height)
+    # and the clutter along the room's walls (objects per metre; 0 = bare walls).
+    lidar: ""
+    lidar_xyz: [0.0, 0.0, 0.25]
+    lidar_yaw: 0.0
+    lidar_clutter: 0.5

@@ -30,6 +30,7 @@ Where the policy's humans come from:
 
 from __future__ import annotations
 
+import math
 import os
 import sys
 import tempfile
@@ -41,6 +42,7 @@ from typing import Any, Callable
 import yaml
 
 from crowdnav_dsrnn import launch_spec
+from crowdnav_dsrnn import ros_interface as ri
 from crowdnav_dsrnn.graph_monitor import monitor
 from crowdnav_dsrnn.graph_processes import (FASTDDS_PROFILES_ENV, GraphError, NodeProcesses, default_domain_id,
                                             write_fastdds_profile, write_params)
@@ -59,7 +61,7 @@ def run_graph(model: str = DEFAULT_MODEL, *, experiment: str | None = None, epis
               overrides: dict[str, dict[str, Any]] | None = None, perception: bool = False,
               on_outcome: Callable[[dict[str, Any]], None] | None = None, realtime: bool = False,
               record: str | os.PathLike | None = None, fidelity: str | None = None,
-              humans: str | None = None) -> dict[str, Any]:
+              humans: str | None = None, lidar: bool = False) -> dict[str, Any]:
     """Play test cases ``first_case .. first_case + episodes - 1`` through the graph.
 
     Parameters
@@ -82,6 +84,8 @@ def run_graph(model: str = DEFAULT_MODEL, *, experiment: str | None = None, epis
     overrides : extra parameters per node name, e.g. ``{"policy_node": {"max_linear_accel": 1.0}}``.
     perception : the policy gets its humans from perception_node on the simulator's synthetic
         camera instead of the ground truth (see the module docstring).
+    lidar : the policy gets its humans from lidar_people_node on the simulator's lidar (with
+        ``perception``, both sensors fused there; see the module docstring).
     realtime : no lockstep: the simulator runs on wall time, the nodes at their own rates
         (:func:`~crowdnav_dsrnn.graph_processes.write_params`).
     on_outcome : called with each episode's record as it arrives.
@@ -96,6 +100,7 @@ def run_graph(model: str = DEFAULT_MODEL, *, experiment: str | None = None, epis
     """
     from crowdnav_dsrnn.eval.evaluate import summarize
     from crowdnav_dsrnn.eval.perception_metric import perception_summary
+    from perception.camera import D435_HFOV_DEG
     from crowdnav_dsrnn.seeds import case_seeds
 
     case_seeds(first_case, episodes)  # validates the range
@@ -127,7 +132,7 @@ def run_graph(model: str = DEFAULT_MODEL, *, experiment: str | None = None, epis
         params = write_params(logs / "params.yaml", model=policy_param, experiment=experiment,
                               first_case=first_case, episodes=episodes, real_time_factor=real_time_factor,
                               gif_path=str(Path(gif_path).resolve()) if gif_path else None, perception=perception,
-                              overrides=overrides, realtime=realtime)
+                              overrides=overrides, realtime=realtime, lidar=lidar)
         sim_params = yaml.safe_load(params.read_text())["crowdsim_node"]["ros__parameters"]
         camera_yaw = float(sim_params["camera_rpy"][2])
         domain = default_domain_id() if domain_id is None else int(domain_id)
@@ -138,19 +143,20 @@ def run_graph(model: str = DEFAULT_MODEL, *, experiment: str | None = None, epis
         processes = NodeProcesses(params, logs, env)
         t0 = time.monotonic()
         try:
-            with monitor(domain, perception) as (node, executor, seen), _recording(record, node, perception) as bag:
-                from crowdnav_dsrnn import ros_interface as ri
-
+            sensed = perception or lidar
+            status_topic = ri.LIDAR_STATUS if lidar else ri.PERCEPTION_STATUS
+            with monitor(domain, sensed, status_topic) as (node, executor, seen), \
+                    _recording(record, node, perception, lidar) as bag:
                 # The launch files' node list (launch/sim.launch.py): the simulator starts last.
-                specs = {spec.name: spec for spec in launch_spec.sim_graph(perception)}
-                for name in ("localization_node", "perception_node", "policy_node"):
+                specs = {spec.name: spec for spec in launch_spec.sim_graph(perception, lidar)}
+                for name in ("localization_node", "perception_node", "lidar_people_node", "policy_node"):
                     if name in specs:
                         processes.start(specs[name])
                 # The simulator starts once the policy is up (it has loaded its model and published
                 # its status), the localization node offers the robot state and perception (its
                 # network loaded) offers the humans.
                 while not (seen.status and node.count_publishers("/" + ri.ROBOT_STATE) > 0
-                           and (not perception or node.count_publishers("/" + ri.HUMANS) > 0)):
+                           and (not sensed or node.count_publishers("/" + ri.HUMANS) > 0)):
                     _spin(executor, processes, t0, timeout)
                 processes.start(specs["crowdsim_node"])
                 if bag is not None:
@@ -186,7 +192,7 @@ def run_graph(model: str = DEFAULT_MODEL, *, experiment: str | None = None, epis
                         short = ", ".join(f"{topic} {bag.counts.get('/' + topic, 0)} of {n}"
                                           for topic, n in due.items() if bag.counts.get("/" + topic, 0) < n)
                         raise GraphError(f"the recorder is still due messages ({short}): {exc}") from None
-                if perception:
+                if perception or lidar:
                     # The last frame's humans and status can come in after the last outcome (other
                     # topics). In lockstep every answered state (one per step; the terminal state is
                     # not published) had its frame processed: wait for the node to report them all.
@@ -194,7 +200,7 @@ def run_graph(model: str = DEFAULT_MODEL, *, experiment: str | None = None, epis
                     # connected, and in real time frames are dropped by design).
                     states = sum(r["steps"] for r in records)
                     answered = states - sum(r.get("answer_timeouts", 0) for r in records)
-                    while not realtime and seen.perception_frames() < answered:
+                    while not realtime and not lidar and seen.perception_frames() < answered:
                         _spin(executor, processes, t0, timeout)
                     deadline = time.monotonic() + DRAIN_S
                     while time.monotonic() < deadline and not seen.perception_complete(states):
@@ -206,7 +212,7 @@ def run_graph(model: str = DEFAULT_MODEL, *, experiment: str | None = None, epis
         "method": Path(str(model)).stem,
         "experiment": label,
         "runner": "ros_graph",
-        "humans": "perception" if perception else "ground_truth",
+        "humans": ("lidar+camera" if perception else "lidar") if lidar else "perception" if perception else "ground_truth",
         "mode": "realtime" if realtime else "lockstep",
         "human_awareness": awareness,
         **({"policy_phase": float(sim_params.get("policy_phase", 0.5))} if realtime else {}),
@@ -215,9 +221,10 @@ def run_graph(model: str = DEFAULT_MODEL, *, experiment: str | None = None, epis
         **summarize(records),
         "wall_time_s": round(wall, 2),
     }
-    if perception:
+    if perception or lidar:
         summary["perception"] = perception_summary(seen.perception_status, seen.ground_truth, seen.perceived,
-                                                   seen.poses, camera_yaw)
+                                                   seen.poses, camera_yaw, hfov=2.0 * math.pi if lidar else
+                                                   math.radians(D435_HFOV_DEG))
     if bag is not None:
         summary["bag"] = {"path": str(record), "messages": dict(sorted(bag.counts.items()))}
     summary["records"] = records
@@ -231,7 +238,7 @@ RECORD_START_TOPIC = "crowdnav_graph/start"
 
 
 @contextmanager
-def _recording(path: str | os.PathLike | None, node, perception: bool):
+def _recording(path: str | os.PathLike | None, node, perception: bool, lidar: bool = False):
     """A recorder of the graph's topics on ``node`` into the bag ``path`` (None: no recording)."""
     if path is None:
         yield None
@@ -240,7 +247,7 @@ def _recording(path: str | os.PathLike | None, node, perception: bool):
     from crowdnav_dsrnn.nodes.bag import graph_recorder
 
     with BagWriter(path) as writer:
-        recorder = graph_recorder(node, writer, launch_spec.published_topics(launch_spec.sim_graph(perception)))
+        recorder = graph_recorder(node, writer, launch_spec.published_topics(launch_spec.sim_graph(perception, lidar)))
         try:
             yield recorder
         finally:
@@ -280,11 +287,12 @@ def simulator_summary(model: str, *, experiment: str | None = None, episodes: in
 
 
 def closed_loop_summary(*, model: str, experiment: str, episodes: int, first_case: int,
-                        progress: bool = True, humans: str | None = None) -> dict[str, Any]:
+                        progress: bool = True, humans: str | None = None, lidar: bool = False) -> dict[str, Any]:
     """The deployment table's closed loop (``crowdnav deploy``): ``model`` through the real-time
-    graph with perception_node on the synthetic camera, one outcome line per case."""
-    return run_graph(model, experiment=experiment, episodes=episodes, first_case=first_case, perception=True,
-                     realtime=True, timeout=max(900.0, 120.0 * episodes), humans=humans,
+    graph with perception_node on the synthetic camera (``lidar``: lidar_people_node on the
+    simulated lidar instead), one outcome line per case."""
+    return run_graph(model, experiment=experiment, episodes=episodes, first_case=first_case, perception=not lidar,
+                     lidar=lidar, realtime=True, timeout=max(900.0, 120.0 * episodes), humans=humans,
                      on_outcome=(lambda r: print(format_record(r), flush=True)) if progress else None)
 
 
@@ -305,7 +313,7 @@ def format_perception(perception: dict[str, Any]) -> str:
             f"{number(acc['perceived_per_frame'], digits=2)} humans per frame "
             f"(ground truth {number(acc['ground_truth_per_frame'], digits=2)}), "
             f"precision {number(acc['precision'], 100, '%')}, recall {number(acc['recall'], 100, '%')} "
-            f"(in the camera's view {number(acc['recall_in_view'], 100, '%')}), "
+            f"(in the sensors' view {number(acc['recall_in_view'], 100, '%')}), "
             f"median error {number(acc['error_median_m'], unit=' m', digits=2)}")
 
 
@@ -330,6 +338,9 @@ def add_graph_arguments(parser) -> None:
     parser.add_argument("--perception", action="store_true",
                         help="humans from perception_node on the simulator's synthetic RGB-D camera instead of "
                              "the ground truth")
+    parser.add_argument("--lidar", action="store_true",
+                        help="humans from lidar_people_node on the simulator's 2D lidar (RPLIDAR A2); with "
+                             "--perception, the lidar's and the camera's people fused in lidar_people_node")
     parser.add_argument("--compare", action="store_true",
                         help="also run the same cases in the batched simulator and print both")
     parser.add_argument("--domain-id", type=int, help="ROS domain of the run (default: derived from the pid)")
@@ -352,8 +363,9 @@ def main_graph(args) -> int:
     """``crowdnav graph``: run the graph, print the outcome table, write the summary."""
     from crowdnav_dsrnn.eval.evaluate import format_summary, write_summary
 
-    nodes = "crowdsim_node (camera) + localization_node + perception_node" if args.perception else \
-        "crowdsim_node + localization_node"
+    sensors = [name for name, on in (("camera", args.perception), ("lidar", args.lidar)) if on]
+    nodes = (f"crowdsim_node ({' + '.join(sensors)}) + localization_node"
+             + (" + perception_node" if args.perception else "") + (" + lidar_people_node" if args.lidar else ""))
     print(f"ROS graph: {nodes} + policy_node ({args.model}), {args.episodes} test cases")
     print(TABLE_HEADER)
     if args.policy_phase is not None and not args.realtime:
@@ -373,12 +385,12 @@ def main_graph(args) -> int:
                             real_time_factor=args.real_time_factor, timeout=args.timeout, log_dir=args.log_dir,
                             perception=args.perception, on_outcome=lambda r: print(format_record(r), flush=True),
                             realtime=args.realtime, record=args.record, fidelity=args.fidelity, overrides=overrides,
-                            humans=args.humans)
+                            humans=args.humans, lidar=args.lidar)
     except (GraphError, OSError, ValueError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 1
     print(format_summary(summary) + f"  ({summary['wall_time_s']:.0f} s)")
-    if args.perception:
+    if args.perception or args.lidar:
         print(format_perception(summary["perception"]))
     if args.compare:
         reference = simulator_summary(args.model, experiment=args.experiment, episodes=args.episodes,

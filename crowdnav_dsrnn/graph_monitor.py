@@ -60,14 +60,15 @@ def _marker_positions(msg) -> tuple[int, np.ndarray]:
 
 
 @contextmanager
-def monitor(domain_id: int, perception: bool = False):
+def monitor(domain_id: int, perception: bool = False, status_topic: str | None = None):
     """The monitor node on ``domain_id``, discovering only this host.
 
     Yields
     ------
     (node, executor, record) : the node, the executor that spins it (its callbacks run only
         then) and the :class:`MonitorRecord` they fill; with ``perception`` it also records the
-        humans, poses and perception status.
+        humans, poses and the status of the node that publishes them (``status_topic``; default
+        perception_node's).
     """
     import rclpy
     from nav_msgs.msg import Odometry
@@ -114,7 +115,7 @@ def monitor(domain_id: int, perception: bool = False):
         # The robot pose from the localization node: a subscription to the simulator's odometry
         # would let crowdsim_node start before the localization node is connected.
         node.create_subscription(Odometry, ri.ROBOT_STATE, pose, qos.SENSOR_QOS)
-        node.create_subscription(String, ri.PERCEPTION_STATUS,
+        node.create_subscription(String, status_topic or ri.PERCEPTION_STATUS,
                                  lambda m: record.perception_status.append(json.loads(m.data)), qos.SENSOR_QOS)
     try:
         yield node, executor, record

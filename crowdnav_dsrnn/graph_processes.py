@@ -84,19 +84,24 @@ def _node_parameters(name: str) -> dict[str, Any]:
 
 def write_params(path: Path, *, model: str, experiment: str, first_case: int, episodes: int,
                  real_time_factor: float, gif_path: str | None, perception: bool = False,
-                 overrides: dict[str, dict[str, Any]] | None = None, realtime: bool = False) -> Path:
+                 overrides: dict[str, dict[str, Any]] | None = None, realtime: bool = False,
+                 lidar: bool = False) -> Path:
     """The params file of the nodes for one run (see the module docstring). With ``perception``,
     perception_node gets the simulator's camera mount unless ``overrides`` give it one. With
     ``realtime``, lockstep is off: the simulator steps on wall time (real-time factor 1 unless
     ``real_time_factor`` says otherwise) with the latest cmd_vel, the policy runs on its timer, and
-    perception processes the frames at the rate it achieves (as on a robot)."""
+    perception processes the frames at the rate it achieves (as on a robot). With ``lidar`` the
+    simulator publishes its lidar (:data:`~crowdnav_dsrnn.launch_spec.SIM_LIDAR`) and
+    lidar_people_node, at the simulator's lidar mount, gives the policy its humans (fused with
+    perception_node's when both are on)."""
     from crowdnav_dsrnn import ros_interface as ri
 
-    params = {name: _node_parameters(name) for name in NODES if perception or name != "perception_node"}
+    params = {name: _node_parameters(name) for name in NODES
+              if (perception or name != "perception_node") and (lidar or name != "lidar_people_node")}
     lockstep = not realtime
     if realtime and real_time_factor <= 0.0:
         real_time_factor = 1.0
-    for spec in launch_spec.sim_graph(perception):  # what the graph needs of each node (reliable inputs)
+    for spec in launch_spec.sim_graph(perception, lidar):  # what the graph needs of each node (reliable inputs)
         params[spec.name].update(spec.parameters)
     params["policy_node"].update(model=model, lockstep=lockstep, use_sim_time=True)
     if realtime and perception:
@@ -118,13 +123,20 @@ def write_params(path: Path, *, model: str, experiment: str, first_case: int, ep
     params["localization_node"].update(zero_on_start=False, use_sim_time=True)
     params["crowdsim_node"].update(experiment=experiment, first_case=first_case, num_episodes=episodes,
                                    real_time_factor=float(real_time_factor), lockstep=lockstep,
-                                   gif_path=gif_path or "", gif_episode=0, camera=perception)
-    if perception:
+                                   gif_path=gif_path or "", gif_episode=0, camera=perception,
+                                   lidar=launch_spec.SIM_LIDAR if lidar else "")
+    if perception or lidar:
         # A lost answer is replaced by a zero action, which changes the episode: with a detector in
         # the loop (and its first, slower inference) on two loaded cores, wait generously.
         params["crowdsim_node"]["answer_timeout"] = PERCEPTION_ANSWER_TIMEOUT
+    if perception:
         params["perception_node"].update(depth_offset=RENDER_DEPTH_OFFSET, odom_topic="/" + ri.ROBOT_STATE,
                                          nav_frame=params["localization_node"]["nav_frame"], use_sim_time=True)
+    if lidar:
+        sim = params["crowdsim_node"]
+        params["lidar_people_node"].update(profile=launch_spec.SIM_LIDAR, odom_topic="/" + ri.ROBOT_STATE,
+                                           nav_frame=params["localization_node"]["nav_frame"], use_sim_time=True,
+                                           mount_xyz=list(sim["lidar_xyz"]), mount_yaw=float(sim["lidar_yaw"]))
     for name, values in (overrides or {}).items():
         params[name].update(values)
     if perception:
@@ -193,7 +205,7 @@ class NodeProcesses:
 
     def stop(self) -> None:
         """SIGINT to every node (their main() shuts down cleanly), SIGKILL after a grace period."""
-        for name in ("crowdsim_node", "policy_node", "perception_node", "localization_node"):
+        for name in ("crowdsim_node", "policy_node", "perception_node", "lidar_people_node", "localization_node"):
             proc = self.procs.get(name)
             if proc is not None and proc.poll() is None:
                 proc.send_signal(signal.SIGINT)

@@ -237,6 +237,29 @@ def perception_status(node: str, *, fps: float, totals: dict[str, int], skipped:
     return Status(name, WARN, f"last frame skipped: {last_frame}", values)
 
 
+def lidar_status(node: str, *, scans_per_second: float, counts: dict[str, int], skipped: dict[str, int],
+                 last_scan: str | None, camera: bool) -> Status:
+    """``"<node>: lidar people"``: scans processed per second and the node's counts.
+
+    ``last_scan``: what became of the newest scan ("processed", "no return", a skip reason, or None
+    before the first). Level: ERROR for "no return" (a dead or blocked lidar: its humans are not
+    published; with ``camera`` the camera's still are), WARN for a skip, else OK.
+    """
+    values = {"scans per second": f"{scans_per_second:.2f}", "camera fused": str(camera).lower()}
+    values.update({key: str(value) for key, value in counts.items()})
+    values["skipped"] = str(sum(skipped.values()))
+    values.update({f"skipped: {reason}": str(count) for reason, count in sorted(skipped.items())})
+    name = f"{node}: lidar people"
+    if last_scan is None:
+        return Status(name, OK, "no scan yet", values)
+    if last_scan == "processed":
+        return Status(name, OK, f"{scans_per_second:.1f} scans/s", values)
+    if last_scan == "no return":
+        rest = "the camera's people only" if camera else "no humans published"
+        return Status(name, ERROR, f"the last scan had no return (dead or blocked lidar): {rest}", values)
+    return Status(name, WARN, f"last scan skipped: {last_scan}", values)
+
+
 def simulation_status(node: str, *, phase: str, episode: int, episodes: int, outcomes: dict[str, int],
                       answer_timeouts: int, ack_timeouts: int, peer_lost: str | None = None,
                       unscored: int = 0) -> Status:

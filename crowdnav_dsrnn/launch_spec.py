@@ -40,6 +40,8 @@ POLICY_TOPICS = (Topic(ri.CMD_VEL, "geometry_msgs/msg/Twist", "COMMAND_QOS"),
 PERCEPTION_TOPICS = (Topic(ri.HUMANS, "visualization_msgs/msg/MarkerArray", "SENSOR_QOS"),
                      Topic(ri.PERCEPTION_ANNOTATED, "sensor_msgs/msg/Image", "IMAGE_QOS", on_demand=True),
                      Topic(ri.PERCEPTION_STATUS, "std_msgs/msg/String", "SENSOR_QOS"), DIAGNOSTICS)
+LIDAR_PEOPLE_TOPICS = (Topic(ri.HUMANS, "visualization_msgs/msg/MarkerArray", "SENSOR_QOS"),
+                       Topic(ri.LIDAR_STATUS, "std_msgs/msg/String", "SENSOR_QOS"), DIAGNOSTICS)
 CROWDSIM_TOPICS = (Topic(ri.CLOCK, "rosgraph_msgs/msg/Clock", "SENSOR_QOS"),
                    Topic(ri.CAMERA_ODOM, "nav_msgs/msg/Odometry", "SENSOR_QOS"),
                    Topic(ri.GOAL, "geometry_msgs/msg/PoseStamped", "LATCHED_QOS"),
@@ -50,6 +52,10 @@ SIM_CAMERA_TOPICS = (Topic(ri.COLOUR_IMAGE, "sensor_msgs/msg/Image", "IMAGE_QOS"
                      Topic(ri.DEPTH_IMAGE, "sensor_msgs/msg/Image", "IMAGE_QOS"),
                      Topic(ri.CAMERA_INFO, "sensor_msgs/msg/CameraInfo", "IMAGE_QOS"))
 """What crowdsim_node publishes in addition with its synthetic camera (``camera: true``)."""
+SIM_LIDAR_TOPICS = (Topic(ri.SCAN, "sensor_msgs/msg/LaserScan", "SENSOR_QOS"),)
+"""What crowdsim_node publishes in addition with its simulated lidar (``lidar: <profile>``)."""
+SIM_LIDAR = "rplidar_a2"
+"""The simulated graph's lidar: the profile lidar_people_node's shipped classifier is for."""
 
 
 @dataclass(frozen=True)
@@ -93,13 +99,15 @@ POLICY = NodeSpec("policy_node", "crowdnav_dsrnn", "policy_node", "crowdnav_dsrn
                   "config/policy_node.yaml", publishes=POLICY_TOPICS)
 PERCEPTION = NodeSpec("perception_node", "crowdnav_dsrnn", "perception_node", "perception.perception_node",
                       "config/perception_node.yaml", publishes=PERCEPTION_TOPICS)
+LIDAR_PEOPLE = NodeSpec("lidar_people_node", "crowdnav_dsrnn", "lidar_people_node", "perception.lidar_people_node",
+                        "config/lidar_people_node.yaml", publishes=LIDAR_PEOPLE_TOPICS)
 CROWDSIM = NodeSpec("crowdsim_node", "sim_bridge", "crowdsim_node", "sim_bridge.crowdsim_node",
                     "config/crowdsim_node.yaml", publishes=CROWDSIM_TOPICS)
 POLICY_LIFECYCLE = replace(POLICY, executable="policy_lifecycle_node",
                            module="crowdnav_dsrnn.nodes.policy_lifecycle_node", managed=True)
 """policy_node as a managed node (:mod:`crowdnav_dsrnn.nodes.policy_lifecycle_node`): the same node
 name, parameters and topics; ``configure`` loads the model, ``activate`` starts commanding."""
-ALL_NODES = (LOCALIZATION, POLICY, PERCEPTION, CROWDSIM)
+ALL_NODES = (LOCALIZATION, POLICY, PERCEPTION, LIDAR_PEOPLE, CROWDSIM)
 
 REALSENSE_4X = (
     (ri.COLOUR_IMAGE, "/camera/camera/color/image_raw"),
@@ -125,21 +133,35 @@ base_footprint``), and ours is another frame (re-zeroed where the graph starts, 
 source's own): one name each, so that RViz and tf users never take one for the other."""
 
 
-def sim_graph(perception: bool = False) -> list[NodeSpec]:
-    """The simulated robot: crowdsim_node, localization_node, policy_node (and perception_node on the
-    synthetic camera). Without perception the policy reads the simulator's ground-truth humans. The
-    nodes' inputs are RELIABLE (:data:`RELIABLE_INPUTS`), as the simulator publishes, and they run
-    on its clock (:data:`SIM_TIME`, :data:`SIM_ODOMETRY`)."""
+def sim_graph(perception: bool = False, lidar: bool = False) -> list[NodeSpec]:
+    """The simulated robot: crowdsim_node, localization_node, policy_node, and the humans from
+    perception_node on the synthetic camera (``perception``), from lidar_people_node on the
+    simulated lidar (``lidar``), or from both fused in lidar_people_node (perception_node's humans
+    remapped to :data:`~crowdnav_dsrnn.ros_interface.CAMERA_HUMANS`). Without either the policy
+    reads the simulator's ground-truth humans. The nodes' inputs are RELIABLE
+    (:data:`RELIABLE_INPUTS`), as the simulator publishes, and they run on its clock
+    (:data:`SIM_TIME`, :data:`SIM_ODOMETRY`)."""
     localization = replace(LOCALIZATION, parameters=RELIABLE_INPUTS + SIM_TIME + SIM_ODOMETRY)
     policy = replace(POLICY, parameters=RELIABLE_INPUTS + SIM_TIME)
+    if not (perception or lidar):
+        return [CROWDSIM, localization, replace(policy, remaps=((ri.HUMANS, ri.SIM_HUMANS),))]
+    crowdsim = replace(CROWDSIM, publishes=CROWDSIM.publishes + (SIM_CAMERA_TOPICS if perception else ())
+                       + (SIM_LIDAR_TOPICS if lidar else ()))
+    nodes = [crowdsim, localization]
     if perception:
-        crowdsim = replace(CROWDSIM, publishes=CROWDSIM.publishes + SIM_CAMERA_TOPICS)
-        return [crowdsim, localization, replace(PERCEPTION, parameters=RELIABLE_INPUTS + SIM_TIME), policy]
-    return [CROWDSIM, localization, replace(policy, remaps=((ri.HUMANS, ri.SIM_HUMANS),))]
+        camera = replace(PERCEPTION, parameters=RELIABLE_INPUTS + SIM_TIME)
+        nodes.append(replace(camera, remaps=((ri.HUMANS, ri.CAMERA_HUMANS),)) if lidar else camera)
+    if lidar:
+        fused = (("camera_humans_topic", ri.CAMERA_HUMANS),) if perception else ()
+        nodes.append(replace(LIDAR_PEOPLE, parameters=RELIABLE_INPUTS + SIM_TIME + (("publish_on_pose", True),)
+                             + fused))
+    return nodes + [policy]
 
 
 SIM_ARGUMENTS = (
     LaunchArgument("perception", "false", "true: humans from perception_node on the synthetic camera"),
+    LaunchArgument("lidar", "false", "true: humans from lidar_people_node on the simulated RPLIDAR A2 "
+                   "(with perception:=true, both fused in lidar_people_node)"),
 )
 """sim.launch.py's arguments."""
 TURTLEBOT_ARGUMENTS = (
@@ -149,6 +171,14 @@ TURTLEBOT_ARGUMENTS = (
                    "true: the policy as a managed node (policy_lifecycle_node, same name, parameters and topics), "
                    "which starts unconfigured and commands once configured and activated (a lifecycle manager, or "
                    "ros2 lifecycle set /policy_node configure, then activate); false: policy_node, commanding at once"),
+    LaunchArgument("lidar", "false",
+                   "true: humans from lidar_people_node on a 2D lidar (rplidar_ros's scan; the static transform "
+                   "base -> laser as lidar_people_node's mount_xyz / mount_yaw), all around the robot, and the "
+                   "policy with the lidar model (models/dsrnn_turtlebot_lidar.pt, experiment turtlebot_lidar)"),
+    LaunchArgument("scan", "/scan", "with lidar:=true: the sensor_msgs/LaserScan topic (rplidar_ros: /scan)"),
+    LaunchArgument("camera", "true",
+                   "with lidar:=true: also perception_node on the D435, its people fused into the lidar's tracks "
+                   "(false: the lidar alone)"),
 )
 """turtlebot.launch.py's arguments, in :func:`turtlebot_graph`'s order."""
 
@@ -161,19 +191,33 @@ def launch_flag(name: str, text: str) -> bool:
     return value in ("true", "1")
 
 
+LIDAR_MODEL = (("model", "dsrnn_turtlebot_lidar.pt"), ("experiment", "turtlebot_lidar"))
+"""The policy's model and experiment with the lidar (turtlebot.launch.py lidar:=true)."""
+
+
 def turtlebot_graph(odometry: str = WHEEL_ODOMETRY, cmd_vel: str = KOBUKI_CMD_VEL,
-                    lifecycle: bool = False) -> list[NodeSpec]:
+                    lifecycle: bool = False, lidar: bool = False, scan: str = "/scan",
+                    camera: bool = True) -> list[NodeSpec]:
     """The real TurtleBot: localization on the base's odometry, perception on realsense-ros 4.x,
     the policy with ``config/turtlebot.yaml`` into the Kobuki's velocity input (with ``lifecycle``
-    the managed :data:`POLICY_LIFECYCLE`; arguments: :data:`TURTLEBOT_ARGUMENTS`), all three in
-    the navigation frame :data:`ROBOT_NAV_FRAME`."""
+    the managed :data:`POLICY_LIFECYCLE`; arguments: :data:`TURTLEBOT_ARGUMENTS`), all in the
+    navigation frame :data:`ROBOT_NAV_FRAME`. With ``lidar``, lidar_people_node on ``scan`` gives
+    the policy its humans (fused with perception_node's, remapped to
+    :data:`~crowdnav_dsrnn.ros_interface.CAMERA_HUMANS`, unless ``camera`` is off) and the policy
+    runs the lidar model (:data:`LIDAR_MODEL`)."""
     policy = POLICY_LIFECYCLE if lifecycle else POLICY
-    return [
-        replace(LOCALIZATION, remaps=((ri.CAMERA_ODOM, odometry),), parameters=ROBOT_NAV_FRAME),
-        replace(PERCEPTION, remaps=REALSENSE_4X, parameters=ROBOT_NAV_FRAME),
-        replace(policy, params_file="config/turtlebot.yaml", remaps=((ri.CMD_VEL, cmd_vel),),
-                parameters=ROBOT_NAV_FRAME),
-    ]
+    nodes = [replace(LOCALIZATION, remaps=((ri.CAMERA_ODOM, odometry),), parameters=ROBOT_NAV_FRAME)]
+    if not lidar:
+        nodes.append(replace(PERCEPTION, remaps=REALSENSE_4X, parameters=ROBOT_NAV_FRAME))
+    else:
+        if camera:
+            nodes.append(replace(PERCEPTION, remaps=REALSENSE_4X + ((ri.HUMANS, ri.CAMERA_HUMANS),),
+                                 parameters=ROBOT_NAV_FRAME))
+        fused = (("camera_humans_topic", ri.CAMERA_HUMANS),) if camera else ()
+        nodes.append(replace(LIDAR_PEOPLE, remaps=((ri.SCAN, scan),), parameters=ROBOT_NAV_FRAME + fused))
+    nodes.append(replace(policy, params_file="config/turtlebot.yaml", remaps=((ri.CMD_VEL, cmd_vel),),
+                         parameters=ROBOT_NAV_FRAME + (LIDAR_MODEL if lidar else ())))
+    return nodes
 
 
 def published_topics(specs: list[NodeSpec]) -> dict[str, Topic]:

@@ -11,6 +11,7 @@ file whole.
 
 from __future__ import annotations
 
+import gzip
 import json
 import os
 import tempfile
@@ -47,8 +48,11 @@ def file_kind(path: Path) -> str:
     if head.startswith(b"GIF8") or path.suffix == ".gif":
         return "gif"
     try:
-        data = json.loads(path.read_text(encoding="utf-8"))
-    except (OSError, UnicodeDecodeError, ValueError):
+        raw = path.read_bytes()
+        # A .json.gz of strict_json.write_json: read through the compression (strict_json imports
+        # this module for its atomic writes, so its read_json is not imported here).
+        data = json.loads(gzip.decompress(raw) if raw[:2] == b"\x1f\x8b" else raw)
+    except (OSError, EOFError, ValueError):
         return "other"
     if isinstance(data, dict):
         if "records" in data and "episodes" in data:

@@ -61,6 +61,11 @@ CAMERA_INFO = "camera/color/camera_info"
 CAMERA_FRAME = "camera_color_optical_frame"
 PERCEPTION_ANNOTATED = "crowdnav/perception/annotated"
 PERCEPTION_STATUS = "crowdnav/perception/status"
+SCAN = "scan"
+LASER_FRAME = "laser"
+CAMERA_HUMANS = "crowdnav/camera_humans"
+"""perception_node's humans when the lidar people node fuses them (``crowdnav/humans`` remapped)."""
+LIDAR_STATUS = "crowdnav/lidar/status"
 
 # Frames of the simulated T265 (realsense-ros names).
 CAMERA_ODOM_FRAME = "camera_odom_frame"

@@ -4,6 +4,9 @@ Images follow sensor_msgs/Image: ``step`` bytes per row (rows may be padded), ``
 for multi-byte pixels. Supported encodings: ``rgb8``, ``bgr8``, ``mono8`` (colour), ``16UC1`` /
 ``mono16`` (depth, mm), ``32FC1`` (depth, m). There is no cv_bridge on PyPI.
 
+Scans follow sensor_msgs/LaserScan (REP 117: ``inf`` for no return, NaN for an invalid
+measurement; beam ``i`` at ``angle_min + i * angle_increment``).
+
 Tracked humans follow the project's convention (:mod:`crowdnav_dsrnn.ros_interface`, which also
 holds the stamp conversions, topic names and QoS profiles): one MarkerArray per frame, a DELETEALL
 first (clears RViz), one CYLINDER per located human with ``id`` = track id, ``pose.position`` its
@@ -20,12 +23,13 @@ import cv2
 import numpy as np
 from builtin_interfaces.msg import Time
 from nav_msgs.msg import Odometry
-from sensor_msgs.msg import CameraInfo, Image
+from sensor_msgs.msg import CameraInfo, Image, LaserScan
 from visualization_msgs.msg import MarkerArray
 
 from crowdnav_dsrnn import ros_interface as ri
 from perception.camera import CameraIntrinsics, PlanarPose
 from perception.depth_fusion import depth_to_metres
+from perception.lidar import Scan
 
 # encoding -> (numpy dtype, channels)
 ENCODINGS = {
@@ -151,3 +155,44 @@ def humans_to_markers(humans, deleted_ids, stamp: Time, frame_id: str, radius: f
     return ri.tracked_humans_to_markers(stamp, frame_id, [human.track_id for human in located],
                                         [human.position for human in located], [2.0 * radius] * len(located),
                                         ended_ids=deleted_ids)
+
+
+def laser_scan_to_scan(msg: LaserScan) -> Scan:
+    """A LaserScan as a :class:`~perception.lidar.Scan` (angles from ``angle_min`` by
+    ``angle_increment``; NaN, negative and out-of-limit ranges become ``inf``, no return).
+
+    Raises
+    ------
+    ValueError
+        An empty scan, a non-finite or zero angle increment, or range limits that are not
+        ``0 <= range_min < range_max``.
+    """
+    n = len(msg.ranges)
+    if n == 0:
+        raise ValueError("a LaserScan without ranges")
+    inc, lo = float(msg.angle_increment), float(msg.angle_min)
+    if not (math.isfinite(inc) and inc != 0.0 and math.isfinite(lo)):
+        raise ValueError(f"LaserScan angle_min {lo} / angle_increment {inc} must be finite, the increment non-zero")
+    rmin, rmax = float(msg.range_min), float(msg.range_max)
+    if not (math.isfinite(rmin) and math.isfinite(rmax) and 0.0 <= rmin < rmax):
+        raise ValueError(f"LaserScan range limits must satisfy 0 <= range_min < range_max, got {rmin}, {rmax}")
+    ranges = np.asarray(msg.ranges, dtype=np.float64)
+    ranges = np.where(np.isfinite(ranges) & (ranges >= rmin) & (ranges <= rmax), ranges, np.inf)
+    angles = lo + inc * np.arange(n)
+    return Scan(angles, ranges, rmin, rmax, ri.stamp_to_seconds(msg.header.stamp))
+
+
+def scan_to_laser_scan(scan: Scan, stamp: Time, frame_id: str, scan_time: float) -> LaserScan:
+    """The LaserScan of ``scan`` (``scan_time``: s per revolution, the beams spread evenly over it)."""
+    msg = LaserScan()
+    msg.header.stamp = stamp
+    msg.header.frame_id = frame_id
+    msg.angle_min = float(scan.angles[0])
+    msg.angle_increment = float(scan.angles[1] - scan.angles[0]) if len(scan.angles) > 1 else 0.0
+    msg.angle_max = float(scan.angles[-1])
+    msg.scan_time = float(scan_time)
+    msg.time_increment = float(scan_time) / max(len(scan.angles), 1)
+    msg.range_min = float(scan.range_min)
+    msg.range_max = float(scan.range_max)
+    msg.ranges = np.asarray(scan.ranges, dtype=np.float32).tolist()
+    return msg

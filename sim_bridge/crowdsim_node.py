@@ -20,6 +20,13 @@ frame ``camera_color_optical_frame``, RELIABLE, rendered by
 coat colour through an episode). A frame goes out with each state, stamped like its odometry;
 camera_info also goes out with each goal, so a perception node has it before the first frame.
 
+With ``lidar: <profile>`` it also publishes a simulated 2D lidar's sensor_msgs/LaserScan on ``scan``
+(frame ``laser``, mount ``lidar_xyz`` / ``lidar_yaw``, RELIABLE, depth 10) at the lidar's own rate
+(10 Hz for the RPLIDAR A2): the scans with stamps since the previous state, rendered at the states
+interpolated to their times (:class:`sim_bridge.synthetic_lidar.ScanClock`), go out before each
+state's odometry. Each episode plays in a room whose walls and clutter come from its seed. No TF is
+published (tf2_msgs has no PyPI wheel): the lidar people node takes the same mount as parameters.
+
 The stepping scheme (lockstep or real time) is :class:`sim_bridge.episodes.Stepper`. Its
 subscriptions stay RELIABLE (in lockstep a lost answer is a step with a zero action). The node
 logs its topics at start-up and publishes ``/diagnostics`` at 1 Hz: the rates and ages of its
@@ -47,7 +54,7 @@ from nav_msgs.msg import Odometry
 from rclpy.node import Node
 from rclpy.task import Future
 from rosgraph_msgs.msg import Clock
-from sensor_msgs.msg import CameraInfo, Image
+from sensor_msgs.msg import CameraInfo, Image, LaserScan
 from std_msgs.msg import String
 from visualization_msgs.msg import MarkerArray
 
@@ -62,6 +69,7 @@ from perception.camera import CameraMount
 from sim_bridge import messages as sm
 from sim_bridge.episodes import CrowdSimNodeConfig, EpisodeRunner, Events, SimFrame, Stepper
 from sim_bridge.synthetic_camera import SyntheticCamera
+from sim_bridge.synthetic_lidar import Clutter, ScanClock, SyntheticLidar
 
 
 class CrowdSimNode(Node):
@@ -105,6 +113,14 @@ class CrowdSimNode(Node):
             self._colour_pub = self.create_publisher(Image, ri.COLOUR_IMAGE, qos.IMAGE_QOS)
             self._depth_pub = self.create_publisher(Image, ri.DEPTH_IMAGE, qos.IMAGE_QOS)
             self._info_pub = self.create_publisher(CameraInfo, ri.CAMERA_INFO, qos.IMAGE_QOS)
+        self._scan_clock: ScanClock | None = None
+        self._scan_episode = -1
+        self._seeds = seeds
+        if config.lidar:
+            from perception.lidar import lidar_profile
+
+            self._lidar = SyntheticLidar(lidar_profile(config.lidar), config.lidar_mount())
+            self._scan_pub = self.create_publisher(LaserScan, ri.SCAN, qos.SENSOR_QOS)
         self._outcomes: dict[str, int] = {}  # of the scored episodes
         self._unscored = 0
         self._timeouts = {"answer timeout": 0, "ack timeout": 0}
@@ -122,7 +138,8 @@ class CrowdSimNode(Node):
         mode = "lockstep" if config.lockstep else "real time"
         self.get_logger().info(
             f"{config.experiment}: test cases {config.first_case}..{config.first_case + config.num_episodes - 1}, "
-            f"{mode}, real-time factor {config.real_time_factor:g}" + (", synthetic camera" if config.camera else ""))
+            f"{mode}, real-time factor {config.real_time_factor:g}" + (", synthetic camera" if config.camera else "")
+            + (f", simulated {config.lidar}" if config.lidar else ""))
         self._health.log_interface()
 
     def _graph_ready(self) -> bool:
@@ -130,7 +147,9 @@ class CrowdSimNode(Node):
         camera) are connected (lockstep waits for them: a frame lost to a late match would be a
         state without an answer)."""
         humans_sources = ((self._colour_pub, self._depth_pub, self._info_pub) if self._camera is not None
-                          else (self._humans_pub,))
+                          else () if self._params.config.lidar else (self._humans_pub,))
+        if self._params.config.lidar:
+            humans_sources += (self._scan_pub,)
         return (self._odom_pub.get_subscription_count() > 0 and self._cmd_sub.get_publisher_count() > 0
                 and all(pub.get_subscription_count() > 0 for pub in humans_sources))
 
@@ -183,6 +202,8 @@ class CrowdSimNode(Node):
                 if self._camera is not None:
                     self._info_pub.publish(self._camera_info(frame.stamp_ns))
             if events.publish_state:
+                if self._params.config.lidar:
+                    self._publish_scans(frame)
                 self._odom_pub.publish(sm.sim_frame_to_camera_odometry(frame))
                 if self._camera is not None:
                     self._publish_camera(frame)
@@ -219,6 +240,27 @@ class CrowdSimNode(Node):
         self._info_pub.publish(self._camera_info(frame.stamp_ns))
         self._colour_pub.publish(camera_messages.numpy_to_image(rgb, "rgb8", stamp, ri.CAMERA_FRAME))
         self._depth_pub.publish(camera_messages.numpy_to_image(depth, "16UC1", stamp, ri.CAMERA_FRAME))
+
+
+    def _publish_scans(self, frame: SimFrame) -> None:
+        """The lidar's scans since the previous state (a new episode: a new room, from its seed)."""
+        import numpy as np
+
+        config = self._params.config
+        if self._runner.index != self._scan_episode:
+            self._scan_episode = self._runner.index
+            rng = np.random.default_rng([int(self._seeds[self._runner.index]), 0x5CA9])
+            room = Clutter.room(rng, density=config.lidar_clutter)
+            if self._scan_clock is None:
+                self._scan_clock = ScanClock(self._lidar, room, rng)
+            else:
+                self._scan_clock.rng = rng
+            self._scan_clock.reset(room)
+        period = self._scan_clock.period
+        for scan in self._scan_clock.advance(frame.stamp_ns * 1e-9, frame.robot_position, frame.robot_theta,
+                                             frame.human_positions, frame.human_velocities, frame.human_radii):
+            self._scan_pub.publish(camera_messages.scan_to_laser_scan(scan, ri.seconds_to_stamp(scan.stamp),
+                                                                      ri.LASER_FRAME, period))
 
 
 def _unscored_reason(record: dict) -> str:

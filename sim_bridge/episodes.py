@@ -131,6 +131,20 @@ class CrowdSimNodeConfig:
     """Position (m) of the synthetic camera's camera_link (x forward, z up) in the robot base frame."""
     camera_rpy: tuple[float, float, float] = (0.0, 0.0, 0.0)
     """Orientation (roll, pitch, yaw; rad) of the synthetic camera's camera_link in the robot base frame."""
+    lidar: str = ""
+    """Publish a simulated 2D lidar's sensor_msgs/LaserScan on ``scan`` (frame ``laser``): a profile
+    of :data:`perception.lidar.LIDAR_PROFILES` (rplidar_a1, rplidar_a2, rplidar_a3, lds_02), "" = none.
+    Scans come at the lidar's own rate, rendered at the states interpolated to their times
+    (:class:`sim_bridge.synthetic_lidar.ScanClock`), each published before the state that follows
+    it; each episode plays in a room with clutter along its walls (``lidar_clutter``)."""
+    lidar_xyz: tuple[float, float, float] = (0.0, 0.0, 0.25)
+    """Position (m) of the laser frame in the robot base frame; z is the beam plane's height
+    (below 0.8 m it cuts people's legs)."""
+    lidar_yaw: float = 0.0
+    """Yaw (rad) of the laser frame in the robot base frame."""
+    lidar_clutter: float = 0.5
+    """Clutter objects per metre of the room's walls (:meth:`sim_bridge.synthetic_lidar.Clutter.room`:
+    table and chair legs, bins, pillars); 0 = bare walls."""
 
     def __post_init__(self) -> None:
         if not self.experiment or not self.nav_frame:
@@ -151,6 +165,20 @@ class CrowdSimNodeConfig:
         if not 0 <= self.gif_episode < self.num_episodes:
             raise ValueError(f"gif_episode must be in 0..{self.num_episodes - 1}, got {self.gif_episode}")
         CameraMount(tuple(self.camera_xyz), tuple(self.camera_rpy))  # validates the mount
+        if self.lidar:
+            from perception.lidar import lidar_profile
+
+            lidar_profile(self.lidar)  # an unknown name: a one-line error naming the known ones
+            self.lidar_mount()
+            if not (math.isfinite(self.lidar_clutter) and self.lidar_clutter >= 0.0):
+                raise ValueError(f"lidar_clutter must be >= 0, got {self.lidar_clutter}")
+
+    def lidar_mount(self):
+        """The :class:`~perception.lidar.LidarMount` of ``lidar_xyz`` and ``lidar_yaw``."""
+        from perception.lidar import LidarMount
+
+        x, y, z = (float(v) for v in self.lidar_xyz)
+        return LidarMount((x, y), float(self.lidar_yaw), z)
 
 
 @dataclass
@@ -172,6 +200,8 @@ class SimFrame:
     """(K,) track ids = simulator slot indices."""
     human_positions: np.ndarray
     """(K, 2)."""
+    human_velocities: np.ndarray
+    """(K, 2) m/s, world frame."""
     human_radii: np.ndarray
     """(K,)."""
     human_visible: np.ndarray
@@ -245,7 +275,8 @@ class EpisodeRunner:
             stamp_ns=self.stamp_ns, robot_position=s.robot_pos[0].copy(), robot_velocity=s.robot_vel[0].copy(),
             robot_theta=float(s.robot_theta[0]), yaw_rate=self.yaw_rate, robot_radius=self.config.robot.radius,
             goal=s.robot_goal[0].copy(), human_ids=present.astype(np.int64),
-            human_positions=s.human_pos[0, present].copy(), human_radii=s.human_radius[0, present].copy(),
+            human_positions=s.human_pos[0, present].copy(), human_velocities=s.human_vel[0, present].copy(),
+            human_radii=s.human_radius[0, present].copy(),
             human_visible=self.sim.observation["visible"][0, present] > 0.5, fov=self.sim.fov)
 
     def action_from_twist(self, linear_x: float, linear_y: float, angular_z: float) -> np.ndarray:

@@ -195,3 +195,58 @@ def _cast_walls(d: np.ndarray, origin: np.ndarray, half: float) -> np.ndarray:
         ty = np.where(d[:, 1] > 0, (half - origin[1]) / d[:, 1], np.where(d[:, 1] < 0, (-half - origin[1]) / d[:, 1],
                                                                             np.inf))
     return np.minimum(tx, ty)
+
+
+class ScanClock:
+    """Scans at the lidar's own rate from simulator states that come once per policy step.
+
+    The simulator's humans move at a constant velocity within a step, so a scan at time ``tau``
+    between two states is rendered at the positions interpolated linearly to ``tau`` (the robot's
+    heading along the shorter turn): exact for the humans, within a step's curvature for the
+    robot. :meth:`advance` gives the scans stamped in ``(t_prev, t]`` when the state at ``t`` has
+    come; the first state of an episode gets the scan at its own time. The scan times run at
+    ``1 / scan_rate_hz`` from the episode's first state, whatever the policy's step, so scans and
+    policy steps drift through each other as on a robot.
+    """
+
+    def __init__(self, lidar: SyntheticLidar, clutter: Clutter, rng: np.random.Generator):
+        self.lidar = lidar
+        self.clutter = clutter
+        self.rng = rng
+        self.period = 1.0 / lidar.profile.scan_rate_hz
+        self._previous: tuple[float, np.ndarray, float, np.ndarray] | None = None
+        self._next = 0.0
+
+    def reset(self, clutter: Clutter | None = None) -> None:
+        """A new episode (optionally in another room): gait phases and scan times start over."""
+        self.lidar.reset()
+        if clutter is not None:
+            self.clutter = clutter
+        self._previous = None
+
+    def advance(self, t: float, robot_xy, robot_theta: float, positions, velocities, radii) -> list[Scan]:
+        """The scans with stamps in ``(t_prev, t]`` (the state at ``t``: world frame; velocities
+        drive the legs' swing). Each scan's ``meta["robot_pose"]`` is the robot's (x, y, yaw) at
+        its stamp."""
+        robot_xy = np.asarray(robot_xy, dtype=np.float64).reshape(2)
+        positions = np.asarray(positions, dtype=np.float64).reshape(-1, 2)
+        if self._previous is None:
+            self._next = t
+        scans = []
+        while self._next <= t + 1e-9:
+            tau = self._next
+            prev = self._previous
+            if prev is None or len(prev[3]) != len(positions) or t - prev[0] <= 1e-12:
+                xy, yaw, people = robot_xy, float(robot_theta), positions
+            else:
+                t0, xy0, th0, p0 = prev
+                f = (tau - t0) / (t - t0)
+                xy = xy0 + f * (robot_xy - xy0)
+                yaw = th0 + f * math.remainder(float(robot_theta) - th0, 2.0 * math.pi)
+                people = p0 + f * (positions - p0)
+            scan = self.lidar.render(xy, yaw, people, velocities, radii, self.clutter, self.rng, stamp=tau)
+            scan.meta["robot_pose"] = (float(xy[0]), float(xy[1]), float(yaw))
+            scans.append(scan)
+            self._next += self.period
+        self._previous = (float(t), robot_xy.copy(), float(robot_theta), positions.copy())
+        return scans

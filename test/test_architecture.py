@@ -24,7 +24,8 @@ LAYERS = (
     ("robot library", ("crowdnav_dsrnn.control", "crowdnav_dsrnn.ros_interface", "crowdnav_dsrnn.launch_spec",
                        "perception")),
     ("sim bridge and evaluation", ("sim_bridge", "crowdnav_dsrnn.eval")),
-    ("nodes", ("crowdnav_dsrnn.nodes", "perception.perception_node", "sim_bridge.crowdsim_node")),
+    ("nodes", ("crowdnav_dsrnn.nodes", "perception.perception_node", "perception.lidar_people_node",
+               "sim_bridge.crowdsim_node")),
     ("commands", ("crowdnav_dsrnn.graph", "crowdnav_dsrnn.graph_processes", "crowdnav_dsrnn.graph_monitor",
                   "crowdnav_dsrnn.replay", "crowdnav_dsrnn.demo", "crowdnav_dsrnn.cli")),
 )

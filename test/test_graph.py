@@ -80,3 +80,31 @@ def test_graph_with_perception_in_the_loop(tmp_path, yolo_files):
     assert states // 2 <= accuracy["frames"] <= states
     assert node["totals"]["published"] > 0 and accuracy["perceived_per_frame"] > 0.0
     assert accuracy["precision"] > 0.8 and accuracy["error_median_m"] < 0.3
+
+
+def test_graph_with_the_lidar_in_the_loop(tmp_path):
+    """crowdsim_node's simulated RPLIDAR A2 -> lidar_people_node (the shipped leg detector and the
+    ground-plane tracker) -> policy_node, in lockstep: every state is answered (the lidar node
+    publishes each pose's humans once its scans are in), every scan is processed, and the
+    perceived humans lie where the ground-truth humans are, all around the robot."""
+    summary = run_graph("orca", experiment="turtlebot_lidar", episodes=2, lidar=True, log_dir=tmp_path / "logs",
+                        timeout=HANG_BOUND_S, overrides={"crowdsim_node": PATIENT_SIM_BRIDGE})
+    records = summary["records"]
+    assert summary["humans"] == "lidar" and [r["case"] for r in records] == [0, 1]
+    assert all(r["answer_timeouts"] == 0 and r["scored"] for r in records)
+    node, accuracy = summary["perception"]["node"], summary["perception"]["accuracy"]
+    # Scans every 0.1 s from each episode's first state to its last published one (0.25 s steps).
+    scans = sum(int(round((r["steps"] - 1) * 0.25 / 0.1)) + 1 for r in records)
+    assert abs(node["frames"] - scans) <= len(records) and not node["skipped"]
+    assert accuracy["precision"] > 0.9 and accuracy["recall_in_view"] > 0.7 and accuracy["error_median_m"] < 0.15
+
+
+def test_the_lidar_graph_in_real_time(tmp_path):
+    """The same graph on the wall clock (the simulator steps with the latest cmd_vel, the nodes at
+    their own rates): two episodes end with an outcome each, scored, with humans perceived."""
+    summary = run_graph("orca", experiment="turtlebot_lidar", episodes=2, lidar=True, realtime=True,
+                        log_dir=tmp_path / "logs", timeout=HANG_BOUND_S)
+    records = summary["records"]
+    assert [r["case"] for r in records] == [0, 1] and all(r["outcome"] in ("success", "collision", "timeout")
+                                                           for r in records)
+    assert summary["perception"]["accuracy"]["perceived_per_frame"] > 1.0

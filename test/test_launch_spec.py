@@ -35,7 +35,8 @@ STAMPED_CMD_VEL = {("/" + ri.CMD_VEL, "geometry_msgs/msg/TwistStamped")}
 
 def _graph_topics() -> dict[str, launch_spec.Topic]:
     topics = {}
-    for graph in (launch_spec.sim_graph(False), launch_spec.sim_graph(True), launch_spec.turtlebot_graph()):
+    for graph in (launch_spec.sim_graph(False), launch_spec.sim_graph(True), launch_spec.sim_graph(True, lidar=True),
+                  launch_spec.turtlebot_graph(), launch_spec.turtlebot_graph(lidar=True)):
         topics.update(launch_spec.published_topics(graph))
     return topics
 
@@ -182,6 +183,19 @@ def test_turtlebot_launch_file_starts_the_spec_s_nodes_and_the_managed_policy_on
     assert (policy.kwargs["executable"], policy.kwargs["name"]) == ("policy_lifecycle_node", "policy_node")
     with pytest.raises(ValueError, match=r"lifecycle:='maybe': must be true or false"):
         _run_launch_file(monkeypatch, "turtlebot.launch.py", lifecycle="maybe")
+    # The lidar: rplidar_ros's scan into lidar_people_node, the camera's people remapped to it, the lidar model.
+    _, lidar = _run_launch_file(monkeypatch, "turtlebot.launch.py", lidar="true", scan="/rplidar/scan")
+    assert _as_specs(lidar) == _expected(launch_spec.turtlebot_graph(lidar=True, scan="/rplidar/scan"))
+    names = [a.kwargs["name"] for a in lidar]
+    assert names == ["localization_node", "perception_node", "lidar_people_node", "policy_node"]
+    people = lidar[2].kwargs
+    assert (ri.SCAN, "/rplidar/scan") in people["remappings"]
+    assert people["parameters"][1]["camera_humans_topic"] == ri.CAMERA_HUMANS
+    assert (ri.HUMANS, ri.CAMERA_HUMANS) in lidar[1].kwargs["remappings"]
+    assert lidar[3].kwargs["parameters"][1]["model"] == "dsrnn_turtlebot_lidar.pt"
+    _, alone = _run_launch_file(monkeypatch, "turtlebot.launch.py", lidar="true", camera="false")
+    assert [a.kwargs["name"] for a in alone] == ["localization_node", "lidar_people_node", "policy_node"]
+    assert "camera_humans_topic" not in alone[1].kwargs["parameters"][1]
 
 
 def test_sim_launch_file_starts_the_simulated_graph(monkeypatch):
@@ -192,6 +206,10 @@ def test_sim_launch_file_starts_the_simulated_graph(monkeypatch):
     assert [a.kwargs["name"] for a in perceiving] == [s.name for s in launch_spec.sim_graph(True)]
     crowdsim = next(a for a in perceiving if a.kwargs["name"] == "crowdsim_node")
     assert crowdsim.kwargs["parameters"][-1] == {"camera": True}
+    _, both = _run_launch_file(monkeypatch, "sim.launch.py", perception="true", lidar="true")
+    assert [a.kwargs["name"] for a in both] == [s.name for s in launch_spec.sim_graph(True, lidar=True)]
+    crowdsim = next(a for a in both if a.kwargs["name"] == "crowdsim_node")
+    assert crowdsim.kwargs["parameters"][-1] == {"camera": True, "lidar": launch_spec.SIM_LIDAR}
 
 
 def test_the_managed_policy_is_the_policy_node_but_its_executable():

@@ -147,3 +147,26 @@ def test_a_bad_classifier_file_is_one_line(tmp_path):
     binary.write_bytes(b"\xff\xfe\x00")
     with pytest.raises(ValueError, match="binary.json: not a lidar classifier file"):
         LegClassifier.load(binary)
+
+
+def test_the_lidar_pipeline_is_measured_at_the_lidars_own_rate_and_fitted():
+    """crowdnav perception-fit --sensor <lidar>: the pipeline on scans at 10 Hz between 4 Hz policy
+    steps finds the near people nearly always (the RPLIDAR A2 within 4 m), places them within
+    centimetres, and the estimator fits a sensing model with a 360 deg view from it."""
+    from crowdnav_dsrnn.eval.perception_fit import fit_sensing, measure_lidar_pipeline, statistics
+    from crowdnav_dsrnn.sim.config import load_sim_config
+
+    measured = measure_lidar_pipeline(load_sim_config("turtlebot_lidar"), [10_000, 10_001], progress=False)
+    near = [row for row in statistics(measured)["bins"] if row["range_hi"] is not None and row["range_hi"] <= 4.0]
+    assert sum(row["in_view"] for row in near) > 100
+    assert all(row["published_rate"] > 0.9 and row["rms_error"] < 0.1 for row in near if row["in_view"] > 20)
+    config, diagnostics = fit_sensing(measured, max_age=1.0)
+    assert config.detection_prob[1] > 0.95 and config.max_age == 1.0 and diagnostics["processing_s_mean"] > 0.0
+
+
+def test_perception_fit_names_an_unknown_sensor_in_one_line(capsys):
+    from crowdnav_dsrnn.cli import main
+
+    assert main(["perception-fit", "--sensor", "velodyne", "--episodes", "1"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "unknown lidar 'velodyne'" in err and "d435" in err

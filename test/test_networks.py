@@ -106,7 +106,8 @@ def test_reads_only_needed_keys(kind):
     policy = net(kind)
     obs = make_obs(batch, num_humans)
     needed = {"robot_node", "temporal_edges", "spatial_edges", "spatial_mask"}
-    assert set(policy.obs_keys) == needed
+    # DS-RNN also reads slot_reset (optional: without it nothing is forgotten).
+    assert set(policy.obs_keys) == needed | ({"slot_reset"} if kind == "dsrnn" else set())
     small = {k: obs[k] for k in needed}
     hidden = policy.initial_hidden(batch, num_humans)
     out_full = policy(obs, hidden, zeros(batch))
@@ -114,6 +115,39 @@ def test_reads_only_needed_keys(kind):
     torch.testing.assert_close(out_full[0], out_small[0], rtol=0, atol=0)
     paper = net(kind, human_mask=False)
     assert "spatial_mask" not in paper.obs_keys
+
+
+def test_slot_reset_forgets_one_slot_in_a_step_and_in_a_sequence():
+    """slot_reset zeroes that slot's spatial state before the step, nothing else: one step equals
+    the step with the slot's state zeroed by hand, all-zero slot_reset changes nothing (bit for
+    bit), and forward_sequence (PPO's update, packed and dense) equals the steps one by one."""
+    batch, num_humans, steps = 2, 4, 5
+    policy = net("dsrnn")
+    g = torch.Generator().manual_seed(3)
+    seq = [make_obs(batch, num_humans, torch.tensor([4, 3]), g) for _ in range(steps)]
+    resets = torch.zeros(steps, batch, num_humans)
+    resets[2, 0, 1] = 1.0  # env 0's slot 1 holds a new track at step 2
+    resets[3, 1, 0] = 1.0
+    hidden = policy.initial_hidden(batch, num_humans)
+    dones = torch.zeros(steps, batch)
+    stepped = []
+    for t in range(steps):
+        manual = {k: v.clone() for k, v in hidden.items()}
+        manual["spatial"] = manual["spatial"] * (1.0 - resets[t]).unsqueeze(-1)
+        a = policy({**seq[t], "slot_reset": resets[t]}, hidden, dones[t])
+        b = policy(seq[t], manual, dones[t])
+        torch.testing.assert_close(a[1], b[1], rtol=0, atol=0)
+        none = policy({**seq[t], "slot_reset": torch.zeros(batch, num_humans)}, manual, dones[t])
+        torch.testing.assert_close(none[1], b[1], rtol=0, atol=0)
+        stepped.append(a[1])
+        hidden = a[3]
+    obs_seq = {k: torch.stack([o[k] for o in seq]) for k in seq[0]}
+    obs_seq["slot_reset"] = resets
+    for packed in (True, False):
+        features, _ = policy.encoder.forward_sequence(obs_seq, policy.initial_hidden(batch, num_humans), dones,
+                                                      packed=packed)
+        means = policy.actor_mean(features)
+        torch.testing.assert_close(means, torch.stack(stepped), rtol=1e-5, atol=1e-5)
 
 
 @pytest.mark.parametrize("kind", KINDS)

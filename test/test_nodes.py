@@ -449,6 +449,51 @@ def test_crowdsim_node_publishes_its_camera_with_each_state(ros, tmp_path):
         assert np.mean(messages.image_to_numpy(depth_msg) != depth_mm) < 1e-3
 
 
+def test_crowdsim_node_publishes_its_lidar_at_the_lidar_rate(ros, tmp_path):
+    """lidar: rplidar_a2 adds LaserScans on scan (frame laser) at 10 Hz of sim time, whatever the
+    policy's step (0.25 s): the scans up to each state's stamp go out with it, in the laser frame
+    with the profile's grid and limits."""
+    from sensor_msgs.msg import LaserScan
+
+    from perception import messages
+
+    make, executor = ros
+    short = dataclasses.replace(load_sim_config("turtlebot_lidar"), time_limit=1.0)
+    experiment = tmp_path / "turtlebot_lidar_1s.yaml"
+    experiment.write_text(yaml.safe_dump(to_dict(short)))
+    make(CrowdSimNode, parameter_overrides=[
+        *PATIENT, Parameter("experiment", value=str(experiment)), Parameter("first_case", value=1),
+        Parameter("num_episodes", value=1), Parameter("real_time_factor", value=0.0),
+        Parameter("lidar", value="rplidar_a2")])
+    probe = Probe(make, "fake_policy")
+    status_pub = probe.publisher(String, ri.GOAL_STATUS, qos.LATCHED_QOS)
+    cmd_pub = probe.publisher(Twist, ri.CMD_VEL, qos.COMMAND_QOS)
+    probe.record(PoseStamped, ri.GOAL, qos.COMMAND_QOS,
+                 lambda g: status_pub.publish(ri.json_message({"goal_stamp_ns": ri.stamp_to_ns(g.header.stamp)})))
+    probe.record(LaserScan, ri.SCAN)
+    probe.record(Odometry, ri.CAMERA_ODOM, callback=lambda _: cmd_pub.publish(Twist()))
+    probe.record(String, ri.SIM_EPISODE, qos.EPISODE_QOS)
+    spin_until(executor, lambda: probe.received[ri.SIM_EPISODE])
+
+    scans = probe.received[ri.SCAN]
+    states = [ri.stamp_to_ns(m.header.stamp) for m in probe.received[ri.CAMERA_ODOM]]
+    stamps = np.array([ri.stamp_to_ns(m.header.stamp) for m in scans])
+    assert len(states) == 4 and len(scans) == 8  # 0.75 s of states at 0.25 s, scans every 0.1 s from the first
+    assert stamps[0] == states[0] and np.allclose(np.diff(stamps), 100_000_000, atol=2)
+    assert {m.header.frame_id for m in scans} == {"laser"} and all(len(m.ranges) == 800 for m in scans)
+    # The scans of a state go out with it: none is stamped after the last state (topics are not
+    # ordered between each other on arrival, so the order of publication is not checked here).
+    assert stamps[-1] <= states[-1]
+    first = messages.laser_scan_to_scan(scans[0])
+    assert first.valid().sum() > 100 and first.range_max == pytest.approx(lidar_profile_max("rplidar_a2"))
+
+
+def lidar_profile_max(name: str) -> float:
+    from perception.lidar import lidar_profile
+
+    return lidar_profile(name).range_max
+
+
 # -- the three nodes together -----------------------------------------------------------------------------------
 def test_an_episode_through_the_nodes_matches_the_simulator_rollout(ros, model_path, short_experiment,
                                                                      tiny_network):

@@ -119,3 +119,21 @@ def test_writes_are_atomic_and_kinds_are_told_apart(files, tmp_path, monkeypatch
     monkeypatch.undo()
     assert file_kind(files["ckpt"]) == "checkpoint" and file_kind(files["yaml"]) == "yaml"
     assert file_kind(files["summary"]) == "summary" and file_kind(files["run"]) == "directory"
+
+
+def test_compressed_json_round_trips_and_keeps_its_kind(files, tmp_path):
+    """A .json.gz (large measurement records) is written reproducibly, read back as written, and
+    told apart by kind like its plain twin; a broken one is a one-line ValueError."""
+    from crowdnav_dsrnn.strict_json import read_json, write_json
+
+    summary = json.loads(Path(files["summary"]).read_text())
+    path = write_json(tmp_path / "summary.json.gz", summary, indent=None)
+    assert read_json(path) == summary and file_kind(path) == "summary"
+    first = path.read_bytes()
+    write_json(path, summary, indent=None)
+    assert path.read_bytes() == first  # no time stamp in the gzip header
+    broken = tmp_path / "broken.json.gz"
+    broken.write_bytes(first[:40])
+    with pytest.raises(ValueError, match="broken gzip"):
+        read_json(broken)
+    assert file_kind(broken) == "other"

@@ -60,6 +60,7 @@ NODE_START_FAILURES = {
     "crowdnav_dsrnn/localization_node": ("silence_timeout:=-1.0", "silence_timeout must be a positive number"),
     "sim_bridge/crowdsim_node": ("num_episodes:=0", "test cases must lie in 0..999"),
     "crowdnav_dsrnn/perception_node": ("model:=/nonexistent.cfg", "detector model not found: /nonexistent.cfg"),
+    "crowdnav_dsrnn/lidar_people_node": ("profile:=velodyne", "unknown lidar 'velodyne'"),
 }
 
 
@@ -242,8 +243,10 @@ def test_launch_files_name_only_what_colcon_installed(colcon_install) -> None:
     for launch in ("sim.launch.py", "turtlebot.launch.py"):
         source = (share / "launch" / launch).read_text(encoding="utf-8")
         compile(source, launch, "exec")
-    specs = sim_graph(False) + sim_graph(True) + turtlebot_graph() + turtlebot_graph(lifecycle=True)
-    assert {s.name for s in specs} == {"crowdsim_node", "localization_node", "perception_node", "policy_node"}
+    specs = (sim_graph(False) + sim_graph(True) + sim_graph(lidar=True) + sim_graph(True, lidar=True)
+             + turtlebot_graph() + turtlebot_graph(lifecycle=True) + turtlebot_graph(lidar=True))
+    assert {s.name for s in specs} == {"crowdsim_node", "localization_node", "perception_node", "policy_node",
+                                       "lidar_people_node"}
     for spec in specs:
         assert (prefix / "lib" / spec.package / spec.executable).is_file(), spec
         assert (prefix / "share" / "ament_index" / "resource_index" / "packages" / spec.package).is_file()
@@ -254,9 +257,11 @@ def test_launch_files_name_only_what_colcon_installed(colcon_install) -> None:
     assert (share / "config" / "experiments" / f"{robot['experiment']}.yaml").is_file()
     if (REPO / "models" / robot["model"]).is_file():
         assert (share / "models" / robot["model"]).is_file()
-    # Only the models the nodes and the demo use are installed (setup.py's INSTALLED_MODELS).
+    # Only the models the nodes and the demo use are installed (setup.py's INSTALLED_MODELS), and
+    # lidar_people_node's leg classifier.
     installed = sorted(p.name for p in (share / "models").glob("*.pt"))
     assert installed == sorted(f"{name}.pt" for name in _installed_models())
+    assert (share / "models" / "lidar_people_rplidar_a2.json").is_file()
 
 
 def _installed_models() -> tuple[str, ...]:

@@ -828,3 +828,60 @@ def test_a_crowd_variant_compares_with_the_models_of_the_experiment_it_varies():
     assert _orca_only_models(results, "fov360_fast_humans") == ["dsrnn_fov360", "dsrnn_fov360_anneal"]
     assert _orca_only_models(results, "fov360") == ["dsrnn_fov360", "dsrnn_fov360_anneal"]
     assert _orca_only_models(results, "group10_20") == []
+
+
+def test_a_newcomer_in_a_freed_slot_starts_with_no_memory(street):
+    """Issue 34, part 3: a recorded person who takes a freed human slot must not inherit the last
+    occupant's memory. The batched runner needs no call of forget_slots for it: a slot stays empty
+    for a step between two occupants (recordings.assign_slots), and an empty slot's spatial state
+    is held at zero (spatial_mask 0), so at the newcomer's first step the slot's state is zero,
+    as after the policy node's forget_slots."""
+    import torch
+
+    from crowdnav_dsrnn.rl.networks import build_network
+    from crowdnav_dsrnn.rl.rollout import TorchPolicyAdapter
+
+    cfg = street_config(street)
+    rec = read_recording(street)
+    slot = int(dict(zip(rec.ped_id.astype(int), rec.slot))[4])  # person 4 takes person 1's slot
+    torch.manual_seed(0)
+    agent = TorchPolicyAdapter(build_network(NetworkConfig()))
+    sim = BatchCrowdSim(cfg, 1)
+    obs = sim.reset(seeds=[1007])
+    assert sim.frames.window_start[0] < 2.0  # this case's window sees person 1 leave and person 4 come
+    agent.reset(1)
+    done = np.ones(1, bool)
+    before = sim.state.human_present[0].copy()
+    newcomer_steps = 0
+    for _ in range(40):
+        agent.act(obs, done)
+        done = np.zeros(1, bool)
+        obs, *_ = sim.step(np.zeros((1, 2)))
+        now = sim.state.human_present[0].copy()
+        if now[slot] and not before[slot]:  # person 4's first step: the slot's state going in
+            newcomer_steps += 1
+            assert torch.count_nonzero(agent.hidden["spatial"][0, slot]) == 0
+        elif now[slot]:
+            assert torch.count_nonzero(agent.hidden["spatial"][0, slot]) > 0  # a memory while present
+        before = now
+    assert newcomer_steps == 1
+
+
+def test_a_new_track_of_the_sensing_model_resets_its_slot():
+    """An identity switch (or a new phantom) of the sensing model is a new track: the observation's
+    slot_reset marks it (sensing_switched()), so DS-RNN starts that slot over, in the batched
+    runner and in PPO's rollouts alike; with perfect sensing slot_reset stays 0."""
+    import dataclasses
+
+    from crowdnav_dsrnn.sim.config import SensingConfig
+
+    switching = dataclasses.replace(FOV360, sensing=SensingConfig(id_switch_rate=2.0))
+    for config, expect_any in ((switching, True), (FOV360, False)):
+        sim = BatchCrowdSim(config, 4)
+        obs = sim.reset(seeds=[1000, 1001, 1002, 1003])
+        marked = 0
+        for _ in range(20):
+            obs, *_ = sim.step(np.zeros((4, 2)))
+            np.testing.assert_array_equal(obs["slot_reset"] > 0.5, sim.sensing_switched())
+            marked += int(obs["slot_reset"].sum())
+        assert (marked > 0) == expect_any

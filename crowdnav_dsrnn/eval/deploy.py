@@ -25,20 +25,27 @@ FIT_FIGURE = "perception_fit/model_vs_measurement.png"
 """Where :func:`plot_perception_fit` draws, relative to the results directory."""
 MODE_LABELS = {"sim": "simulator, perfect sensing", "sim_noise": "simulator, fitted sensing model",
                "closed_loop": "ROS graph, camera + yolov3-tiny, real time"}
+LIDAR_MODE_LABELS = {**MODE_LABELS, "closed_loop": "ROS graph, RPLIDAR A2 + leg detector, real time"}
+SENSORS = {"camera": ("turtlebot", "noisy"), "lidar": ("turtlebot_lidar", "lidar")}
+"""``crowdnav deploy --sensor``: the TurtleBot experiment it plays and its fitted sensing model
+(the camera: config/sensing/d435_fitted.yaml; the 2D lidar: config/sensing/rplidar_a2_fitted.yaml)."""
 METHOD_LABELS = {"dsrnn_turtlebot": "DS-RNN TurtleBot (diff-drive, 69.4°)",
                  "dsrnn_turtlebot_attentive": "DS-RNN TurtleBot trained among attentive humans",
                  "dsrnn_turtlebot_perfect": "DS-RNN TurtleBot trained with perfect sensing (stage 1)",
                  "dsrnn_turtlebot_360": "DS-RNN TurtleBot with a 360° view (diff-drive; needs a 360° people sensor)",
+                 "dsrnn_turtlebot_lidar": "DS-RNN TurtleBot with the 2D lidar (diff-drive, 360°, lidar sensing model)",
                  "dsrnn_fov90": "DS-RNN FoV 90° (holonomic, adapted)",
                  "dsrnn_fov360": "DS-RNN FoV 360° (holonomic, adapted)", "orca": "ORCA (adapted)"}
 GOALS = {"closed_loop_success": 0.85, "closed_loop_collision": 0.10, "gap": 0.05, "sim_success": 0.90}
 
 
-def load_deploy(results_dir: Path, humans: str | None = None) -> dict[tuple[str, str], dict[str, Any]]:
+def load_deploy(results_dir: Path, humans: str | None = None,
+                sensor: str = "camera") -> dict[tuple[str, str], dict[str, Any]]:
     """(method, mode) -> summary of ``results_dir/deploy/*.json`` (with ``humans`` visible or
-    attentive: of ``results_dir/deploy/<humans>/*.json``, :func:`deploy_dir`)."""
+    attentive: of ``results_dir/deploy/<humans>/*.json``; with ``sensor`` lidar, of
+    ``results_dir/deploy/lidar/``: :func:`deploy_dir`)."""
     out = {}
-    where = results_dir / Path(deploy_dir(humans)).relative_to("results")
+    where = results_dir / Path(deploy_dir(humans, sensor)).relative_to("results")
     for path in sorted(where.glob("*.json")):
         for mode in sorted(MODES, key=len, reverse=True):
             if path.stem.endswith("_" + mode):
@@ -66,11 +73,12 @@ def success_on(summary: dict[str, Any], cases) -> float:
     return sum(o == "success" for o in outcomes) / len(outcomes)
 
 
-def _mode_table(results: dict[tuple[str, str], dict[str, Any]], cell) -> list[str]:
+def _mode_table(results: dict[tuple[str, str], dict[str, Any]], cell,
+                labels: dict[str, str] = MODE_LABELS) -> list[str]:
     """The method x mode table of ``results`` (known methods first), each cell ``cell(summary)``."""
     methods = [m for m in METHOD_LABELS if any((m, mode) in results for mode in MODES)]
     methods += sorted({m for m, _ in results} - set(methods))
-    lines = ["| method | " + " | ".join(MODE_LABELS[m] for m in MODES) + " |", "|---|" + "---|" * len(MODES)]
+    lines = ["| method | " + " | ".join(labels[m] for m in MODES) + " |", "|---|" + "---|" * len(MODES)]
     lines += [f"| {METHOD_LABELS.get(method, method)} | " + " | ".join(cell(results.get((method, mode))) for mode in MODES)
               + " |" for method in methods]
     return lines
@@ -107,7 +115,7 @@ def deploy_markdown(results_dir: Path) -> str:
         s = ours["sim"]["success_rate"]
         check(s >= GOALS["sim_success"], f"sim success {s:.2f} (goal >= 0.90)")
     extra = [text for text in (ablation_markdown(results_dir), deploy_failures_markdown(results_dir),
-                               deploy_seen_markdown(results_dir)) if text]
+                               deploy_seen_markdown(results_dir), deploy_lidar_markdown(results_dir)) if text]
     return "\n".join(lines + [part for text in extra for part in ("", text)])
 
 
@@ -186,31 +194,54 @@ def deploy_failures_markdown(results_dir: Path) -> str:
     return "\n".join(lines)
 
 
-def load_fit(results_dir: Path) -> dict[str, Any] | None:
-    path = results_dir / "perception_fit" / "fit.json"
-    return json.loads(path.read_text()) if path.is_file() else None
+LIDAR_FIT = "perception_fit/rplidar_a2.json.gz"
+"""``crowdnav perception-fit --sensor rplidar_a2``'s measurements, relative to the results directory."""
+LIDAR_FIT_FIGURE = "perception_fit/rplidar_a2_model_vs_measurement.png"
+"""Where :func:`plot_perception_fit` draws the lidar fit."""
+
+
+def load_fit(results_dir: Path, name: str = "perception_fit/fit.json") -> dict[str, Any] | None:
+    """A ``crowdnav perception-fit`` data file (``name`` relative to ``results_dir``), None if absent."""
+    from crowdnav_dsrnn.strict_json import read_json
+
+    path = results_dir / name
+    return read_json(path) if path.is_file() else None
 
 
 def _fmt(value, digits=2):
     return "–" if value is None else f"{value:.{digits}f}"
 
 
-def perception_fit_markdown(results_dir: Path, figure: Path | None = None) -> str:
-    """The fitted sensing model against its measurements, per range bin ('' without a fit)."""
-    fit = load_fit(results_dir)
+def perception_fit_markdown(results_dir: Path, figure: Path | None = None,
+                            name: str = "perception_fit/fit.json") -> str:
+    """The fitted sensing model against its measurements, per range bin ('' without a fit):
+    the camera's (``fit.json``) or a lidar's (``name``: :data:`LIDAR_FIT`)."""
+    fit = load_fit(results_dir, name)
     if fit is None:
         return ""
     measured = fit["diagnostics"]["statistics"]["bins"]
     model = fit["diagnostics"].get("model_statistics", {}).get("bins", [{}] * len(measured))
     p = fit["fitted"]
     d = fit["diagnostics"]
-    lines = ["## The sensing model, fitted to perception_node", "",
-             f"`{fit['command']}` ran perception_node's pipeline (yolov3-tiny, HSV appearance tracker, depth "
-             f"fusion) on the synthetic D435 over {fit['diagnostics']['statistics']['frames']} frames and fitted "
-             "`config/sensing/d435_fitted.yaml`; the model was then run on the same episodes. Per range bin: "
-             "the detector's own recall (boxes, before tracking), the share of in-view, unoccluded people "
-             "published, and the per-step continuation of a published track (the model's detection "
-             "probability), measured / model.", ""]
+    frames = fit["diagnostics"]["statistics"]["frames"]
+    if "--sensor " in fit["command"]:
+        sensor = fit["command"].split("--sensor ")[1].split()[0]
+        lines = [f"## The sensing model, fitted to the lidar people pipeline ({sensor})", "",
+                 f"`{fit['command']}` ran the lidar people pipeline (perception/lidar_people.py: the leg "
+                 f"detector `models/lidar_people_{sensor}.json` and the ground-plane tracker) on the simulated "
+                 f"{sensor} (10 Hz scans at the lidar's own times, legs at 0.25 m, a room with clutter along "
+                 f"its walls) over {frames} policy steps and fitted `config/sensing/{sensor}_fitted.yaml` "
+                 "(`--sensing lidar`); the model was then run on the same episodes. Per range bin: the share "
+                 "of unoccluded people published (360 deg: everyone is in view), and the per-step continuation "
+                 "of a published track (the model's detection probability), measured / model.", ""]
+    else:
+        lines = ["## The sensing model, fitted to perception_node", "",
+                 f"`{fit['command']}` ran perception_node's pipeline (yolov3-tiny, HSV appearance tracker, depth "
+                 f"fusion) on the synthetic D435 over {frames} frames and fitted "
+                 "`config/sensing/d435_fitted.yaml`; the model was then run on the same episodes. Per range bin: "
+                 "the detector's own recall (boxes, before tracking), the share of in-view, unoccluded people "
+                 "published, and the per-step continuation of a published track (the model's detection "
+                 "probability), measured / model.", ""]
     if figure is not None:
         lines += [f"![sensing model vs measurement]({figure.relative_to(results_dir).as_posix()})", ""]
     lines += ["| range (m) | in view (records) | raw recall | published: measured / model | continuation: "
@@ -230,7 +261,8 @@ def perception_fit_markdown(results_dir: Path, figure: Path | None = None) -> st
     turning = fit["diagnostics"]["statistics"].get("by_turn") or []
     if turning:
         model_turning = fit["diagnostics"].get("model_statistics", {}).get("by_turn") or [{}] * len(turning)
-        lines += ["By the robot's yaw rate over the step before the frame (the camera turns with the robot): "
+        turner = "the lidar" if "--sensor " in fit["command"] else "the camera"
+        lines += [f"By the robot's yaw rate over the step before the frame ({turner} turns with the robot): "
                   "share of in-view, unoccluded people published, measured / model.", "",
                   "| yaw rate (rad/s) | in view (records) | published: measured / model | continuation: "
                   "measured / model |", "|---|---|---|---|"]
@@ -238,7 +270,7 @@ def perception_fit_markdown(results_dir: Path, figure: Path | None = None) -> st
                   f"{_fmt(mrow.get('published_rate'))} | {_fmt(row['continuation'])} / "
                   f"{_fmt(mrow.get('continuation'))} |" for row, mrow in zip(turning, model_turning)]
         lines.append("")
-    compensation = compensation_markdown(results_dir)
+    compensation = compensation_markdown(results_dir) if name == "perception_fit/fit.json" else ""
     return "\n".join(lines + ([compensation] if compensation else []))
 
 
@@ -273,11 +305,15 @@ def compensation_markdown(results_dir: Path) -> str:
     return "\n".join(lines)
 
 
-def plot_perception_fit(results_dir: Path) -> Path | None:
-    """``results/perception_fit/model_vs_measurement.png`` (None without a fit)."""
-    fit = load_fit(results_dir)
+def plot_perception_fit(results_dir: Path, name: str = "perception_fit/fit.json",
+                        figure: str = FIT_FIGURE) -> Path | None:
+    """The fit of ``name`` against its measurements, drawn to ``figure`` (relative to
+    ``results_dir``; default the camera's, ``results/perception_fit/model_vs_measurement.png``);
+    None without that fit."""
+    fit = load_fit(results_dir, name)
     if fit is None:
         return None
+    pipeline = "lidar pipeline" if "--sensor " in fit["command"] else "perception_node"
     import numpy as np
 
     from crowdnav_dsrnn.sim.render import pyplot
@@ -296,17 +332,17 @@ def plot_perception_fit(results_dir: Path) -> Path | None:
     for ax, key, title in zip(axes, ("published_rate", "continuation", "rms_error"),
                               ("published (in view, unoccluded)", "track continuation per step",
                                "position error RMS (m)")):
-        ax.plot(centres, series(measured, key), "o-", label="perception_node (measured)")
+        ax.plot(centres, series(measured, key), "o-", label=f"{pipeline} (measured)")
         if model:
             ax.plot(centres, series(model, key), "s--", label="sensing model (fitted)")
-        if key == "published_rate":
+        if key == "published_rate" and any(r.get("raw_recall") is not None for r in measured):
             ax.plot(centres, series(measured, "raw_recall"), "^:", color="gray", label="detector recall (raw)")
         ax.set_xlabel("range (m)")
         ax.set_title(title)
         ax.grid(alpha=0.3)
     axes[0].legend(fontsize=8)
     fig.tight_layout()
-    out = results_dir / FIT_FIGURE
+    out = results_dir / figure
     out.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(out, dpi=110)
     plt.close(fig)
@@ -319,10 +355,12 @@ HOLONOMIC_MODELS = ("dsrnn_fov90", "dsrnn_fov360")
 
 
 def run_deploy(method: str, mode: str, episodes: int, first_case: int, out: Path, progress: bool = True,
-               experiment: str = "turtlebot", closed_loop: Callable[..., dict[str, Any]] | None = None,
-               humans: str | None = None) -> dict[str, Any]:
+               experiment: str | None = None, closed_loop: Callable[..., dict[str, Any]] | None = None,
+               humans: str | None = None, sensor: str = "camera") -> dict[str, Any]:
     """One cell of the deployment table: evaluate ``method`` in ``mode`` and write ``out``;
-    ``humans`` (invisible, visible, attentive) replaces the experiment's humans' awareness.
+    ``humans`` (invisible, visible, attentive) replaces the experiment's humans' awareness;
+    ``sensor`` (:data:`SENSORS`) picks the experiment (unless ``experiment`` is given), the fitted
+    sensing model of ``sim_noise`` and the closed loop's perception (the camera's or the lidar's).
 
     ``closed_loop`` runs the ROS graph for mode ``closed_loop`` (keywords model, experiment,
     episodes, first_case, progress; the command line passes
@@ -331,6 +369,8 @@ def run_deploy(method: str, mode: str, episodes: int, first_case: int, out: Path
     from crowdnav_dsrnn.eval.evaluate import evaluate, write_summary
     from crowdnav_dsrnn.paths import resolve_model
 
+    default_experiment, noisy = SENSORS[sensor]
+    experiment = experiment or default_experiment
     model = None if method == "orca" else f"{method}.pt"
     if mode == "closed_loop":
         if method in HOLONOMIC_MODELS:
@@ -339,12 +379,13 @@ def run_deploy(method: str, mode: str, episodes: int, first_case: int, out: Path
         if closed_loop is None:
             raise ValueError("mode closed_loop needs the ROS graph runner (closed_loop=...)")
         summary = closed_loop(model=model or "orca", experiment=experiment, episodes=episodes,
-                              first_case=first_case, progress=progress, humans=humans)
+                              first_case=first_case, progress=progress, humans=humans,
+                              **({"lidar": True} if sensor == "lidar" else {}))
         summary["mode"] = "closed_loop"
     else:
         from crowdnav_dsrnn.methods import load_method
 
-        resolved = load_method(model or "orca", experiment, "perfect" if mode == "sim" else "noisy", humans=humans)
+        resolved = load_method(model or "orca", experiment, "perfect" if mode == "sim" else noisy, humans=humans)
         policy, sim_config, extra = resolved.policy, resolved.sim_config, dict(resolved.extra)
         if resolved.meta is not None:
             extra.update(model=str(resolve_model(model)), model_global_step=int(resolved.meta["global_step"]))
@@ -360,8 +401,8 @@ def main_deploy(args, closed_loop: Callable[..., dict[str, Any]] | None = None) 
     from crowdnav_dsrnn.eval.evaluate import format_summary
     from crowdnav_dsrnn.outputs import check_output
 
-    out_dir = check_output(args.out_dir if args.out_dir is not None else deploy_dir(args.humans), kind="directory",
-                           flag="--out-dir")
+    out_dir = check_output(args.out_dir if args.out_dir is not None else deploy_dir(args.humans, args.sensor),
+                           kind="directory", flag="--out-dir")
     if args.ablate:
         run_ablation(args.ablate, args.episodes, args.first_case, out_dir / "ablation.json", progress=not args.quiet)
         return 0
@@ -375,15 +416,62 @@ def main_deploy(args, closed_loop: Callable[..., dict[str, Any]] | None = None) 
                 print(f"skip {method} {mode}: a holonomic model cannot drive the TurtleBot through the policy node")
                 continue
             summary = run_deploy(method, mode, args.episodes, args.first_case, out_dir / f"{method}_{mode}.json",
-                                 progress=not args.quiet, closed_loop=closed_loop, humans=args.humans)
+                                 progress=not args.quiet, closed_loop=closed_loop, humans=args.humans,
+                                 sensor=args.sensor)
             print(f"{mode:>12s}  {format_summary(summary)}", flush=True)
     return 0
 
 
-def deploy_dir(humans: str | None) -> str:
+def deploy_dir(humans: str | None, sensor: str = "camera") -> str:
     """Where ``crowdnav deploy`` writes by default: results/deploy for the paper's invisible humans,
-    results/deploy/<humans> for humans who see the robot."""
-    return "results/deploy" if humans in (None, "invisible") else f"results/deploy/{humans}"
+    results/deploy/<humans> for humans who see the robot; with the lidar, results/deploy/lidar and
+    results/deploy/lidar/<humans>."""
+    base = "results/deploy" if sensor == "camera" else f"results/deploy/{sensor}"
+    return base if humans in (None, "invisible") else f"{base}/{humans}"
+
+
+LIDAR_GOALS = {"closed_loop_success": 0.88, "closed_loop_collision": 0.08, "gap": 0.05, "sim_success": 0.93}
+"""Issue 35's goals for the TurtleBot with the 2D lidar, among the paper's invisible humans."""
+
+
+def deploy_lidar_markdown(results_dir: Path) -> str:
+    """The deployment table with the 2D lidar (``crowdnav deploy --sensor lidar``,
+    results/deploy/lidar/), among invisible and, where measured, attentive humans, with issue
+    35's goals ('' without files)."""
+    results = load_deploy(results_dir, sensor="lidar")
+    seen = load_deploy(results_dir, "attentive", sensor="lidar")
+    if not results and not seen:
+        return ""
+    lines = ["### With the 2D lidar", "",
+             "The TurtleBot seeing all around (`config/experiments/turtlebot_lidar.yaml`): the simulator with "
+             "perfect sensing, the simulator with the sensing model fitted to the lidar people pipeline "
+             "(`config/sensing/rplidar_a2_fitted.yaml`), and the real-time ROS graph with the simulated RPLIDAR A2, "
+             "lidar_people_node's leg detector and ground-plane tracker (`crowdnav deploy --sensor lidar`, "
+             "`results/deploy/lidar/<method>_<mode>.json`). Success / collision / timeout, navigation time.", ""]
+    if results:
+        lines += ["Among the paper's invisible humans:", "", *_mode_table(results, _cell, LIDAR_MODE_LABELS)]
+        ours = {mode: results.get(("dsrnn_turtlebot_lidar", mode)) for mode in MODES}
+        lines += ["", "Goals (issue 35, DS-RNN TurtleBot with the lidar):", ""]
+        loop, noise, sim = ours["closed_loop"], ours["sim_noise"], ours["sim"]
+        if loop is None:
+            lines.append("- closed loop: not run yet")
+        else:
+            s, c = loop["success_rate"], loop["collision_rate"]
+            ok = s >= LIDAR_GOALS["closed_loop_success"] and c <= LIDAR_GOALS["closed_loop_collision"]
+            lines.append(f"- {'met' if ok else 'missed'}: closed loop success {s:.3f} (goal >= 0.88), collision "
+                         f"{c:.3f} (goal <= 0.08)")
+            if noise is not None:
+                cases = [r["case"] for r in loop["records"] if r.get("scored", True)]
+                gap = abs(success_on(noise, cases) - s)
+                lines.append(f"- {'met' if gap <= LIDAR_GOALS['gap'] else 'missed'}: |sim_noise - closed_loop| "
+                             f"success = {gap:.3f} on the closed loop's {len(cases)} cases (goal <= 0.05)")
+        if sim is not None:
+            ok = sim["success_rate"] >= LIDAR_GOALS["sim_success"]
+            lines.append(f"- {'met' if ok else 'missed'}: sim success {sim['success_rate']:.3f} (goal >= 0.93)")
+    if seen:
+        lines += ["", "Among attentive humans (`--humans attentive`, `results/deploy/lidar/attentive/`):", "",
+                  *_mode_table(seen, _seen_cell, LIDAR_MODE_LABELS)]
+    return "\n".join(lines)
 
 
 def add_deploy_arguments(parser) -> None:
@@ -399,6 +487,10 @@ def add_deploy_arguments(parser) -> None:
     parser.add_argument("--out-dir", help="where the JSON files go (default results/deploy, results/deploy/<humans> "
                         "with --humans visible or attentive)")
     parser.add_argument("--humans", choices=HUMAN_AWARENESS, help=HUMANS_HELP)
+    parser.add_argument("--sensor", choices=tuple(SENSORS), default="camera",
+                        help="the TurtleBot's people sensor: camera (turtlebot, the D435's fitted model, perception_node "
+                        "in the closed loop; default) or lidar (turtlebot_lidar, the RPLIDAR A2's fitted model, "
+                        "lidar_people_node in the closed loop)")
     parser.add_argument("--ablate", metavar="MODEL",
                         help="instead: MODEL under each part of the sensing model switched off (ablation.json)")
     parser.add_argument("--quiet", action="store_true", help="no progress bars")

@@ -248,13 +248,6 @@ def _progress(iterable, enabled: bool, what: str):
     return tqdm(iterable, desc=what, unit=" scans", leave=False)
 
 
-def classifier_path(profile: str) -> Path:
-    """Where the shipped classifier of ``profile`` lives (the package's models/)."""
-    from crowdnav_dsrnn.paths import models_dir
-
-    return models_dir() / f"lidar_people_{profile}.json"
-
-
 def lidar_markdown(results_dir: Path) -> str:
     """The "People from a 2D lidar" section of the report ('' without results/lidar_detector/)."""
     files = sorted((results_dir / "lidar_detector").glob("*.json"))
@@ -291,6 +284,7 @@ def main_lidar_detector(args) -> int:
     """``crowdnav lidar-detector``: train (unless --measure-only), then measure on held-out scans."""
     from perception.lidar import lidar_profile
     from perception.lidar_detector import LegClassifier, LidarDetector
+    from perception.lidar_people import classifier_file
 
     try:
         lidar_profile(args.profile)
@@ -298,7 +292,7 @@ def main_lidar_detector(args) -> int:
         raise SystemExit(f"error: {exc}") from None
     from crowdnav_dsrnn.outputs import check_output
 
-    model = Path(args.model) if args.model else classifier_path(args.profile)
+    model = Path(args.model) if args.model else classifier_file(args.profile)
     out = Path(args.out) if args.out else Path(args.results) / "lidar_detector" / f"{args.profile}.json"
     check_output(args.results, kind="directory", flag="--results")
     check_output(out, kind="lidar_results", inputs=[model])

@@ -304,6 +304,72 @@ def measure_pipeline(sim_config: SimConfig, seeds: Sequence[int], perception_con
     return rec.result(has_raw=True)
 
 
+LIDAR_HEIGHT = 0.25
+"""m: the lidar's beam plane on the TurtleBot (legs; the shipped classifier's training height)."""
+CLUTTER_DENSITY = 0.5
+"""Clutter objects per metre of wall around the measured episodes (:meth:`Clutter.room`)."""
+
+
+def measure_lidar_pipeline(sim_config: SimConfig, seeds: Sequence[int], profile: str = "rplidar_a2",
+                           progress: bool = True, driver: str = DEFAULT_DRIVER,
+                           clutter_density: float = CLUTTER_DENSITY) -> Measurements:
+    """Run the lidar people pipeline (:class:`perception.lidar_people.LidarPeoplePipeline`) on the
+    simulated lidar ``profile`` over episodes ``seeds``, in a cluttered room, and measure it against
+    the ground truth at every policy step.
+
+    The lidar scans at its own rate (``scan_rate_hz``, 10 Hz for the RPLIDAR A2), not once per
+    policy step (:class:`sim_bridge.synthetic_lidar.ScanClock`, as the sim bridge). At a policy step the published people are the tracker's
+    (:meth:`~perception.people_tracker.PeopleTracker.people`) after the last scan."""
+    from tqdm import tqdm
+
+    from perception.camera import PlanarPose
+    from perception.lidar import LidarMount, lidar_profile
+    from perception.lidar_people import LidarPeoplePipeline
+    from sim_bridge.synthetic_lidar import Clutter, ScanClock, SyntheticLidar
+
+    sim_config = dataclasses.replace(sim_config, sensing=SensingConfig())
+    mount = LidarMount(height=LIDAR_HEIGHT)
+    lidar = SyntheticLidar(lidar_profile(profile), mount)
+    dt = sim_config.time_step
+    policy = _driver(sim_config, driver)
+    no_done = np.zeros(1, dtype=bool)
+    rec = _Recorder(dt, f"lidar people pipeline on the simulated {profile}")
+    bar = tqdm(total=len(seeds), desc="perception-fit episodes", unit="ep", disable=not progress)
+    for e, seed in enumerate(seeds):
+        rng = np.random.default_rng([int(seed), 0x5CA9])
+        clock = ScanClock(lidar, Clutter.room(rng, density=clutter_density), rng)
+        clock.reset()
+        pipeline = LidarPeoplePipeline.from_profile(profile, mount)
+        sim = BatchCrowdSim(sim_config, 1)
+        obs = sim.reset(seeds=[seed])
+        policy.reset(1)
+        previous_theta = None
+        for step in range(sim_config.max_steps):
+            s = sim.state
+            now = float(s.time[0])
+            theta = float(s.robot_theta[0])
+            yaw_rate = _yaw_rate(theta, previous_theta, dt)
+            previous_theta = theta
+            real = s.human_present[0]
+            pos, vel, rad = s.human_pos[0, real], s.human_vel[0, real], s.human_radius[0, real]
+            seconds = 0.0
+            for scan in clock.advance(now, s.robot_pos[0], theta, pos, vel, rad):
+                result = pipeline.process(scan, PlanarPose(*scan.meta["robot_pose"]))
+                seconds += float(sum(result.seconds.values()))
+            people_now = pipeline.tracker.people(now)
+            pub_pos = np.array([t.position for t in people_now]).reshape(-1, 2)
+            pub_ids = np.array([t.track_id for t in people_now], np.int64)
+            rec.frame(e, step, s.robot_pos[0].copy(), theta, 2.0 * math.pi, pos, vel, rad, pub_pos, pub_ids,
+                      seconds, seconds=seconds, yaw_rate=yaw_rate)
+            action = policy.act(obs, no_done)
+            obs, _, term, trunc, _ = sim.step(np.asarray(action, dtype=np.float64).reshape(1, 2))
+            if term[0] or trunc[0]:
+                break
+        bar.update(1)
+    bar.close()
+    return rec.result(has_raw=False)
+
+
 # ---------------------------------------------------------------------------------------------
 # The estimators
 
@@ -487,61 +553,99 @@ def calibrate_start_prob(config: SensingConfig, measured: Measurements, sim_conf
 
 def write_fit(config: SensingConfig, diagnostics: dict[str, Any], measurements: Measurements,
               params_path: Path, data_path: Path, command: str) -> None:
-    """The fitted parameters (YAML, loadable with ``--sensing``) and the data they came from (JSON)."""
+    """The fitted parameters (YAML, loadable with ``--sensing``) and the data they came from (JSON);
+    the YAML's header names the pipeline (``measurements.source``)."""
     import yaml
 
+    from crowdnav_dsrnn.outputs import atomic_write_text
+    from crowdnav_dsrnn.sim.config import SENSING_PRESETS
+    from crowdnav_dsrnn.strict_json import write_json
+
+    preset = next((name for name, stem in SENSING_PRESETS.items() if stem == params_path.stem), params_path.as_posix())
     params_path.parent.mkdir(parents=True, exist_ok=True)
     data_path.parent.mkdir(parents=True, exist_ok=True)
-    header = (f"# Sensing model fitted to perception_node's pipeline on the synthetic D435 camera.\n"
+    header = (f"# Sensing model fitted to the {measurements.source}.\n"
               f"# Written by `{command}`; the measurements are in {data_path.as_posix()}.\n"
-              f"# Load with --sensing noisy (or this path). Fields: crowdnav_dsrnn.sim.config.SensingConfig.\n")
-    params_path.write_text(header + yaml.safe_dump({"sensing": to_dict(config)}, sort_keys=False))
-    data_path.write_text(json.dumps({"command": command, "fitted": to_dict(config), "diagnostics": diagnostics,
-                                     "measurements": measurements.to_json()}) + "\n")
+              f"# Load with --sensing {preset} (or this path). Fields: crowdnav_dsrnn.sim.config.SensingConfig.\n")
+    atomic_write_text(params_path, header + yaml.safe_dump({"sensing": to_dict(config)}, sort_keys=False))
+    write_json(data_path, {"command": command, "fitted": to_dict(config), "diagnostics": diagnostics,
+                           "measurements": measurements.to_json()}, indent=None)
+
+
+CAMERA = "d435"
+"""``--sensor`` of the camera pipeline (perception_node's); any other is a lidar profile
+(:data:`perception.lidar.LIDAR_PROFILES`) measured with :func:`measure_lidar_pipeline`."""
+
+
+def fit_paths(sensor: str, out: str | None, data: str | None) -> tuple[Path, Path]:
+    """The fitted parameters' and the measurements' files of ``sensor`` (defaults:
+    ``config/sensing/<sensor>_fitted.yaml``; ``results/perception_fit/fit.json`` for the camera,
+    ``results/perception_fit/<sensor>.json.gz`` for a lidar, compressed)."""
+    from crowdnav_dsrnn.paths import config_dir
+
+    params = Path(out) if out else config_dir() / "sensing" / f"{sensor}_fitted.yaml"
+    default_data = "results/perception_fit/fit.json" if sensor == CAMERA else f"results/perception_fit/{sensor}.json.gz"
+    return params, Path(data or default_data)
 
 
 def main_perception_fit(args) -> int:
     """``crowdnav perception-fit``: measure the pipeline, fit, compare the model with the pipeline."""
     from crowdnav_dsrnn.outputs import check_output
-    from crowdnav_dsrnn.paths import config_dir
 
-    check_output(args.data, kind="json", inputs=[args.from_data], flag="--data")
-    check_output(Path(args.out) if args.out else config_dir() / "sensing" / "d435_fitted.yaml", kind="yaml",
-                 inputs=[args.from_data, args.data, args.experiment])
+    sensor = args.sensor
+    if sensor != CAMERA:
+        from perception.lidar import lidar_profile
+
+        try:
+            lidar_profile(sensor)
+        except ValueError as exc:
+            raise SystemExit(f"error: --sensor: {exc} (or {CAMERA}, the camera)") from None
+    params, data = fit_paths(sensor, args.out, args.data)
+    check_output(data, kind="json", inputs=[args.from_data], flag="--data")
+    check_output(params, kind="yaml", inputs=[args.from_data, data, args.experiment])
 
     sim_config = load_sim_config(args.experiment)
     seeds = [FIT_SEED_OFFSET + args.first_episode + k for k in range(args.episodes)]
     from perception.config import PerceptionConfig
 
     pconfig = PerceptionConfig(depth_offset=0.3, compensate_rotation=not args.no_compensate_rotation)
-    options = (f" --driver {args.driver}" if args.driver != DEFAULT_DRIVER else "") + \
+    options = (f" --sensor {sensor}" if sensor != CAMERA else "") + \
+        (f" --driver {args.driver}" if args.driver != DEFAULT_DRIVER else "") + \
         (" --no-compensate-rotation" if args.no_compensate_rotation else "")
     if args.from_data:
-        measured = Measurements.from_json(json.loads(Path(args.from_data).read_text())["measurements"])
-    else:
+        from crowdnav_dsrnn.strict_json import read_json
+
+        measured = Measurements.from_json(read_json(args.from_data)["measurements"])
+    elif sensor == CAMERA:
         measured = measure_pipeline(sim_config, seeds, pconfig, progress=not args.quiet, driver=args.driver)
+    else:
+        measured = measure_lidar_pipeline(sim_config, seeds, sensor, progress=not args.quiet, driver=args.driver)
     if args.stats_only:
         command = (f"crowdnav perception-fit --experiment {args.experiment} --episodes {args.episodes} "
-                   f"--first-episode {args.first_episode}{options} --stats-only --data {args.data}")
+                   f"--first-episode {args.first_episode}{options} --stats-only --data {data.as_posix()}")
         stats = statistics(measured)
-        Path(args.data).parent.mkdir(parents=True, exist_ok=True)
-        Path(args.data).write_text(json.dumps({"command": command, "driver": args.driver,
-                                               "compensate_rotation": pconfig.compensate_rotation,
-                                               "statistics": stats}, indent=1) + "\n")
+        data.parent.mkdir(parents=True, exist_ok=True)
+        data.write_text(json.dumps({"command": command, "driver": args.driver,
+                                    "compensate_rotation": pconfig.compensate_rotation,
+                                    "statistics": stats}, indent=1) + "\n")
         turn = ", ".join(f"{r['yaw_rate_lo']:g}+ rad/s: {r['published_rate']:.2f}" for r in stats["by_turn"]
                          if r["published_rate"] is not None)
         print(f"{measured.frames} frames, in-view people published {stats['published_rate']:.3f} "
               f"(mean |yaw rate| {stats['mean_abs_yaw_rate']:.2f} rad/s; by |yaw rate|: {turn})")
-        print(f"wrote {args.data}")
+        print(f"wrote {data}")
         return 0
-    config, diagnostics = fit_sensing(measured)
+    if sensor == CAMERA:
+        max_age = pconfig.tracker_config().max_age
+    else:
+        from perception.people_tracker import PeopleTrackerConfig
+
+        max_age = PeopleTrackerConfig().max_age
+    config, diagnostics = fit_sensing(measured, max_age=max_age)
     config, history = calibrate_start_prob(config, measured, sim_config, seeds, driver=args.driver)
     diagnostics["start_prob_iterations"] = history
     # The fitted model measured on the same episodes, for the per-bin comparison.
     model_data = measure_model(dataclasses.replace(sim_config, sensing=config), seeds, driver=args.driver)
     diagnostics["model_statistics"] = statistics(model_data)
-    params = Path(args.out) if args.out else config_dir() / "sensing" / "d435_fitted.yaml"
-    data = Path(args.data)
     command = (f"crowdnav perception-fit --experiment {args.experiment} --episodes {args.episodes} "
                f"--first-episode {args.first_episode}{options}"
                + (f" --from-data {args.from_data}" if args.from_data else ""))
@@ -559,9 +663,12 @@ def add_perception_fit_arguments(parser) -> None:
     parser.add_argument("--experiment", default="turtlebot", help="experiment whose episodes are measured")
     parser.add_argument("--episodes", type=positive_int, default=60, help="episodes to measure (seeds 10000 + k)")
     parser.add_argument("--first-episode", type=nonnegative_int, default=0, help="first episode k")
-    parser.add_argument("--out", help="fitted parameters (default config/sensing/d435_fitted.yaml)")
-    parser.add_argument("--data", default="results/perception_fit/fit.json",
-                        help="measurements and diagnostics (JSON)")
+    parser.add_argument("--sensor", default=CAMERA,
+                        help="the pipeline measured: d435 (perception_node's camera pipeline, the default) or a "
+                        "lidar profile (rplidar_a1, rplidar_a2, rplidar_a3, lds_02: the lidar people pipeline)")
+    parser.add_argument("--out", help="fitted parameters (default config/sensing/<sensor>_fitted.yaml)")
+    parser.add_argument("--data", help="measurements and diagnostics (JSON; default results/perception_fit/fit.json "
+                        "for the camera, results/perception_fit/<sensor>.json.gz for a lidar)")
     parser.add_argument("--from-data", help="refit from the measurements of an earlier fit.json instead of "
                         "running the pipeline (same --episodes / --first-episode)")
     parser.add_argument("--driver", default=DEFAULT_DRIVER,

@@ -82,14 +82,15 @@ def perception_accuracy(ground_truth: dict[int, np.ndarray], perceived: dict[int
 
 def perception_summary(statuses: list[dict[str, Any]], ground_truth: dict[int, np.ndarray],
                        perceived: dict[int, np.ndarray], poses: dict[int, tuple[float, float, float]],
-                       camera_yaw: float) -> dict[str, Any]:
+                       camera_yaw: float, hfov: float = math.radians(D435_HFOV_DEG)) -> dict[str, Any]:
     """The perception node's counts and the accuracy of its humans.
 
     Parameters
     ----------
     statuses : the node's status messages (decoded JSON) in arrival order; the last one holds
         its totals, each one the ``seconds`` its frame's stages took.
-    ground_truth, perceived, poses, camera_yaw : as :func:`perception_accuracy`'s.
+    ground_truth, perceived, poses, camera_yaw, hfov : as :func:`perception_accuracy`'s (the
+        lidar people node: ``hfov`` 2 pi).
 
     Returns
     -------
@@ -104,5 +105,5 @@ def perception_summary(statuses: list[dict[str, Any]], ground_truth: dict[int, n
                  "skipped": last.get("skipped", {}), "unpaired_images": last.get("unpaired_images", 0),
                  "seconds_per_frame_mean": round(float(np.mean(per_frame)), 4) if per_frame else None,
                  "seconds_per_frame_p90": round(float(np.percentile(per_frame, 90)), 4) if per_frame else None},
-        "accuracy": perception_accuracy(ground_truth, perceived, poses, camera_yaw=camera_yaw),
+        "accuracy": perception_accuracy(ground_truth, perceived, poses, hfov=hfov, camera_yaw=camera_yaw),
     }

@@ -38,7 +38,8 @@ class ReportRefused(ValueError):
 def _results_readme(results_dir: Path, results: Results, models: list[ShippedModel], figures: list[Path],
                     curves: Path | None) -> str:
     """The text of ``results_dir/README.md``, with the deployment sections and the notes found there."""
-    from crowdnav_dsrnn.eval.deploy import FIT_FIGURE, deploy_markdown, perception_fit_markdown
+    from crowdnav_dsrnn.eval.deploy import (FIT_FIGURE, LIDAR_FIT, LIDAR_FIT_FIGURE, deploy_markdown,
+                                            perception_fit_markdown)
     from crowdnav_dsrnn.eval.real_crowds import FIGURE as REAL_FIGURE, real_crowds_markdown
     from crowdnav_dsrnn.eval.reference import reference_markdown
     from crowdnav_dsrnn.eval.lidar_detector import lidar_markdown
@@ -49,6 +50,8 @@ def _results_readme(results_dir: Path, results: Results, models: list[ShippedMod
 
     sections = [text + "\n" for text in (deploy_markdown(results_dir),
                                          perception_fit_markdown(results_dir, present(results_dir / FIT_FIGURE)),
+                                         perception_fit_markdown(results_dir, present(results_dir / LIDAR_FIT_FIGURE),
+                                                                 LIDAR_FIT),
                                          real_crowds_markdown(results_dir, present(results_dir / REAL_FIGURE)),
                                          reference_markdown(results_dir), seen_markdown(results_dir),
                                          lidar_markdown(results_dir))
@@ -63,7 +66,7 @@ def build_report(results_dir: Path, models_dir: Path | None, fig7_cases: list[in
     """Write every figure, the tables and ``results/README.md``; returns the README path.
 
     ``models``: the shipped models of ``models_dir`` if already read (:func:`shipped_models`)."""
-    from crowdnav_dsrnn.eval.deploy import plot_perception_fit
+    from crowdnav_dsrnn.eval.deploy import LIDAR_FIT, LIDAR_FIT_FIGURE, plot_perception_fit
     from crowdnav_dsrnn.eval.real_crowds import plot_real_trajectories
 
     results = load_results(results_dir)
@@ -75,6 +78,7 @@ def build_report(results_dir: Path, models_dir: Path | None, fig7_cases: list[in
     models = shipped_models(models_dir) if models is None else models
     curves = plot_training_curves(models, results_dir / "training_curves.png")
     plot_perception_fit(results_dir)
+    plot_perception_fit(results_dir, LIDAR_FIT, LIDAR_FIT_FIGURE)
     plot_real_trajectories(results_dir, models_dir)
     (results_dir / "table1.md").write_text(table1_markdown(results) + "\n")
     readme = results_dir / "README.md"

@@ -186,6 +186,13 @@ class VelocityEstimator:
         if self.prev_known is not None and len(slots):
             self.prev_known[:, list(slots)] = False
 
+    def forget(self, mask: np.ndarray) -> None:
+        """The humans of the (B, N) ``mask`` changed (an observation's ``slot_reset``): as
+        :meth:`forget_slots`, per environment."""
+        mask = np.asarray(mask) > 0.5
+        if self.prev_known is not None and mask.shape == self.prev_known.shape:
+            self.prev_known &= ~mask
+
     def state_dict(self) -> dict[str, np.ndarray]:
         if self.prev_pos is None:
             return {}
@@ -354,6 +361,8 @@ class ValuePlannerPolicy:
         node = np.asarray(obs["robot_node"], dtype=np.float64)
         human_pos = node[:, None, 0:2] + np.asarray(obs["spatial_edges"], dtype=np.float64)
         known = np.asarray(obs["spatial_mask"]) > 0.5
+        if "slot_reset" in obs:  # a new track in a slot: its velocity starts from 0 again
+            self.estimator.forget(np.asarray(obs["slot_reset"]).reshape(known.shape))
         vel = self.estimator.update(human_pos, known, done)
         return JointState.from_numpy(*observation_arrays(obs, vel))
 

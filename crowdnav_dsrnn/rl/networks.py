@@ -258,12 +258,18 @@ class DSRNNEncoder(nn.Module):
     alpha = softmax((n / sqrt(64)) Q K^T) over humans, v_att = sum_i alpha_i h_spatial_i;
     e = Linear(512 -> 64) + ReLU on [v_att, h_temporal]; n = robot embedding (64);
     GRUCell(128 -> 128) on [e, n]; Linear(128 -> 256).
+
+    The observation's ``slot_reset`` (B, N), where present, zeroes the spatial edgeRNN's state of
+    the slots whose track is new this step, before the step (as ``done`` zeroes a whole env's): a
+    new track in a slot (an identity switch of the sensing model) starts with no memory, as the
+    policy node's ``forget_slots`` does on the robot. Without the key, or with it all 0, the math
+    is the paper's.
     """
 
     def __init__(self, cfg: NetworkConfig) -> None:
         super().__init__()
         self.cfg = cfg
-        self.obs_keys: tuple[str, ...] = _obs_keys(cfg)
+        self.obs_keys: tuple[str, ...] = _obs_keys(cfg) + ("slot_reset",)
         self.robot_embed = _robot_embedding(cfg)
         self.spatial_embed = nn.Sequential(
             layer_init(nn.Linear(cfg.spatial_edge_dim + velocity_input_size(cfg), cfg.edge_input_embedding_size)),
@@ -310,7 +316,10 @@ class DSRNNEncoder(nn.Module):
 
         # All B * N spatial edges share one GRU: a single GRUCell call over the flattened rows.
         rows = _per_human_input(obs, self.cfg).reshape(batch * num_humans, -1)
-        h_prev = hidden["spatial"].reshape(batch * num_humans, -1)
+        h_prev = hidden["spatial"]
+        if obs.get("slot_reset") is not None:
+            h_prev = h_prev * (1.0 - obs["slot_reset"].to(h_prev.dtype)).unsqueeze(-1)
+        h_prev = h_prev.reshape(batch * num_humans, -1)
         if mask is None or bool(mask.all()) or not packed:
             h_spatial = self.spatial_rnn(self.spatial_embed(rows), h_prev).view(batch, num_humans, -1)
             if mask is not None:
@@ -369,15 +378,18 @@ class DSRNNEncoder(nn.Module):
         steps, batch, num_humans = spatial_edges.shape[:3]
         mask = _human_mask(obs_seq, self.cfg.human_mask)  # (T, B, N) or None
         keep = 1.0 - dones.to(spatial_edges.dtype)  # (T, B)
+        keep_slots = keep.unsqueeze(-1).expand(steps, batch, num_humans)  # (T, B, N)
+        if obs_seq.get("slot_reset") is not None:
+            keep_slots = keep_slots * (1.0 - obs_seq["slot_reset"].to(keep.dtype))
         if packed and mask is not None and not bool(mask.all()):
-            return self._forward_sequence_packed(obs_seq, hidden0, keep, mask)
+            return self._forward_sequence_packed(obs_seq, hidden0, keep, mask, keep_slots)
         # All B * N spatial edges share one GRU: rows b * N + i, as in ``forward``.
         rows = batch * num_humans
         hs = gru_sequence(
             self.spatial_rnn,
             self.spatial_embed(_per_human_input(obs_seq, self.cfg)).reshape(steps, rows, -1),
             hidden0["spatial"].reshape(rows, -1),
-            keep.unsqueeze(-1).expand(steps, batch, num_humans).reshape(steps, rows),
+            keep_slots.reshape(steps, rows),
             None if mask is None else mask.reshape(steps, rows),
         ).view(steps, batch, num_humans, -1)  # (T, B, N, 256)
         ht = gru_sequence(self.temporal_rnn, self.temporal_embed(obs_seq["temporal_edges"]),
@@ -396,7 +408,8 @@ class DSRNNEncoder(nn.Module):
         return features, {"spatial": hs[-1], "temporal": ht[-1], "node": h_node[-1]}
 
     def _forward_sequence_packed(
-        self, obs_seq: dict[str, torch.Tensor], hidden0: Hidden, keep: torch.Tensor, mask: torch.Tensor
+        self, obs_seq: dict[str, torch.Tensor], hidden0: Hidden, keep: torch.Tensor, mask: torch.Tensor,
+        keep_slots: torch.Tensor
     ) -> tuple[torch.Tensor, Hidden]:
         """``forward_sequence`` with padded human slots: the same math on the valid (t, b, i) only.
 
@@ -414,8 +427,7 @@ class DSRNNEncoder(nn.Module):
         flat = valid_entries(mask_rows)  # t * B * N + b * N + i
         edges = _per_human_input(obs_seq, self.cfg).reshape(steps * rows, -1).index_select(0, flat)
         hs = gru_sequence_packed(self.spatial_rnn, self.spatial_embed(edges), hidden0["spatial"].reshape(rows, -1),
-                                 keep.unsqueeze(-1).expand(steps, batch, num_humans).reshape(steps, rows),
-                                 mask_rows, flat)  # (M, 256)
+                                 keep_slots.reshape(steps, rows), mask_rows, flat)  # (M, 256)
         ht = gru_sequence(self.temporal_rnn, self.temporal_embed(obs_seq["temporal_edges"]),
                           hidden0["temporal"], keep)  # (T, B, 256)
         group = flat.div(num_humans, rounding_mode="floor")  # t * B + b

@@ -75,8 +75,9 @@ class TorchPolicyAdapter:
     @torch.no_grad()
     def act(self, obs: dict[str, np.ndarray], done_mask: np.ndarray) -> np.ndarray:
         """(B, 2) actions for the observation batch ``obs``; float64 numpy."""
+        # slot_reset is optional: observations without it (older bags, hand-built ones) forget nothing.
         obs_t = {k: torch.as_tensor(np.asarray(obs[k]), dtype=torch.float32, device=self.device)
-                 for k in self.policy.obs_keys}
+                 for k in self.policy.obs_keys if k != "slot_reset" or k in obs}
         batch, num_humans = obs_t["spatial_edges"].shape[:2]
         if self.hidden is None:
             self.hidden = self.policy.initial_hidden(batch, num_humans, self.device)

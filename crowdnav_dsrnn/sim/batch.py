@@ -353,7 +353,7 @@ class BatchCrowdSim:
         s = self.state
         mem = HumanMemory(self.memory.position[idx], self.memory.velocity[idx], self.memory.radius[idx],
                           self.memory.seen[idx])
-        human_pos, human_vel, present, detected = s.human_pos, s.human_vel, s.human_present, None
+        human_pos, human_vel, present, detected, reset = s.human_pos, s.human_vel, s.human_present, None, None
         if self.noisy_sensing:
             human_pos, human_vel, present, detected, switched = self._sensed
             t = self.sensing
@@ -363,13 +363,13 @@ class BatchCrowdSim:
                         human_pos, human_vel, present, detected, switched)
             # An identity switch (or a new phantom) is a new track: its slot's memory starts over.
             mem.clear(switched[idx])
-            detected = detected[idx]
+            detected, reset = detected[idx], switched[idx]
         return build_observation(
             s.robot_pos[idx], s.robot_vel[idx], s.robot_theta[idx], self.config.robot.radius,
             self.config.robot.v_pref, s.robot_goal[idx], human_pos[idx], human_vel[idx],
             s.human_radius[idx], present[idx], self.fov, mem,
             np.full(s.time[idx].shape, elapsed), self.config.dummy_position, self.camera_yaw, detected,
-            self.config.observation_frame, self.fixed_heading)
+            self.config.observation_frame, self.fixed_heading, reset)
 
     def _store(self, idx, obs_sub, mem_sub) -> None:
         """Write the observation and memory of environments ``idx`` (a slice means all)."""

@@ -551,9 +551,10 @@ def load_sim_config(source: str | Path | Mapping[str, Any]) -> SimConfig:
     return load_config(SimConfig, experiment_config_path(source), what="experiment config")
 
 
-SENSING_PRESETS = {"perfect": None, "noisy": "d435_fitted"}
-"""``--sensing`` names: perfect sensing (the identity), or the parameters fitted to
-perception_node (``config/sensing/d435_fitted.yaml``, written by ``crowdnav perception-fit``)."""
+SENSING_PRESETS = {"perfect": None, "noisy": "d435_fitted", "lidar": "rplidar_a2_fitted"}
+"""``--sensing`` names: perfect sensing (the identity), the parameters fitted to perception_node
+(``noisy``: ``config/sensing/d435_fitted.yaml``), or to the lidar people pipeline on the RPLIDAR
+A2 (``lidar``: ``config/sensing/rplidar_a2_fitted.yaml``); both written by ``crowdnav perception-fit``."""
 
 
 def load_sensing_config(spec: str | Path) -> SensingConfig:

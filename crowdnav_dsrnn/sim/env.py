@@ -30,6 +30,7 @@ def observation_space(config: SimConfig) -> spaces.Dict:
         "num_humans": spaces.Box(0, n, (1,), np.int64),
         "human_velocities": spaces.Box(-inf, inf, (n, 2), f32),
         "human_radii": spaces.Box(0.0, inf, (n,), f32),
+        "slot_reset": spaces.Box(0.0, 1.0, (n,), f32),
     })
 
 

@@ -15,6 +15,10 @@ key                       shape        meaning (world frame, metres, seconds)
 ``num_humans``            (..., 1)     number of real humans (occupied slots)
 ``human_velocities``      (..., N, 2)  last observed velocity (0 if unknown); baselines only
 ``human_radii``           (..., N)     last observed radius; baselines only
+``slot_reset``            (..., N)     1 = the slot holds a new track this step (an identity
+                                       switch or a new phantom of the sensing model, a track
+                                       the policy node's slots re-assigned): a network's memory
+                                       of the slot starts over (DS-RNN's spatial edgeRNN)
 ========================  ===========  ======================================================
 
 Humans seen before but now out of view are extrapolated at their last observed velocity
@@ -32,7 +36,7 @@ from dataclasses import dataclass
 import numpy as np
 
 OBS_KEYS = ("robot_node", "temporal_edges", "spatial_edges", "spatial_mask", "visible", "num_humans",
-            "human_velocities", "human_radii")
+            "human_velocities", "human_radii", "slot_reset")
 DEFAULT_HUMAN_RADIUS = 0.3
 
 
@@ -107,7 +111,7 @@ def view_heading(robot_vel: np.ndarray) -> np.ndarray:
 def build_observation(robot_pos, robot_vel, robot_theta, robot_radius, robot_v_pref, goal,
                       human_pos, human_vel, human_radius, human_present, fov, memory: HumanMemory,
                       elapsed, dummy_position=(15.0, 15.0), camera_yaw=0.0, detected=None, frame="world",
-                      fixed_heading=None):
+                      fixed_heading=None, slot_reset=None):
     """Observation dict and updated memory (see the module docstring for the keys).
 
     Parameters
@@ -130,6 +134,8 @@ def build_observation(robot_pos, robot_vel, robot_theta, robot_radius, robot_v_p
         robot frame. A number (the reference code's holonomic rule, ``fidelity.heading``): the robot
         node's theta and the robot frame use this constant, and the FoV is centred on
         :func:`view_heading` of ``robot_vel`` (0 at rest) instead of ``robot_theta``.
+    slot_reset : (..., N) bool or None (none): slots whose track is new this step (the ``slot_reset``
+        key).
 
     Returns
     -------
@@ -201,5 +207,7 @@ def build_observation(robot_pos, robot_vel, robot_theta, robot_radius, robot_v_p
         "num_humans": present.sum(axis=-1, keepdims=True).astype(np.int64),
         "human_velocities": human_v.astype(np.float32),
         "human_radii": new_memory.radius.astype(np.float32),
+        "slot_reset": (np.zeros(slots, np.float32) if slot_reset is None
+                       else np.broadcast_to(np.asarray(slot_reset, dtype=bool), slots).astype(np.float32)),
     }
     return obs, new_memory
