@@ -50,7 +50,7 @@ EXECUTABLES: list[tuple[str, str, str]] = [
 # The models the nodes and the demo use (config/policy_node.yaml, config/turtlebot.yaml, the demo's
 # DEFAULT_MODEL; a test checks they are these): the only ones installed. The research CLI finds the
 # others in models/ of the source tree (an editable install), with a one-line error where they are absent.
-INSTALLED_MODELS = ("dsrnn_fov360_anneal", "dsrnn_turtlebot")
+INSTALLED_MODELS = ("dsrnn_fov360_anneal", "dsrnn_turtlebot", "dsrnn_turtlebot_lidar")
 INSTALLED_FILES = ("lidar_people_rplidar_a2.json",)
 """Other files of models/ the nodes read: lidar_people_node's shipped leg classifier."""
 

@@ -42,7 +42,8 @@ from crowdnav_dsrnn import ros_interface as ri
 from crowdnav_dsrnn.control import stamps
 from crowdnav_dsrnn.health import NodeIOConfig, RateMeter, Status, lidar_status
 from crowdnav_dsrnn.nodes import qos
-from crowdnav_dsrnn.nodes.common import DataclassParameters, NodeHealth, WarningThrottle, guarded, run_node
+from crowdnav_dsrnn.nodes.common import (DataclassParameters, NodeHealth, WarningThrottle, admit_sensor_stamp,
+                                         guarded, run_node)
 from perception import messages
 from perception.lidar_people import LidarPeopleConfig, LidarPeoplePipeline, camera_coverage
 from perception.time_sync import PoseBuffer
@@ -138,12 +139,8 @@ class LidarPeopleNode(Node):
 
     def _process(self, stamp: float, msg: LaserScan) -> None:
         config = self._params.config
-        verdict = self.pipeline.admit(stamp)
-        if verdict in (stamps.STALE, stamps.REPEAT):
-            return self._skip("old stamp", f"stamp {stamp:.3f} s is not newer than the last scan's")
-        if verdict == stamps.JUMP:
-            self._throttle.warn("clock jump", f"clock jump: scan stamp {stamp:.3f} s is more than "
-                                              f"{stamps.CLOCK_JUMP:g} s behind the last; tracks restarted")
+        if not admit_sensor_stamp(self.pipeline.admit(stamp), stamp, "scan", self._skip, self._throttle):
+            return
         try:
             scan = messages.laser_scan_to_scan(msg)
         except ValueError as exc:

@@ -45,9 +45,9 @@ from std_msgs.msg import String
 from visualization_msgs.msg import MarkerArray
 
 from crowdnav_dsrnn import ros_interface as ri
-from crowdnav_dsrnn.control import stamps
 from crowdnav_dsrnn.health import NodeIOConfig, RateMeter, Status, perception_status
-from crowdnav_dsrnn.nodes.common import DataclassParameters, NodeHealth, WarningThrottle, guarded, run_node
+from crowdnav_dsrnn.nodes.common import (DataclassParameters, NodeHealth, WarningThrottle, admit_sensor_stamp,
+                                         guarded, run_node)
 from crowdnav_dsrnn.nodes import qos
 from perception import messages
 from perception.annotate import annotate
@@ -151,12 +151,8 @@ class PerceptionNode(Node):
             if (image.width, image.height) != (info.width, info.height):
                 return self._skip("size mismatch", f"{name} image is {image.width}x{image.height}, camera_info "
                                                    f"says {info.width}x{info.height}")
-        verdict = self._pipeline.admit(stamp)
-        if verdict in (stamps.STALE, stamps.REPEAT):
-            return self._skip("old stamp", f"stamp {stamp:.3f} s is not newer than the last frame's")
-        if verdict == stamps.JUMP:
-            self._throttle.warn("clock jump", f"clock jump: frame stamp {stamp:.3f} s is more than "
-                                              f"{stamps.CLOCK_JUMP:g} s behind the last frame's; tracks restarted")
+        if not admit_sensor_stamp(self._pipeline.admit(stamp), stamp, "frame", self._skip, self._throttle):
+            return
         try:
             rgb = messages.image_to_rgb(colour)
             depth_m = messages.image_to_depth_metres(depth)

@@ -207,3 +207,14 @@ def test_params_file_lists_every_parameter_with_its_default():
             assert value == list(default) and all(type(v) is float for v in value), name
         else:
             assert value == default and type(value) is type(default), name
+
+
+def test_with_the_camera_fused_but_silent_the_lidar_alone_keeps_working(ros):
+    """camera_humans_topic set, and nothing ever comes on it (a dead camera or perception_node):
+    the lidar's people are published as without the camera."""
+    make, executor = ros
+    node, feeder = start(make, executor, camera=True)
+    for k in range(8):
+        feeder.step(PERIOD * k)
+    spin_until(executor, lambda: feeder.humans and len(positions(feeder.humans[-1])) == 2)
+    assert node.counts["camera_frames"] == 0 and node.counts["frames"] == 8

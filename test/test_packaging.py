@@ -280,7 +280,9 @@ def test_the_installed_models_are_the_ones_the_nodes_and_the_demo_use() -> None:
 
     from crowdnav_dsrnn.paths import DEFAULT_MODEL
 
-    used = {DEFAULT_MODEL}
+    from crowdnav_dsrnn.launch_spec import LIDAR_MODEL
+
+    used = {DEFAULT_MODEL, dict(LIDAR_MODEL)["model"]}  # the lidar model: turtlebot.launch.py lidar:=true
     for name in ("policy_node.yaml", "turtlebot.yaml"):
         params = yaml.safe_load((REPO / "config" / name).read_text(encoding="utf-8"))["policy_node"]["ros__parameters"]
         used.add(params["model"])

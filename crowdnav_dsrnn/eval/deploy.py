@@ -32,7 +32,7 @@ SENSORS = {"camera": ("turtlebot", "noisy"), "lidar": ("turtlebot_lidar", "lidar
 METHOD_LABELS = {"dsrnn_turtlebot": "DS-RNN TurtleBot (diff-drive, 69.4°)",
                  "dsrnn_turtlebot_attentive": "DS-RNN TurtleBot trained among attentive humans",
                  "dsrnn_turtlebot_perfect": "DS-RNN TurtleBot trained with perfect sensing (stage 1)",
-                 "dsrnn_turtlebot_360": "DS-RNN TurtleBot with a 360° view (diff-drive; needs a 360° people sensor)",
+                 "dsrnn_turtlebot_360": "DS-RNN TurtleBot with a 360° view, trained on perfect sensing (diff-drive)",
                  "dsrnn_turtlebot_lidar": "DS-RNN TurtleBot with the 2D lidar (diff-drive, 360°, lidar sensing model)",
                  "dsrnn_fov90": "DS-RNN FoV 90° (holonomic, adapted)",
                  "dsrnn_fov360": "DS-RNN FoV 360° (holonomic, adapted)", "orca": "ORCA (adapted)"}

@@ -200,27 +200,40 @@ def _yaw_rate(theta: float, previous: float | None, dt: float) -> float:
     return 0.0 if previous is None else float(wrap_angle(theta - previous)) / dt
 
 
+def _drive(sim_config: SimConfig, seed: int, policy, max_steps: int | None = None):
+    """One episode of ``seed`` with ``policy`` driving (one environment): yields ``(step, sim, obs,
+    yaw_rate)`` at each state before the policy acts on it (yaw rate over the step that led there,
+    0 at the first), then steps, until the episode ends or ``max_steps``."""
+    sim = BatchCrowdSim(sim_config, 1)
+    obs = sim.reset(seeds=[seed])
+    policy.reset(1)
+    no_done = np.zeros(1, dtype=bool)
+    previous_theta = None
+    for step in range(max_steps or sim_config.max_steps):
+        theta = float(sim.state.robot_theta[0])
+        yaw_rate = _yaw_rate(theta, previous_theta, sim_config.time_step)
+        previous_theta = theta
+        yield step, sim, obs, yaw_rate
+        action = policy.act(obs, no_done)
+        obs, _, term, trunc, _ = sim.step(np.asarray(action, dtype=np.float64).reshape(1, 2))
+        if term[0] or trunc[0]:
+            return
+
+
 def measure_model(sim_config: SimConfig, seeds: Sequence[int], max_steps: int | None = None,
                   driver: str = DEFAULT_DRIVER) -> Measurements:
     """Measurements of the simulator's own sensing model (``sim_config.sensing``) on ``seeds``."""
     policy = _driver(sim_config, driver)
-    no_done = np.zeros(1, dtype=bool)
     rec = _Recorder(sim_config.time_step, "model")
     fov = math.radians(sim_config.robot.fov_deg)
+    confirm = int(round(sim_config.sensing.confirm_delay / sim_config.time_step))
     for e, seed in enumerate(seeds):
-        sim = BatchCrowdSim(sim_config, 1)
-        obs = sim.reset(seeds=[seed])
-        policy.reset(1)
-        ids = np.arange(sim.num_slots)  # track id per slot: a new id at every new track or switch
-        next_id = sim.num_slots
-        confirm = int(round(sim_config.sensing.confirm_delay / sim_config.time_step))
-        steps = max_steps or sim_config.max_steps
-        previous_theta = None
-        for step in range(steps):
+        ids = next_id = None
+        for step, sim, obs, yaw_rate in _drive(sim_config, seed, policy, max_steps):
+            if ids is None:
+                ids = np.arange(sim.num_slots)  # track id per slot: a new id at every new track or switch
+                next_id = sim.num_slots
             s = sim.state
-            theta = float(s.robot_theta[0])
-            yaw_rate = _yaw_rate(theta, previous_theta, sim_config.time_step)
-            previous_theta = theta
             switched = sim.sensing_switched()
             published = obs["visible"][0] > 0.5
             # A track is new on its first publication (confirmed in this step) or on a switch.
@@ -234,10 +247,6 @@ def measure_model(sim_config: SimConfig, seeds: Sequence[int], max_steps: int | 
             rec.frame(e, step, s.robot_pos[0].copy(), float(s.robot_theta[0]) + sim_config.robot.camera_yaw, fov,
                       s.human_pos[0, real], s.human_vel[0, real], s.human_radius[0, real], pub_pos,
                       ids[published], 0.0, yaw_rate=yaw_rate)
-            action = policy.act(obs, no_done)
-            obs, _, term, trunc, _ = sim.step(np.asarray(action, dtype=np.float64).reshape(1, 2))
-            if term[0] or trunc[0]:
-                break
     return rec.result(has_raw=False)
 
 
@@ -265,21 +274,13 @@ def measure_pipeline(sim_config: SimConfig, seeds: Sequence[int], perception_con
     pconfig = perception_config or PerceptionConfig(depth_offset=0.3)  # the renders' cylinders (graph_processes.py)
     camera = SyntheticCamera()
     policy = _driver(sim_config, driver)
-    no_done = np.zeros(1, dtype=bool)
     rec = _Recorder(sim_config.time_step, "perception_node pipeline on the synthetic D435")
     fov = camera.intrinsics.hfov
     bar = tqdm(total=len(seeds), desc="perception-fit episodes", unit="ep", disable=not progress)
     for e, seed in enumerate(seeds):
         pipeline = PerceptionPipeline.from_config(pconfig)
-        sim = BatchCrowdSim(sim_config, 1)
-        obs = sim.reset(seeds=[seed])
-        policy.reset(1)
-        previous_theta = None
-        for step in range(sim_config.max_steps):
+        for step, sim, obs, yaw_rate in _drive(sim_config, seed, policy):
             s = sim.state
-            theta = float(s.robot_theta[0])
-            yaw_rate = _yaw_rate(theta, previous_theta, sim_config.time_step)
-            previous_theta = theta
             real = s.human_present[0]
             pos, vel, rad = s.human_pos[0, real], s.human_vel[0, real], s.human_radius[0, real]
             pose = PlanarPose(float(s.robot_pos[0, 0]), float(s.robot_pos[0, 1]), float(s.robot_theta[0]))
@@ -295,10 +296,6 @@ def measure_pipeline(sim_config: SimConfig, seeds: Sequence[int], perception_con
             pub_ids = np.array([h.track_id for h in located], np.int64)
             rec.frame(e, step, s.robot_pos[0].copy(), pose.yaw, fov, pos, vel, rad, pub_pos, pub_ids, seconds,
                       raw=raw, seconds=seconds, yaw_rate=yaw_rate)
-            action = policy.act(obs, no_done)
-            obs, _, term, trunc, _ = sim.step(np.asarray(action, dtype=np.float64).reshape(1, 2))
-            if term[0] or trunc[0]:
-                break
         bar.update(1)
     bar.close()
     return rec.result(has_raw=True)
@@ -330,26 +327,17 @@ def measure_lidar_pipeline(sim_config: SimConfig, seeds: Sequence[int], profile:
     sim_config = dataclasses.replace(sim_config, sensing=SensingConfig())
     mount = LidarMount(height=LIDAR_HEIGHT)
     lidar = SyntheticLidar(lidar_profile(profile), mount)
-    dt = sim_config.time_step
     policy = _driver(sim_config, driver)
-    no_done = np.zeros(1, dtype=bool)
-    rec = _Recorder(dt, f"lidar people pipeline on the simulated {profile}")
+    rec = _Recorder(sim_config.time_step, f"lidar people pipeline on the simulated {profile}")
     bar = tqdm(total=len(seeds), desc="perception-fit episodes", unit="ep", disable=not progress)
     for e, seed in enumerate(seeds):
         rng = np.random.default_rng([int(seed), 0x5CA9])
         clock = ScanClock(lidar, Clutter.room(rng, density=clutter_density), rng)
         clock.reset()
         pipeline = LidarPeoplePipeline.from_profile(profile, mount)
-        sim = BatchCrowdSim(sim_config, 1)
-        obs = sim.reset(seeds=[seed])
-        policy.reset(1)
-        previous_theta = None
-        for step in range(sim_config.max_steps):
+        for step, sim, obs, yaw_rate in _drive(sim_config, seed, policy):
             s = sim.state
-            now = float(s.time[0])
-            theta = float(s.robot_theta[0])
-            yaw_rate = _yaw_rate(theta, previous_theta, dt)
-            previous_theta = theta
+            now, theta = float(s.time[0]), float(s.robot_theta[0])
             real = s.human_present[0]
             pos, vel, rad = s.human_pos[0, real], s.human_vel[0, real], s.human_radius[0, real]
             seconds = 0.0
@@ -361,10 +349,6 @@ def measure_lidar_pipeline(sim_config: SimConfig, seeds: Sequence[int], profile:
             pub_ids = np.array([t.track_id for t in people_now], np.int64)
             rec.frame(e, step, s.robot_pos[0].copy(), theta, 2.0 * math.pi, pos, vel, rad, pub_pos, pub_ids,
                       seconds, seconds=seconds, yaw_rate=yaw_rate)
-            action = policy.act(obs, no_done)
-            obs, _, term, trunc, _ = sim.step(np.asarray(action, dtype=np.float64).reshape(1, 2))
-            if term[0] or trunc[0]:
-                break
         bar.update(1)
     bar.close()
     return rec.result(has_raw=False)

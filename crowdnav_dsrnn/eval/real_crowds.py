@@ -21,7 +21,7 @@ from typing import Any
 import numpy as np
 
 from crowdnav_dsrnn.eval.registry import (BASE_MODEL_FILES, METHOD_LABELS, MODEL_FILES, REAL_CROWD_MODEL_FILES,
-                                          STEP_MODEL_FILES)
+                                          SEEN_REAL_CROWD_MODEL_FILES, STEP_MODEL_FILES)
 
 REAL_DIR = "real"
 """Under the results directory: ``real/<scene>/<method>.json``."""
@@ -109,7 +109,8 @@ def real_methods(models_dir: Path | None) -> list[tuple[str, str]]:
     ``models_dir`` (its stem names it), each once."""
     methods = [("orca", "orca"), ("sf", "sf")]
     if models_dir is not None:
-        for name in (*dict.fromkeys(MODEL_FILES.values()), *BASE_MODEL_FILES, *STEP_MODEL_FILES, *REAL_CROWD_MODEL_FILES):
+        for name in (*dict.fromkeys(MODEL_FILES.values()), *BASE_MODEL_FILES, *STEP_MODEL_FILES, *REAL_CROWD_MODEL_FILES,
+                     *SEEN_REAL_CROWD_MODEL_FILES):
             if (models_dir / name).is_file():
                 methods.append((Path(name).stem, str(models_dir / name)))
     return methods
@@ -512,14 +513,17 @@ def main_real_crowds(args) -> int:
                              f"{', '.join(name for name, _ in methods)}")
         methods = [(name, spec) for name, spec in methods if name in wanted]
     results = Path(args.results)
-    if args.humans not in (None, "invisible"):
+    # results/real/ is the recordings' own people, who ignore the robot: a model trained among
+    # attentive people plays there among invisible ones too (its own experiment says attentive).
+    humans = args.humans or "invisible"
+    if humans != "invisible":
         # Beside the paper's grid among the same humans (crowdnav seen): results/humans/<mode>/real/.
         from crowdnav_dsrnn.eval.registry import seen_dir
 
-        results = seen_dir(results, args.humans)
+        results = seen_dir(results, humans)
     try:
         written = evaluate_real_crowds(scenes, methods, results, args.episodes, force=args.force,
-                                       progress=not args.quiet, extend_tracks=args.extend_tracks, humans=args.humans)
+                                       progress=not args.quiet, extend_tracks=args.extend_tracks, humans=humans)
     except FileNotFoundError as exc:
         raise SystemExit(f"error: {exc}") from None
     print(f"wrote {len(written)} files under {results / REAL_DIR}")
@@ -544,6 +548,8 @@ def add_real_crowds_arguments(parser) -> None:
     from crowdnav_dsrnn.sim.config import HUMAN_AWARENESS
 
     parser.add_argument("--humans", choices=HUMAN_AWARENESS,
-                        help=HUMANS_HELP + "; visible or attentive write under <results>/humans/<mode>/real/")
+                        help="what the recorded people know of the robot: invisible (the default, the recordings' own "
+                        "people, who ignore it; also for a model trained among attentive people), visible or attentive "
+                        "(they step aside: sim.attention), which write under <results>/humans/<mode>/real/")
     parser.add_argument("--walking-speeds", action="store_true",
                         help=f"only measure how fast the simulated and the recorded people walk (<results>/real/{WALKING_SPEEDS})")

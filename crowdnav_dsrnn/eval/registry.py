@@ -73,7 +73,8 @@ STEP_MODEL_FILES = ("dsrnn_fov180_lr4e-5.pt",)
 """Fine-tunes replaced in the grid by a further fine-tune of their own, and kept as its starting
 point (``init_from``)."""
 
-DEPLOYMENT_MODEL_FILES = ("dsrnn_turtlebot.pt", "dsrnn_turtlebot_perfect.pt", "dsrnn_turtlebot_360.pt")
+DEPLOYMENT_MODEL_FILES = ("dsrnn_turtlebot.pt", "dsrnn_turtlebot_perfect.pt", "dsrnn_turtlebot_360.pt",
+                          "dsrnn_turtlebot_lidar.pt")
 """Shipped models of the deployment experiment (not a paper experiment: their results are the
 deployment table's, :mod:`crowdnav_dsrnn.eval.deploy`)."""
 
@@ -99,7 +100,11 @@ SEEN_DEPLOYMENT_MODEL_FILES: tuple[str, ...] = ()
 """TurtleBot models trained among attentive humans (the deployment table among attentive humans).
 None yet: the run of config/train/turtlebot_attentive.yaml re-validated 0.902 / 0.098 against its
 start's 0.890 / 0.106 on the same 500 episodes, within the noise of the rule (results/NOTES.md)."""
-SEEN_MODEL_FILES = (*SEEN_GRID_MODEL_FILES.values(), *SEEN_DEPLOYMENT_MODEL_FILES)
+SEEN_REAL_CROWD_MODEL_FILES = ("dsrnn_real_mix_attentive.pt",)
+"""Recorded-crowd models trained among attentive people (issue 34, config/train/real_mix_attentive.yaml:
+the overtaker ORCA crowd and eth, zara1, zara2, hotel and univ held out); their results are the
+recorded-crowd table among attentive people (results/humans/attentive/real/)."""
+SEEN_MODEL_FILES = (*SEEN_GRID_MODEL_FILES.values(), *SEEN_DEPLOYMENT_MODEL_FILES, *SEEN_REAL_CROWD_MODEL_FILES)
 
 SHIPPED_MODEL_FILES = (*dict.fromkeys(MODEL_FILES.values()), *BASE_MODEL_FILES, *STEP_MODEL_FILES,
                        *DEPLOYMENT_MODEL_FILES, *REAL_CROWD_MODEL_FILES, *HEADROOM_MODEL_FILES, *SEEN_MODEL_FILES)

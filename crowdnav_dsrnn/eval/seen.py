@@ -128,7 +128,9 @@ def _real_markdown(results_dir: Path, mode: str) -> list[str]:
              f"`results/{SEEN_DIR}/{mode}/real/<scene>/<method>.json`): a person who notices the robot leaves "
              "the recording and rejoins it (`sim.attention`). Success / collision, in parentheses the change in "
              "success from the recording's own people on the same cases, then humans disturbed per episode and "
-             "the extra time of each against the recording:", "",
+             "the extra time of each against the recording"
+             + ("; *seen*: a scene the model was trained among (other windows of it), the others are held out"
+                if any(r.get("trained_among") for r in seen.values()) else "") + ":", "",
              "| method | " + " | ".join(scenes) + " |", "|" + "---|" * (len(scenes) + 1)]
     for m in methods:
         cells = []
@@ -144,6 +146,8 @@ def _real_markdown(results_dir: Path, mode: str) -> list[str]:
                 extra = r["extra_time_per_disturbed_s"]
                 text += (f"; {r['humans_disturbed_per_episode']:.2f}, "
                          f"{'–' if extra is None else f'{extra:.2f} s'}")
+            if s in (r.get("trained_among") or ()):
+                text += " *seen*"
             cells.append(text)
         lines.append(f"| {method_label(m)} | " + " | ".join(cells) + " |")
     lines.append("")

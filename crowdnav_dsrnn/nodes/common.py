@@ -130,6 +130,23 @@ def guarded(throttle: WarningThrottle, callback: Callable) -> Callable:
     return wrapper
 
 
+def admit_sensor_stamp(verdict: str, stamp: float, what: str, skip: Callable[[str, str], None],
+                       throttle: WarningThrottle) -> bool:
+    """A sensor node's handling of :mod:`crowdnav_dsrnn.control.stamps`' verdict on the stamp (s)
+    of its next ``what`` (a frame, a scan): False, after ``skip(reason, message)``, for one not
+    newer than the last; a clock jump is warned about (the caller's pipeline restarted its tracks)
+    and admitted."""
+    from crowdnav_dsrnn.control import stamps
+
+    if verdict in (stamps.STALE, stamps.REPEAT):
+        skip("old stamp", f"stamp {stamp:.3f} s is not newer than the last {what}'s")
+        return False
+    if verdict == stamps.JUMP:
+        throttle.warn("clock jump", f"clock jump: {what} stamp {stamp:.3f} s is more than {stamps.CLOCK_JUMP:g} s "
+                                    f"behind the last {what}'s; tracks restarted")
+    return True
+
+
 def _type_name(msg_type: type) -> str:
     return f"{msg_type.__module__.split('.')[0]}/{msg_type.__name__}"
 
