@@ -73,6 +73,7 @@ class LidarPeopleNode(Node):
         self._camera_order = stamps.StampOrder()
         self._due_pose = None  # publish_on_pose: (header stamp, s) of the pose awaiting its scans
         self._last_stamp: float | None = None  # of the newest scan processed
+        self._ended: list[int] = []  # tracks deleted since the last humans message (several scans may lie between)
         self._scan_period = 0.1  # s, from the scans' scan_time
 
         self._humans_pub = self.create_publisher(MarkerArray, ri.HUMANS, qos.SENSOR_QOS)
@@ -132,10 +133,20 @@ class LidarPeopleNode(Node):
             self._publish(header_stamp, stamp)
 
     def _drain(self) -> None:
-        """Process the pending scans the pose buffer covers, oldest first."""
-        while self._pending and self.poses.covers(self._pending[0][0]):
-            stamp, msg = self._pending.popleft()
-            self._process(stamp, msg)
+        """Process the pending scans the pose buffer covers, oldest first. A scan the poses have left
+        more than a clock-jump window behind (the localization caught up after a stall) gets no pose
+        any more: it is dropped and counted, so it does not hold the newer scans back."""
+        while self._pending:
+            stamp, msg = self._pending[0]
+            if self.poses.covers(stamp):
+                self._pending.popleft()
+                self._process(stamp, msg)
+            elif self.poses.newest is not None and self.poses.newest > stamp:
+                self._pending.popleft()
+                self._skip("no pose", f"scan at {stamp:.3f} s: the robot poses are already more than "
+                                      f"{stamps.CLOCK_JUMP:g} s ahead; dropped")
+            else:
+                break
 
     def _process(self, stamp: float, msg: LaserScan) -> None:
         config = self._params.config
@@ -149,6 +160,7 @@ class LidarPeopleNode(Node):
         if pose is None:
             return self._skip("no pose", f"no robot pose on {config.odom_topic} near stamp {stamp:.3f} s")
         result = self.pipeline.process(scan, pose)
+        self._ended += self.pipeline.tracker.deleted_ids
         self._last_stamp = stamp
         if msg.scan_time > 0.0 and msg.scan_time == msg.scan_time:
             self._scan_period = float(msg.scan_time)
@@ -187,6 +199,7 @@ class LidarPeopleNode(Node):
         positions = detections.positions
         self.pipeline.add_camera(positions, [1.0] * len(positions), detections.stamp, covered,
                                  noise=config.camera_noise, ids=list(detections.ids))
+        self._ended += self.pipeline.tracker.deleted_ids
         self.counts["camera_frames"] += 1
         if not config.publish_on_pose and self._lidar_silent():
             self._publish(ri.seconds_to_stamp(self.pipeline.tracker.stamp), self.pipeline.tracker.stamp)
@@ -205,7 +218,8 @@ class LidarPeopleNode(Node):
         if self._last_scan == "no return" and not config.camera_humans_topic:
             return  # a dead lidar alone says nothing about who is there
         people = self.pipeline.tracker.people(stamp)
-        self._humans_pub.publish(messages.humans_to_markers(people, self.pipeline.tracker.deleted_ids, header_stamp,
+        ended, self._ended = self._ended, []
+        self._humans_pub.publish(messages.humans_to_markers(people, ended, header_stamp,
                                                             config.nav_frame, config.human_radius))
         self.counts["published"] += len(people)
 

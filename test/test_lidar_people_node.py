@@ -74,9 +74,9 @@ class Feeder(Probe):
         msg.pose.pose.orientation.z, msg.pose.pose.orientation.w = math.sin(ROBOT.yaw / 2), math.cos(ROBOT.yaw / 2)
         self.odom.publish(msg)
 
-    def publish_scan(self, t: float, dead: bool = False, empty: bool = False) -> None:
-        people = people_at(t)
-        scan = self.lidar.render((ROBOT.x, ROBOT.y), ROBOT.yaw, people, np.zeros_like(people), np.full(2, 0.3),
+    def publish_scan(self, t: float, dead: bool = False, empty: bool = False, only_first: bool = False) -> None:
+        people = people_at(t)[:1] if only_first else people_at(t)
+        scan = self.lidar.render((ROBOT.x, ROBOT.y), ROBOT.yaw, people, np.zeros_like(people), np.full(len(people), 0.3),
                                  Clutter.room(np.random.default_rng(1), density=1.0), self.rng, stamp=t)
         if dead:
             scan.ranges[:] = np.inf
@@ -218,3 +218,27 @@ def test_with_the_camera_fused_but_silent_the_lidar_alone_keeps_working(ros):
         feeder.step(PERIOD * k)
     spin_until(executor, lambda: feeder.humans and len(positions(feeder.humans[-1])) == 2)
     assert node.counts["camera_frames"] == 0 and node.counts["frames"] == 8
+
+
+def test_a_track_that_ends_between_two_poses_is_still_ended(ros):
+    """With publish_on_pose several scans lie between two humans messages: a track deleted at any of
+    them goes out as a DELETE with the next message (the policy node frees its slot), not only one
+    deleted at the last scan."""
+    make, executor = ros
+    node, feeder = start(make, executor, publish_on_pose=True)
+    for k in range(6):
+        feeder.step(PERIOD * k)
+    spin_until(executor, lambda: feeder.humans and len(positions(feeder.humans[-1])) == 2)
+    behind = min(positions(feeder.humans[-1]).items(), key=lambda kv: math.dist(kv[1], people_at(0.5)[1]))[0]
+    # The person behind walks out of sight; 14 scans (1.4 s > max_age 1 s), then one pose after them.
+    for k in range(6, 20):  # one at a time: the topic keeps the newest 10
+        feeder.publish_scan(PERIOD * k, only_first=True)
+        spin_until(executor, lambda: len(node._pending) == k - 5, "the scans waiting for their pose")
+    feeder.publish_pose(PERIOD * 19)
+    # Those more than a clock-jump window (1 s) behind the pose are dropped, those without a pose
+    # within pose_tolerance (0.3 s) skipped, both counted, and none holds the others back: the last
+    # four (1.6-1.9 s) are processed.
+    spin_until(executor, lambda: not node._pending, "the scans processed or dropped")
+    assert node.counts["frames"] == 6 + 4 and node.skipped == {"no pose": 10}
+    spin_until(executor, lambda: any(m.action == m.DELETE and m.id == behind
+                                     for msg in feeder.humans for m in msg.markers))
